@@ -1,0 +1,271 @@
+"""The topic and service contract (DESIGN §3): names, QoS, and message <-> numpy helpers.
+
+This is the one place topic names, joint names and message layouts live. Every node and
+tool converts messages here, at the edge, so the core only ever sees numpy arrays in SI
+units with joint order (left, right).
+
+Contract details beyond DESIGN §3 (documented in the README):
+
+* ``reference`` with **no points** means "no motion authority": controllers output zero
+  current and reset their integrators, the synchroniser sends zero valve current. The lift
+  manager publishes it in IDLE, FAULT and ESTOP.
+* In lockstep simulation every loop message carries the stamp of the measurement it derives
+  from, compared as integer nanoseconds; the plant integrates step k only when it has the
+  ``valve_command`` stamped with step k's time.
+* A ``command`` whose header stamp is non-zero starts at that (sim or wall) time, as in
+  ``trajectory_msgs``; stamp zero starts at once.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+DEFAULT_NAMESPACE = '/lift'
+JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
+SIDES: tuple[str, str] = ('left', 'right')
+MODEL_FIELDS: tuple[str, ...] = ('a1', 'a2', 'a3', 'b1', 'd')
+
+# Topics, relative to the node namespace (default /lift).
+PLANT_DISPLACEMENT = 'plant/displacement'
+FILTERED_DISPLACEMENT = 'filtered/displacement'
+REFERENCE = 'reference'
+VALVE_COMMAND = 'valve_command'
+COMMAND = 'command'
+STATE = 'state'
+STATUS = 'status'
+IN_POSITION = 'in_position'
+CLOCK = '/clock'
+# Extra plant outputs (not in DESIGN §3, documented in the README): chamber pressures.
+PLANT_PRESSURES = 'plant/pressures'
+
+
+def model_topic(side: str) -> str:
+    """``<side>/model``: identifier -> smc_controller, Float64MultiArray [a1, a2, a3, b1, d]."""
+    check_side(side)
+    return f'{side}/model'
+
+
+def effort_topic(side: str) -> str:
+    """``<side>/control_effort``: smc_controller -> synchroniser, valve current (A)."""
+    check_side(side)
+    return f'{side}/control_effort'
+
+
+# Services, relative to the node namespace.
+SRV_ENABLE = 'enable'
+SRV_STOP = 'stop'
+SRV_ESTOP = 'estop'
+SRV_RESET = 'reset'
+
+LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ContractError(ValueError):
+    """A message does not follow the topic contract; the reason is in the text."""
+
+
+def check_side(side: str) -> str:
+    if side not in SIDES:
+        raise ContractError(f'side must be one of {SIDES}, got {side!r}')
+    return side
+
+
+def side_index(side: str) -> int:
+    return SIDES.index(check_side(side))
+
+
+# --- time -----------------------------------------------------------------------------
+
+def stamp_to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_to_sec(stamp: Time) -> float:
+    return stamp_to_ns(stamp) * 1e-9
+
+
+def sec_to_ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
+def duration_to_sec(duration: Duration) -> float:
+    return int(duration.sec) + int(duration.nanosec) * 1e-9
+
+
+def sec_to_duration(seconds: float) -> Duration:
+    ns = sec_to_ns(seconds)
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --- JointState -----------------------------------------------------------------------
+
+def make_joint_state(stamp_ns: int, position: Sequence[float] | None = None,
+                     velocity: Sequence[float] | None = None,
+                     effort: Sequence[float] | None = None,
+                     names: Sequence[str] = JOINT_NAMES) -> JointState:
+    """Build a JointState with the contract's joint names; absent fields stay empty."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    if position is not None:
+        msg.position = [float(v) for v in position]
+    if velocity is not None:
+        msg.velocity = [float(v) for v in velocity]
+    if effort is not None:
+        msg.effort = [float(v) for v in effort]
+    return msg
+
+
+@dataclass(frozen=True)
+class JointSample:
+    """One JointState as arrays in contract joint order; a field is None when absent."""
+
+    stamp_ns: int
+    position: np.ndarray | None
+    velocity: np.ndarray | None
+    effort: np.ndarray | None
+
+
+def read_joint_state(msg: JointState, names: Sequence[str] = JOINT_NAMES,
+                     require: Sequence[str] = ('position',)) -> JointSample:
+    """Validate a JointState and return its fields reordered to ``names``.
+
+    Raises ContractError for missing or duplicated joint names, wrong field lengths,
+    missing required fields or non-finite values.
+    """
+    msg_names = list(msg.name)
+    if len(set(msg_names)) != len(msg_names):
+        raise ContractError(f'duplicate joint names {msg_names}')
+    missing = [n for n in names if n not in msg_names]
+    if missing:
+        raise ContractError(f'joint names {missing} missing (got {msg_names})')
+    order = [msg_names.index(n) for n in names]
+    fields: dict[str, np.ndarray | None] = {}
+    for field in ('position', 'velocity', 'effort'):
+        values = getattr(msg, field)
+        if len(values) == 0:
+            if field in require:
+                raise ContractError(f'{field} is required but empty')
+            fields[field] = None
+            continue
+        if len(values) != len(msg_names):
+            raise ContractError(f'{field} has {len(values)} values for {len(msg_names)} joints')
+        array = np.asarray(values, dtype=float)[order]
+        if not np.all(np.isfinite(array)):
+            raise ContractError(f'{field} contains NaN or inf: {array.tolist()}')
+        fields[field] = array
+    return JointSample(stamp_to_ns(msg.header.stamp), fields['position'], fields['velocity'],
+                       fields['effort'])
+
+
+# --- reference ------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Reference:
+    """Reference of both cylinders at ``stamp_ns``: position (m), velocity (m/s), accel (m/s²)."""
+
+    stamp_ns: int
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+def make_reference(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                   acceleration: Sequence[float]) -> JointTrajectory:
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.joint_names = list(JOINT_NAMES)
+    point = JointTrajectoryPoint()
+    point.positions = [float(v) for v in position]
+    point.velocities = [float(v) for v in velocity]
+    point.accelerations = [float(v) for v in acceleration]
+    msg.points = [point]
+    return msg
+
+
+def make_disabled_reference(stamp_ns: int) -> JointTrajectory:
+    """A reference with no points: no motion authority, valves to zero."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.joint_names = list(JOINT_NAMES)
+    return msg
+
+
+def read_reference(msg: JointTrajectory) -> Reference | None:
+    """Return the reference, or None for a disabled (no-point) reference."""
+    stamp_ns = stamp_to_ns(msg.header.stamp)
+    if len(msg.points) == 0:
+        return None
+    names = list(msg.joint_names)
+    if sorted(names) != sorted(JOINT_NAMES) or len(names) != 2:
+        raise ContractError(f'reference joint names must be {JOINT_NAMES}, got {names}')
+    order = [names.index(n) for n in JOINT_NAMES]
+    point = msg.points[0]
+    arrays = []
+    for field in ('positions', 'velocities', 'accelerations'):
+        values = getattr(point, field)
+        if len(values) == 0 and field != 'positions':
+            arrays.append(np.zeros(2))
+            continue
+        if len(values) != 2:
+            raise ContractError(f'reference {field} must have 2 values, got {len(values)}')
+        array = np.asarray(values, dtype=float)[order]
+        if not np.all(np.isfinite(array)):
+            raise ContractError(f'reference {field} contains NaN or inf')
+        arrays.append(array)
+    return Reference(stamp_ns, *arrays)
+
+
+# --- model and control effort -----------------------------------------------------------
+
+def make_model(theta: Sequence[float]) -> Float64MultiArray:
+    """``<side>/model``: [a1, a2, a3, b1, d] of the discrete model y(k)+a1 y(k-1)+... (eq. 7)."""
+    values = [float(v) for v in theta]
+    if len(values) != len(MODEL_FIELDS):
+        raise ContractError(f'model needs {len(MODEL_FIELDS)} values, got {len(values)}')
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='a1,a2,a3,b1,d', size=len(values),
+                                          stride=len(values))]
+    msg.data = values
+    return msg
+
+
+def read_model(msg: Float64MultiArray) -> np.ndarray:
+    data = np.asarray(msg.data, dtype=float)
+    if data.shape != (len(MODEL_FIELDS),):
+        raise ContractError(f'model must hold {MODEL_FIELDS}, got {data.size} values')
+    if not np.all(np.isfinite(data)):
+        raise ContractError('model contains NaN or inf')
+    return data
+
+
+def make_effort(stamp_ns: int, side: str, current: float) -> JointState:
+    """``<side>/control_effort``: one joint, effort = valve current (A)."""
+    return make_joint_state(stamp_ns, effort=[current], names=[JOINT_NAMES[side_index(side)]])
+
+
+def read_effort(msg: JointState, side: str) -> tuple[int, float]:
+    sample = read_joint_state(msg, names=[JOINT_NAMES[side_index(side)]], require=('effort',))
+    return sample.stamp_ns, float(sample.effort[0])
+
+
+def is_finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)

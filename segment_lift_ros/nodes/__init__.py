@@ -1,0 +1,1 @@
+"""One module per executable; each is a thin rclpy adapter around ``core``."""

@@ -1,0 +1,1 @@
+"""Console tools: launcher, orchestrator, replay, analysis, identification, comparison."""
