@@ -1,0 +1,439 @@
+"""Causal online filtering of the two cylinder displacements: spike gating and Kalman filter.
+
+The online counterpart of the paper's pre-processing (§3.1, DESIGN §5.1). The paper's chain
+(TVF-EMD, kurtosis IMF selection, Kalman + Savitzky–Golay, MVMD, Butterworth) needs the
+whole record, so it is offline only (``core/preprocessing.py``); the loop needs a causal
+estimate of position **and velocity** at every control step. This module gives one Kalman
+filter per cylinder, vectorised over the two cylinders (joint order left, right), with:
+
+* Kinematic model (discretised white-noise model, exact for a piecewise-constant dt):
+
+  - ``'cv'`` constant velocity, state ``[y, ẏ]`` (m, m/s), driven by white acceleration of
+    spectral density ``q`` (m²/s³)::
+
+        F = [[1, dt], [0, 1]]      Q = q [[dt³/3, dt²/2], [dt²/2, dt]]
+
+  - ``'ca'`` constant acceleration, state ``[y, ẏ, ÿ]`` (m, m/s, m/s²), driven by white jerk
+    of spectral density ``q`` (m²/s⁵)::
+
+        F = [[1, dt, dt²/2], [0, 1, dt], [0, 0, 1]]
+        Q = q [[dt⁵/20, dt⁴/8, dt³/6], [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]]
+
+  Measurement ``z = H x + v``, ``H = [1, 0(, 0)]``, ``v ~ N(0, r)``, ``r = σ_m²`` (m²).
+  Predict ``x⁻ = F x``, ``P⁻ = F P Fᵀ + Q``; innovation ``ν = z − H x⁻``,
+  ``S = H P⁻ Hᵀ + r``, gain ``K = P⁻ Hᵀ / S``; update ``x = x⁻ + K ν`` and the Joseph form
+  ``P = (I − K H) P⁻ (I − K H)ᵀ + K r Kᵀ`` (stays symmetric positive definite).
+
+* Spike (outlier) rejection by innovation gating: a sample is rejected when
+  ``|ν| > gate_sigma·√S`` **and** ``|ν| > gate_min_abs`` (the absolute floor keeps a small,
+  overconfident S from rejecting ordinary motion). A rejected sample is treated as missing
+  (predict only). After ``max_rejections`` consecutive rejections the next would-be
+  rejection re-initialises that cylinder to the measurement (position = z, velocity and
+  acceleration kept, covariance reset), so a real jump — a slipped sensor, a re-homed
+  encoder — cannot lock the filter out for good.
+
+* Missing or invalid samples (NaN/inf, ``valid_mask`` False): predict only.
+
+* Variable dt from the stamps; ``dt <= 0`` is a repeated (or out-of-order) sample and is
+  ignored: the state does not change and the current estimate is returned.
+
+* ``sensor_period`` > 0: the sensor produces a new value only every ``sensor_period``
+  seconds (bench: 0.1 s) while the loop runs faster (0.01 s) and the plant repeats the last
+  value in between. Only a step whose stamp crosses a multiple of ``sensor_period``
+  (``floor(t/T)`` increases) is a measurement update, at that step's stamp; the others are
+  predictions. Re-using a held value as a fresh measurement would pull the estimate toward
+  a stair-case and bias the velocity low; predicting across the hold does not.
+
+Tuning (σ_m = 0.05 mm; measured with this module; "ramp" = worst max |velocity error| over
+t ∈ [1, 3] s of a 7 mm/s ramp, 100 noise seeds; "lag" = peak position / velocity error of a
+jerk-limited ramp-up to 20 mm/s at 0.04 m/s²)::
+
+    model q (m²/s⁵)   ramp 100 Hz   ramp 10 Hz held   lag 100 Hz          lag 10 Hz held
+    ca    1e-7        0.20 mm/s     0.68 mm/s         0.94 mm  8.4 mm/s   7.2 mm  12 mm/s
+    ca    3e-7 (def)  0.25 mm/s     0.68 mm/s         0.65 mm  6.8 mm/s   1.7 mm  11 mm/s
+    ca    1e-6        0.32 mm/s     0.69 mm/s         0.44 mm  6.0 mm/s   1.4 mm  9.9 mm/s
+    ca    1e-5        0.53 mm/s     1.1 mm/s          0.21 mm  4.3 mm/s   0.8 mm  7.5 mm/s
+    ca    1e-4        1.0 mm/s      2.2 mm/s          0.12 mm  2.8 mm/s   0.5 mm  6.4 mm/s
+
+With a slow filter the innovation of a fast manoeuvre can exceed the gate (≥ 2 mm): the
+samples are rejected until ``max_rejections`` and the filter re-initialises. Raise
+``process_noise`` for aggressive motion (≥ 0.1 m/s²) or a 10 Hz sensor.
+
+Before the first valid sample of a cylinder its estimate is ``initial_position`` with zero
+velocity; the first valid sample initialises the position directly (no gating).
+
+All quantities SI: m, m/s, m/s², s.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+MODELS = ('cv', 'ca')
+# Variance (m²) of the position before the first sample: "anywhere on a 1.2 m stroke".
+_UNKNOWN_POSITION_VARIANCE = 1.0
+
+
+class Outcome(enum.IntEnum):
+    """What one step did with one cylinder's sample."""
+
+    ACCEPTED = 0       # measurement update
+    INITIALISED = 1    # first valid sample: position set to it
+    REINITIALISED = 2  # accepted after max_rejections consecutive rejections
+    REJECTED = 3       # failed the innovation gate: predict only
+    INVALID = 4        # NaN/inf or masked out: predict only
+    HELD = 5           # sensor_period > 0 and no new sensor sample at this stamp
+    IGNORED = 6        # dt <= 0: repeated stamp, state unchanged
+
+
+USED_OUTCOMES = (Outcome.ACCEPTED, Outcome.INITIALISED, Outcome.REINITIALISED)
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    """Tuning of the displacement filter (SI units).
+
+    measurement_noise: standard deviation σ_m of the displacement sensor (m).
+    process_noise: white-noise spectral density q of the model's driving input: acceleration
+        (m²/s³) for ``model='cv'``, jerk (m²/s⁵) for ``model='ca'``. Larger = faster and
+        noisier. With σ_m = 0.05 mm at 100 Hz the default (ca, 3e-7 m²/s⁵) gives a
+        steady-state std of ≈ 0.015 mm (position) and ≈ 0.09 mm/s (velocity), bandwidth
+        ≈ (q/(σ_m² dt))^(1/6) ≈ 4.8 rad/s; the price is lag while accelerating (≈ 0.6 mm,
+        ≈ 7 mm/s peak at the onset of a 0.04 m/s² ramp-up). See the tuning table below.
+    model: ``'cv'`` (constant velocity) or ``'ca'`` (constant acceleration).
+    gate_sigma: innovation gate in standard deviations of S (-).
+    gate_min_abs: innovations below this never count as spikes (m).
+    max_rejections: consecutive rejections after which the filter re-initialises (-).
+    sensor_period: sensor sample period (s); 0 = every step is a new sample.
+    initial_position: estimate before the first valid sample (m).
+    initial_velocity_variance: variance of the velocity at (re)initialisation ((m/s)²).
+    initial_acceleration_variance: same for the acceleration, ``'ca'`` only ((m/s²)²).
+    """
+
+    measurement_noise: float = 5e-5
+    process_noise: float = 3e-7
+    model: str = 'ca'
+    gate_sigma: float = 6.0
+    gate_min_abs: float = 0.002
+    max_rejections: int = 5
+    sensor_period: float = 0.0
+    initial_position: float = 0.0
+    initial_velocity_variance: float = 4e-4
+    initial_acceleration_variance: float = 1e-2
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.model not in MODELS:
+            problems.append(f'model must be one of {MODELS}, got {self.model!r}')
+        positive = ('measurement_noise', 'gate_sigma', 'initial_velocity_variance',
+                    'initial_acceleration_variance')
+        non_negative = ('process_noise', 'gate_min_abs', 'sensor_period')
+        for name in positive + non_negative + ('initial_position',):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not np.isfinite(value):
+                problems.append(f'{name} must be a finite number, got {value!r}')
+            elif name in positive and value <= 0:
+                problems.append(f'{name} must be > 0, got {value!r}')
+            elif name in non_negative and value < 0:
+                problems.append(f'{name} must be >= 0, got {value!r}')
+        if (not isinstance(self.max_rejections, (int, np.integer))
+                or isinstance(self.max_rejections, bool) or self.max_rejections < 0):
+            problems.append(f'max_rejections must be an integer >= 0, got '
+                            f'{self.max_rejections!r}')
+        if problems:
+            raise ValueError('; '.join(problems))
+
+    @property
+    def order(self) -> int:
+        """State dimension: 2 for cv, 3 for ca."""
+        return 2 if self.model == 'cv' else 3
+
+
+def transition(model: str, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(F, Q/q)`` of the discretised white-noise kinematic model for step dt (s)."""
+    if model == 'cv':
+        F = np.array([[1.0, dt], [0.0, 1.0]])
+        Qn = np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    elif model == 'ca':
+        F = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        Qn = np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6],
+                       [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
+                       [dt ** 3 / 6, dt ** 2 / 2, dt]])
+    else:
+        raise ValueError(f'model must be one of {MODELS}, got {model!r}')
+    return F, Qn
+
+
+@dataclass
+class FilterCounts:
+    """Per-cylinder tallies since the last reset (arrays of shape (n,))."""
+
+    accepted: np.ndarray
+    rejected: np.ndarray
+    invalid: np.ndarray
+    held: np.ndarray
+    reinitialised: np.ndarray
+    ignored_steps: int = 0
+
+    @classmethod
+    def zeros(cls, n: int) -> 'FilterCounts':
+        z = lambda: np.zeros(n, dtype=np.int64)  # noqa: E731
+        return cls(z(), z(), z(), z(), z())
+
+
+@dataclass
+class KalmanState:
+    """Filter state for n cylinders: ``x`` (n, order), ``P`` (n, order, order)."""
+
+    x: np.ndarray
+    P: np.ndarray
+    initialised: np.ndarray             # (n,) bool: a valid sample has been seen
+    consecutive_rejections: np.ndarray  # (n,) int
+    counts: FilterCounts
+    t: float | None = None              # stamp of the last step (s)
+    sample_index: int | None = None     # floor(t / sensor_period) at the last step
+    # Per cylinder, the (t, y) of the current run of consecutive rejected samples.
+    rejected_run: list[list[tuple[float, float]]] | None = None
+
+
+class DisplacementKalman:
+    """Kalman filter with spike gating for ``n`` cylinders (default 2: left, right).
+
+    ``step(t, y, valid_mask)`` once per sample, in time order; see the module docstring.
+    """
+
+    def __init__(self, config: KalmanConfig | None = None, n: int = 2) -> None:
+        self.config = config if config is not None else KalmanConfig()
+        self.n = int(n)
+        self.last_outcome = np.full(self.n, Outcome.IGNORED, dtype=np.int64)
+        self.reset()
+
+    # --- state -------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything: back to ``initial_position``, no samples seen, counts zero."""
+        m = self.config.order
+        x = np.zeros((self.n, m))
+        x[:, 0] = self.config.initial_position
+        P = np.broadcast_to(self._initial_covariance(_UNKNOWN_POSITION_VARIANCE),
+                            (self.n, m, m)).copy()
+        self.state = KalmanState(x=x, P=P, initialised=np.zeros(self.n, dtype=bool),
+                                 consecutive_rejections=np.zeros(self.n, dtype=np.int64),
+                                 counts=FilterCounts.zeros(self.n),
+                                 rejected_run=[[] for _ in range(self.n)])
+        self.last_outcome[:] = Outcome.IGNORED
+
+    def configure(self, config: KalmanConfig) -> None:
+        """Change the tuning live; the state is kept when the model order is unchanged."""
+        order_changed = config.order != self.config.order
+        self.config = config
+        if order_changed:
+            self.reset()
+
+    def _initial_covariance(self, position_variance: float) -> np.ndarray:
+        c = self.config
+        diag = [position_variance, c.initial_velocity_variance]
+        if c.order == 3:
+            diag.append(c.initial_acceleration_variance)
+        return np.diag(diag)
+
+    @property
+    def position(self) -> np.ndarray:
+        """Current position estimate (m), shape (n,)."""
+        return self.state.x[:, 0].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Current velocity estimate (m/s), shape (n,)."""
+        return self.state.x[:, 1].copy()
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """Current acceleration estimate (m/s²), zeros for the cv model."""
+        if self.config.order == 3:
+            return self.state.x[:, 2].copy()
+        return np.zeros(self.n)
+
+    @property
+    def position_std(self) -> np.ndarray:
+        """Standard deviation of the position estimate (m)."""
+        return np.sqrt(self.state.P[:, 0, 0])
+
+    @property
+    def velocity_std(self) -> np.ndarray:
+        """Standard deviation of the velocity estimate (m/s)."""
+        return np.sqrt(self.state.P[:, 1, 1])
+
+    @property
+    def counts(self) -> FilterCounts:
+        return self.state.counts
+
+    # --- one step ------------------------------------------------------------------------
+
+    def _is_new_sample(self, t: float) -> tuple[bool, int | None]:
+        """sensor_period logic: has the stamp crossed a multiple of the sensor period?"""
+        period = self.config.sensor_period
+        if period <= 0:
+            return True, None
+        # Integer nanoseconds, so that t = 0.3 with T = 0.1 is sample 3, not 2.999...
+        index = int(round(t * 1e9)) // max(int(round(period * 1e9)), 1)
+        previous = self.state.sample_index
+        return previous is None or index > previous, index
+
+    def _predict(self, dt: float) -> None:
+        F, Qn = transition(self.config.model, dt)
+        s = self.state
+        s.x = s.x @ F.T
+        s.P = F @ s.P @ F.T + self.config.process_noise * Qn
+
+    def step(self, t: float, y, valid_mask=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance to stamp ``t`` (s) with measured displacements ``y`` (m), shape (n,).
+
+        ``valid_mask`` (n,) bool marks usable samples (default: all); NaN/inf entries are
+        invalid regardless. Returns ``(position (m), velocity (m/s), accepted_mask)`` where
+        ``accepted_mask`` is True where the sample was used for a measurement update.
+        ``self.last_outcome`` holds the per-cylinder ``Outcome`` of this step.
+        """
+        c, s = self.config, self.state
+        y = np.asarray(y, dtype=float).reshape(-1)
+        if y.shape != (self.n,):
+            raise ValueError(f'y must have {self.n} values, got shape {y.shape}')
+        valid = np.isfinite(y)
+        if valid_mask is not None:
+            mask = np.asarray(valid_mask, dtype=bool).reshape(-1)
+            if mask.shape != (self.n,):
+                raise ValueError(f'valid_mask must have {self.n} values, got {mask.shape}')
+            valid &= mask
+        t = float(t)
+        if not np.isfinite(t):
+            raise ValueError(f'stamp must be finite, got {t!r}')
+
+        accepted = np.zeros(self.n, dtype=bool)
+        if s.t is not None and t - s.t <= 0.0:
+            s.counts.ignored_steps += 1
+            self.last_outcome[:] = Outcome.IGNORED
+            return self.position, self.velocity, accepted
+
+        new_sample, index = self._is_new_sample(t)
+        if s.t is not None:
+            self._predict(t - s.t)
+        s.t, s.sample_index = t, index
+
+        outcome = np.full(self.n, Outcome.HELD if not new_sample else Outcome.INVALID,
+                          dtype=np.int64)
+        if new_sample:
+            outcome[~valid] = Outcome.INVALID
+            # First valid sample of a cylinder: take it as the position.
+            first = valid & ~s.initialised
+            if np.any(first):
+                self._reinitialise(first, y)
+                s.initialised |= first
+                outcome[first] = Outcome.INITIALISED
+            candidate = valid & ~first
+            if np.any(candidate):
+                r = c.measurement_noise ** 2
+                S = s.P[:, 0, 0] + r
+                nu = np.where(candidate, y - s.x[:, 0], 0.0)
+                spike = (np.abs(nu) > c.gate_sigma * np.sqrt(S)) & (np.abs(nu) > c.gate_min_abs)
+                reject = candidate & spike
+                reinit = reject & (s.consecutive_rejections >= c.max_rejections)
+                reject &= ~reinit
+                update = candidate & ~spike
+                if np.any(update):
+                    self._update(update, nu, S, r)
+                if np.any(reinit):
+                    self._reinitialise(reinit, y, t)
+                s.consecutive_rejections[reject] += 1
+                s.consecutive_rejections[update | reinit] = 0
+                for i in range(self.n):
+                    if reject[i]:
+                        s.rejected_run[i].append((t, float(y[i])))
+                    elif update[i] or reinit[i]:
+                        s.rejected_run[i].clear()
+                outcome[update] = Outcome.ACCEPTED
+                outcome[reject] = Outcome.REJECTED
+                outcome[reinit] = Outcome.REINITIALISED
+                s.counts.rejected += reject
+                s.counts.reinitialised += reinit
+            accepted = np.isin(outcome, USED_OUTCOMES)
+            s.counts.accepted += accepted
+            s.counts.invalid += outcome == Outcome.INVALID
+        else:
+            s.counts.held += 1
+        self.last_outcome[:] = outcome
+        return self.position, self.velocity, accepted
+
+    def _update(self, mask: np.ndarray, nu: np.ndarray, S: np.ndarray, r: float) -> None:
+        """Measurement update (Joseph form) for the cylinders in ``mask``."""
+        s = self.state
+        m = self.config.order
+        P = s.P[mask]
+        K = P[:, :, 0] / S[mask, None]                      # (k, m)
+        s.x[mask] = s.x[mask] + K * nu[mask, None]
+        H = np.zeros(m)
+        H[0] = 1.0
+        A = np.eye(m)[None] - K[:, :, None] * H[None, None, :]   # I - K H
+        P = A @ P @ np.swapaxes(A, 1, 2) + r * K[:, :, None] * K[:, None, :]
+        s.P[mask] = 0.5 * (P + np.swapaxes(P, 1, 2))
+
+    def _reinitialise(self, mask: np.ndarray, y: np.ndarray, t: float | None = None) -> None:
+        """Position := measurement, covariance reset.
+
+        At a re-initialisation after a run of rejections (``t`` given) the velocity is the
+        least-squares slope through the rejected run and this sample when they lie on a
+        line within ``gate_min_abs`` (a real jump of a moving cylinder); otherwise the
+        velocity is kept. The acceleration (ca) restarts at 0.
+        """
+        s, c = self.state, self.config
+        s.x[mask, 0] = y[mask]
+        s.P[mask] = self._initial_covariance(c.measurement_noise ** 2)
+        if t is None:
+            return
+        for i in np.flatnonzero(mask):
+            run = s.rejected_run[i] + [(t, float(y[i]))]
+            ts = np.array([p[0] for p in run])
+            ys = np.array([p[1] for p in run])
+            if ts.size >= 2 and np.ptp(ts) > 0:
+                slope, offset = np.polyfit(ts - ts[-1], ys, 1)
+                residual = ys - (offset + slope * (ts - ts[-1]))
+                if np.sqrt(np.mean(residual ** 2)) <= c.gate_min_abs:
+                    s.x[i, 1] = slope
+            if c.order == 3:
+                s.x[i, 2] = 0.0
+
+    def predict(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Estimate at ``t`` (s) without changing the state: ``(position, velocity)``."""
+        s = self.state
+        if s.t is None or t <= s.t:
+            return self.position, self.velocity
+        F, _ = transition(self.config.model, float(t) - s.t)
+        x = s.x @ F.T
+        return x[:, 0].copy(), x[:, 1].copy()
+
+
+def filter_series(t, y, config: KalmanConfig | None = None,
+                  valid_mask=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run the filter over a whole record (offline convenience, still causal).
+
+    ``t`` (N,) s, ``y`` (N, n) m, optional ``valid_mask`` (N, n). Returns position (N, n),
+    velocity (N, n) and accepted (N, n).
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if y.ndim == 1:
+        y = y[:, None]
+    if y.shape[0] != t.shape[0]:
+        raise ValueError(f't has {t.shape[0]} samples, y has {y.shape[0]}')
+    kf = DisplacementKalman(config, n=y.shape[1])
+    pos, vel = np.empty_like(y), np.empty_like(y)
+    acc = np.zeros(y.shape, dtype=bool)
+    for k in range(t.shape[0]):
+        mask = None if valid_mask is None else valid_mask[k]
+        pos[k], vel[k], acc[k] = kf.step(t[k], y[k], mask)
+    return pos, vel, acc
+
+
+__all__ = ['DisplacementKalman', 'FilterCounts', 'KalmanConfig', 'KalmanState', 'MODELS',
+           'Outcome', 'USED_OUTCOMES', 'filter_series', 'transition']

@@ -1,0 +1,216 @@
+"""Unit tests of core/filtering.py: spike gating and the per-cylinder Kalman filter (no ROS)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from segment_lift_ros.core.filtering import (DisplacementKalman, KalmanConfig, Outcome,
+                                             filter_series, transition)
+
+DT = 0.01          # loop period (s), 100 Hz
+SIGMA = 5e-5       # sensor noise std (m): the default measurement_noise
+SPEED = 0.007      # ramp speed (m/s): the paper's loaded bench test, 7 mm/s
+
+
+def ramp(duration: float = 3.0, seed: int = 0, speed: float = SPEED, y0: float = 0.1):
+    """Time (s), true and measured displacement (m) of a constant-speed lift."""
+    t = np.arange(0.0, duration, DT)
+    truth = y0 + speed * t
+    measured = truth + np.random.default_rng(seed).normal(0.0, SIGMA, t.size)
+    return t, truth, measured
+
+
+def held(t: np.ndarray, values: np.ndarray, period: float) -> np.ndarray:
+    """What a plant that repeats the last sensor sample sends at each loop stamp."""
+    steps = int(round(period / DT))
+    index = (np.round(t / DT).astype(int) // steps) * steps
+    return values[index]
+
+
+def test_transition_matrices_propagate_constant_velocity_and_acceleration_exactly():
+    F, Qn = transition('cv', 0.1)
+    np.testing.assert_allclose(F @ [1.0, 2.0], [1.2, 2.0])
+    np.testing.assert_allclose(Qn, [[0.1 ** 3 / 3, 0.1 ** 2 / 2], [0.1 ** 2 / 2, 0.1]])
+    F, Qn = transition('ca', 0.1)
+    np.testing.assert_allclose(F @ [1.0, 2.0, 4.0], [1.0 + 0.2 + 0.02, 2.4, 4.0])
+    assert np.all(np.linalg.eigvalsh(Qn) > 0)
+
+
+def test_spike_of_20mm_on_ramp_is_rejected_and_estimate_stays_on_truth():
+    t, truth, z = ramp()
+    k_spike = 150
+    z[k_spike] += 0.020
+    kf = DisplacementKalman(KalmanConfig(initial_position=0.1))
+    pos = np.empty(t.size)
+    outcomes = []
+    for k in range(t.size):
+        pos[k] = kf.step(t[k], [z[k], z[k]])[0][0]
+        outcomes.append(Outcome(kf.last_outcome[0]))
+    assert outcomes[k_spike] == Outcome.REJECTED
+    assert outcomes.count(Outcome.REJECTED) == 1
+    assert kf.counts.rejected.tolist() == [1, 1]
+    settled = t >= 0.5
+    # Steady-state position std is ~0.015 mm; 0.2 mm leaves no room for a spike leak.
+    assert np.max(np.abs(pos[settled] - truth[settled])) < 0.2e-3
+
+    # Without the gate the same spike drags the estimate by K_p*20 mm >> 0.2 mm.
+    ungated, _, _ = filter_series(t, z, KalmanConfig(initial_position=0.1, gate_sigma=1e12))
+    assert np.max(np.abs(ungated[settled, 0] - truth[settled])) > 0.2e-3
+
+
+@pytest.mark.parametrize('model, process_noise', [('ca', None), ('cv', 3e-8)])
+@pytest.mark.parametrize('seed', range(4))
+def test_velocity_estimate_on_7mm_per_s_ramp_within_0p3mm_per_s_after_1s(model, process_noise,
+                                                                          seed):
+    t, truth, z = ramp(seed=seed)
+    right_truth = 0.5 - 0.004 * t        # right cylinder lowering at 4 mm/s at the same time
+    z_right = right_truth + np.random.default_rng(100 + seed).normal(0.0, SIGMA, t.size)
+    config = KalmanConfig(model=model) if process_noise is None else KalmanConfig(
+        model=model, process_noise=process_noise)
+    pos, vel, accepted = filter_series(t, np.c_[z, z_right], config)
+    after = t >= 1.0
+    assert accepted.all()
+    # Steady-state velocity std ≈ 0.09 mm/s (ca default) / 0.08 mm/s (cv 3e-8): 0.3 is ~3.5σ.
+    assert np.max(np.abs(vel[after, 0] - SPEED)) < 0.3e-3
+    assert np.max(np.abs(vel[after, 1] + 0.004)) < 0.3e-3
+    assert np.max(np.abs(pos[after, 1] - right_truth[after])) < 0.1e-3
+
+
+def test_real_30mm_step_is_followed_after_max_rejections_samples():
+    t, truth, z = ramp()
+    k_step = 120
+    truth = truth + np.where(np.arange(t.size) >= k_step, 0.030, 0.0)
+    z = z + np.where(np.arange(t.size) >= k_step, 0.030, 0.0)
+    config = KalmanConfig(initial_position=0.1, max_rejections=5)
+    kf = DisplacementKalman(config)
+    pos, vel, outcomes = np.empty(t.size), np.empty(t.size), []
+    for k in range(t.size):
+        p, v, _ = kf.step(t[k], [z[k], z[k]])
+        pos[k], vel[k] = p[0], v[0]
+        outcomes.append(Outcome(kf.last_outcome[0]))
+    n = config.max_rejections
+    assert outcomes[k_step:k_step + n] == [Outcome.REJECTED] * n
+    assert outcomes[k_step + n] == Outcome.REINITIALISED
+    assert all(o == Outcome.ACCEPTED for o in outcomes[k_step + n + 1:])
+    # While rejecting, the estimate carries on along the old ramp.
+    old_line = 0.1 + SPEED * t[k_step:k_step + n]
+    assert np.max(np.abs(pos[k_step:k_step + n] - old_line)) < 0.2e-3
+    # From the re-initialisation on it is back on the (shifted) truth ...
+    after = slice(k_step + n, None)
+    assert np.max(np.abs(pos[after] - truth[after])) < 0.2e-3
+    # ... and the velocity was not lost: the slope of 6 samples at 0.05 mm has std ≈ 1.2 mm/s.
+    assert abs(vel[k_step + n] - SPEED) < 4e-3
+    assert np.max(np.abs(vel[k_step + n + 100:] - SPEED)) < 0.3e-3
+    assert kf.counts.reinitialised.tolist() == [1, 1]
+
+
+def test_nan_or_masked_sample_returns_the_prediction_and_keeps_the_other_cylinder():
+    t, truth, z = ramp(duration=1.5)
+    kf = DisplacementKalman(KalmanConfig(initial_position=0.1))
+    for k in range(100):
+        kf.step(t[k], [z[k], z[k]])
+    expected_pos, expected_vel = kf.predict(t[100])
+    pos, vel, accepted = kf.step(t[100], [np.nan, z[100]])
+    assert accepted.tolist() == [False, True]
+    assert kf.last_outcome.tolist() == [Outcome.INVALID, Outcome.ACCEPTED]
+    assert pos[0] == pytest.approx(expected_pos[0], abs=1e-12)
+    assert vel[0] == pytest.approx(expected_vel[0], abs=1e-12)
+    assert abs(pos[0] - truth[100]) < 0.1e-3
+
+    expected_pos, _ = kf.predict(t[101])
+    pos, _, accepted = kf.step(t[101], [z[101], z[101]], valid_mask=[True, False])
+    assert accepted.tolist() == [True, False]
+    assert pos[1] == pytest.approx(expected_pos[1], abs=1e-12)
+    pos, _, accepted = kf.step(t[102], [np.inf, -np.inf])
+    assert not accepted.any()
+    assert kf.counts.invalid.tolist() == [2, 2]
+    assert np.all(np.isfinite(pos))
+
+
+def test_held_samples_with_sensor_period_0p1s_give_velocity_within_1mm_per_s():
+    t, truth, z = ramp(duration=4.0)
+    z_held = held(t, z, 0.1)
+    pos, vel, accepted = filter_series(t, np.c_[z_held, z_held],
+                                       KalmanConfig(sensor_period=0.1, initial_position=0.1))
+    after = t >= 1.0
+    # One measurement update per 0.1 s, predictions in between.
+    assert accepted[:, 0].sum() == 40
+    assert np.max(np.abs(vel[after, 0] - SPEED)) < 1e-3
+    # Position is predicted between samples, not held: no 0.7 mm staircase.
+    assert np.max(np.abs(pos[after, 0] - truth[after])) < 0.2e-3
+
+    # Taking every held repeat as a new sample drags the estimate toward the staircase.
+    naive_pos, _, _ = filter_series(t, z_held, KalmanConfig(initial_position=0.1))
+    assert np.max(np.abs(naive_pos[after, 0] - truth[after])) > 0.2e-3
+
+
+def test_sensor_period_uses_integer_ns_so_float_stamps_cross_on_time():
+    kf = DisplacementKalman(KalmanConfig(sensor_period=0.1), n=1)
+    stamps = [k * 0.1 for k in range(8)]     # 0.30000000000000004, 0.7000000000000001, ...
+    for stamp in stamps:
+        kf.step(stamp, [0.0])
+        assert kf.last_outcome[0] != Outcome.HELD
+    kf.step(stamps[-1] + 0.05, [0.0])
+    assert kf.last_outcome[0] == Outcome.HELD
+
+
+def test_repeated_or_backward_stamp_is_ignored_and_changes_nothing():
+    kf = DisplacementKalman(KalmanConfig())
+    kf.step(0.0, [0.1, 0.2])
+    kf.step(0.01, [0.1001, 0.2001])
+    x, P = kf.state.x.copy(), kf.state.P.copy()
+    for stamp in (0.01, 0.005):
+        pos, vel, accepted = kf.step(stamp, [0.5, 0.5])
+        assert not accepted.any()
+        assert kf.last_outcome.tolist() == [Outcome.IGNORED] * 2
+        np.testing.assert_array_equal(kf.state.x, x)
+        np.testing.assert_array_equal(kf.state.P, P)
+        np.testing.assert_array_equal(pos, x[:, 0])
+    assert kf.counts.ignored_steps == 2
+
+
+def test_first_sample_initialises_and_reset_forgets():
+    kf = DisplacementKalman(KalmanConfig(initial_position=0.05))
+    pos, _, _ = kf.step(3.0, [np.nan, 0.3])
+    assert pos.tolist() == [0.05, 0.3]
+    assert kf.last_outcome.tolist() == [Outcome.INVALID, Outcome.INITIALISED]
+    # A first sample far from initial_position is taken, not gated as a spike.
+    kf.step(3.01, [0.9, 0.3])
+    assert kf.last_outcome[0] == Outcome.INITIALISED
+    assert kf.position[0] == 0.9
+    kf.reset()
+    assert kf.position.tolist() == [0.05, 0.05]
+    assert kf.state.t is None and not kf.state.initialised.any()
+    assert kf.counts.accepted.tolist() == [0, 0]
+
+
+def test_live_reconfigure_keeps_state_unless_model_order_changes():
+    kf = DisplacementKalman(KalmanConfig())
+    kf.step(0.0, [0.1, 0.2])
+    kf.configure(KalmanConfig(process_noise=1e-5))
+    assert kf.position.tolist() == [0.1, 0.2]
+    kf.configure(KalmanConfig(model='cv', process_noise=1e-7))
+    assert kf.state.x.shape == (2, 2) and kf.state.t is None
+
+
+@pytest.mark.parametrize('bad', [dict(model='kalman'), dict(measurement_noise=0.0),
+                                 dict(process_noise=-1.0), dict(gate_sigma=float('nan')),
+                                 dict(max_rejections=-1), dict(max_rejections=2.5),
+                                 dict(sensor_period=-0.1), dict(initial_velocity_variance=0.0)])
+def test_invalid_config_is_refused(bad):
+    with pytest.raises(ValueError):
+        KalmanConfig(**bad)
+
+
+def test_wrong_shapes_and_stamps_are_refused_without_changing_state():
+    kf = DisplacementKalman(KalmanConfig())
+    kf.step(0.0, [0.1, 0.2])
+    x = kf.state.x.copy()
+    with pytest.raises(ValueError):
+        kf.step(0.01, [0.1, 0.2, 0.3])
+    with pytest.raises(ValueError):
+        kf.step(0.01, [0.1, 0.2], valid_mask=[True])
+    with pytest.raises(ValueError):
+        kf.step(float('nan'), [0.1, 0.2])
+    np.testing.assert_array_equal(kf.state.x, x)
+    assert kf.state.t == 0.0
