@@ -45,6 +45,8 @@ IN_POSITION = 'in_position'
 CLOCK = '/clock'
 # Extra plant outputs (not in DESIGN §3, documented in the README): chamber pressures.
 PLANT_PRESSURES = 'plant/pressures'
+# displacement_filter diagnostics (DiagnosticArray, LATCHED_QOS): sample counts.
+FILTER_STATUS = 'filter/status'
 
 
 def model_topic(side: str) -> str:
@@ -145,11 +147,13 @@ class JointSample:
 
 
 def read_joint_state(msg: JointState, names: Sequence[str] = JOINT_NAMES,
-                     require: Sequence[str] = ('position',)) -> JointSample:
+                     require: Sequence[str] = ('position',),
+                     allow_nonfinite: Sequence[str] = ()) -> JointSample:
     """Validate a JointState and return its fields reordered to ``names``.
 
     Raises ContractError for missing or duplicated joint names, wrong field lengths,
-    missing required fields or non-finite values.
+    missing required fields or non-finite values. Fields named in ``allow_nonfinite`` are
+    returned with their NaN/inf entries (a sensor dropout of one cylinder) instead.
     """
     msg_names = list(msg.name)
     if len(set(msg_names)) != len(msg_names):
@@ -169,7 +173,7 @@ def read_joint_state(msg: JointState, names: Sequence[str] = JOINT_NAMES,
         if len(values) != len(msg_names):
             raise ContractError(f'{field} has {len(values)} values for {len(msg_names)} joints')
         array = np.asarray(values, dtype=float)[order]
-        if not np.all(np.isfinite(array)):
+        if field not in allow_nonfinite and not np.all(np.isfinite(array)):
             raise ContractError(f'{field} contains NaN or inf: {array.tolist()}')
         fields[field] = array
     return JointSample(stamp_to_ns(msg.header.stamp), fields['position'], fields['velocity'],

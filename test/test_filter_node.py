@@ -1,0 +1,150 @@
+"""displacement_filter node in-process: one output per input, same stamp, whatever the input."""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from segment_lift_ros import contract  # noqa: E402
+from segment_lift_ros.nodes import _runtime  # noqa: E402
+from segment_lift_ros.nodes.displacement_filter import DisplacementFilterNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+NAMESPACE = '/lift_filter_test'
+DT_NS = 10_000_000        # 10 ms loop
+
+
+@pytest.fixture
+def suite(ros_env):
+    """The filter node and a probe node on one EventsExecutor, discovery done."""
+    rclpy.init()
+    nodes = []
+    try:
+        node = DisplacementFilterNode(namespace=NAMESPACE)
+        probe = rclpy.create_node('filter_probe', namespace=NAMESPACE)
+        nodes += [node, probe]
+        outputs, statuses = [], []
+        pub = probe.create_publisher(JointState, contract.PLANT_DISPLACEMENT, contract.LOOP_QOS)
+        probe.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, outputs.append,
+                                  contract.LOOP_QOS)
+        probe.create_subscription(DiagnosticArray, contract.FILTER_STATUS, statuses.append,
+                                  contract.LATCHED_QOS)
+        executor = _runtime.make_executor()
+        for n in nodes:
+            executor.add_node(n)
+
+        def spin_until(condition, timeout=3.0):
+            deadline = time.monotonic() + timeout
+            while not condition() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+            return condition()
+
+        assert spin_until(lambda: pub.get_subscription_count() > 0
+                          and node.count_subscribers(contract.FILTERED_DISPLACEMENT) > 0,
+                          timeout=5.0), 'discovery'
+        yield dict(node=node, pub=pub, outputs=outputs, statuses=statuses,
+                   spin_until=spin_until)
+        executor.shutdown()
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+
+
+def measurement(k: int, stamp_ns: int | None = None) -> JointState:
+    """A 7 mm/s (left) and 5 mm/s (right) ramp sampled at 10 ms."""
+    t = k * DT_NS * 1e-9
+    stamp = k * DT_NS if stamp_ns is None else stamp_ns
+    return contract.make_joint_state(stamp, position=[0.1 + 0.007 * t, 0.2 + 0.005 * t],
+                                     effort=[1.0e4, 1.1e4])
+
+
+def test_every_input_gets_exactly_one_output_with_its_stamp_even_if_malformed(suite):
+    n_messages = 40
+    inputs = [measurement(k) for k in range(n_messages)]
+    inputs[10].name = ['left_cylinder', 'middle_cylinder']           # wrong joint name
+    inputs[15].position = [math.nan, inputs[15].position[1]]        # left sensor dropout
+    inputs[20].position = [0.1]                                      # wrong length
+    inputs[25].name = []                                             # no names at all
+    inputs[26].position = [math.inf, -math.inf]                      # both non-finite
+    inputs[27].effort = [math.nan, 1.0]                              # bad effort, good position
+    inputs[30].position = [inputs[30].position[0] + 0.02, inputs[30].position[1]]  # spike
+    outputs = suite['outputs']
+    for k, msg in enumerate(inputs):
+        suite['pub'].publish(msg)
+        # Lockstep: the plant waits for the answer to this stamp before the next step.
+        assert suite['spin_until'](lambda: len(outputs) > k), f'no output for message {k}'
+    # No extra outputs trickle in afterwards.
+    suite['spin_until'](lambda: len(outputs) > n_messages, timeout=0.3)
+    assert len(outputs) == n_messages
+    for k, (msg, out) in enumerate(zip(inputs, outputs)):
+        assert contract.stamp_to_ns(out.header.stamp) == contract.stamp_to_ns(msg.header.stamp)
+        sample = contract.read_joint_state(out, require=('position', 'velocity'))
+        t = k * DT_NS * 1e-9
+        # Filtered estimate on the ramp (within 0.2 mm: spike and dropouts bridged).
+        assert sample.position == pytest.approx([0.1 + 0.007 * t, 0.2 + 0.005 * t], abs=2e-4)
+
+    node = suite['node']
+    counts = node.counts
+    assert counts['messages'] == counts['published'] == n_messages
+    assert counts['invalid_messages'] == 3                 # names, length, no names
+    assert node._per_cylinder['invalid'].tolist() == [5, 4]  # 3 malformed + dropout + inf
+    assert node._per_cylinder['rejected'].tolist() == [1, 0]
+    assert counts['dropped_messages'] == 0
+
+    # The node is alive: it still answers, and reports the counts on filter/status.
+    suite['pub'].publish(measurement(n_messages))
+    assert suite['spin_until'](lambda: len(outputs) == n_messages + 1)
+    node.publish_status()
+    statuses = suite['statuses']
+
+    def latest_counts():
+        if not statuses:
+            return {}
+        return {kv.key: kv.value for kv in statuses[-1].status[0].values}
+
+    assert suite['spin_until'](lambda: latest_counts().get('messages') == str(n_messages + 1))
+    values = latest_counts()
+    assert values['rejected'] == '1' and values['invalid'] == '9'
+    assert values['invalid_messages'] == '3'
+
+
+def test_repeated_and_backward_stamps_still_answer_and_backward_resets(suite):
+    outputs = suite['outputs']
+    stamps = [0, DT_NS, 2 * DT_NS, 2 * DT_NS, DT_NS, 2 * DT_NS]
+    for i, stamp in enumerate(stamps):
+        msg = measurement(stamp // DT_NS, stamp_ns=stamp)
+        suite['pub'].publish(msg)
+        assert suite['spin_until'](lambda: len(outputs) > i)
+    assert [contract.stamp_to_ns(o.header.stamp) for o in outputs] == stamps
+    counts = suite['node'].counts
+    assert counts['repeated_stamps'] == 1
+    assert counts['time_resets'] == 1
+
+
+def test_parameters_are_described_validated_and_applied_live(ros_env):
+    rclpy.init()
+    try:
+        node = DisplacementFilterNode(namespace=NAMESPACE)
+        descriptor = node.describe_parameter('gate_min_abs')
+        assert '(m)' in descriptor.description
+        assert descriptor.floating_point_range[0].to_value == pytest.approx(1.2)
+        assert 'm²/s⁵' in node.describe_parameter('process_noise').description
+        result = node.set_parameters([Parameter('gate_sigma', value=0.0)])[0]
+        assert not result.successful                          # outside the descriptor range
+        result = node.set_parameters([Parameter('model', value='kalman')])[0]
+        assert not result.successful and 'model' in result.reason
+        assert node._filter.config.model == 'ca'
+        result = node.set_parameters([Parameter('process_noise', value=1e-5)])[0]
+        assert result.successful
+        assert node._filter.config.process_noise == 1e-5
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
