@@ -1,0 +1,74 @@
+"""Valve dead zone: its model, its compensation and its identification (DESIGN §5.6).
+
+The proportional valve's spool overlap means no flow for |i| < w (w = dead-zone width, A);
+above it the flow grows with the remaining opening. In current terms the valve delivers the
+*effective* current
+
+    u_eff = D(i) = sgn(i) · max(|i| − w, 0) / (1 − w / I_r),   |i| ≤ I_r
+
+(I_r rated current), scaled so that D(±I_r) = ±I_r. The compensator is the smooth inverse
+
+    i = C(u) = u · (1 − w / I_r) + w · tanh(u / δ),
+
+which equals D⁻¹ for |u| ≫ δ and passes smoothly through zero (δ, A, avoids chattering of
+the spool across the overlap when the demand sits at zero). The paper could not handle the
+dead zone; here it is identified (``identify_dead_zone``) and compensated.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def dead_zone_output(current: np.ndarray | float, width: np.ndarray | float,
+                     rated: float) -> np.ndarray:
+    """D(i): effective current (A) a valve with dead-zone ``width`` (A) delivers for ``current``."""
+    i = np.clip(np.asarray(current, dtype=float), -rated, rated)
+    w = np.asarray(width, dtype=float)
+    return np.sign(i) * np.maximum(np.abs(i) - w, 0.0) / (1.0 - w / rated)
+
+
+@dataclass
+class DeadZoneCompensator:
+    """Smooth inverse of the dead zone, per cylinder ([left, right] widths in A)."""
+
+    width: np.ndarray          # A
+    rated: float = 0.040       # A
+    smoothing: float = 2.0e-6  # δ, A
+
+    def __post_init__(self) -> None:
+        self.width = np.asarray(self.width, dtype=float).reshape(-1)
+        if np.any(self.width < 0) or np.any(self.width >= self.rated):
+            raise ValueError(f'dead-zone width must lie in [0, rated), got {self.width}')
+
+    def compensate(self, effective: np.ndarray) -> np.ndarray:
+        """C(u): valve current (A) to command so the valve delivers ``effective`` (A)."""
+        u = np.asarray(effective, dtype=float)
+        return u * (1.0 - self.width / self.rated) + self.width * np.tanh(u / self.smoothing)
+
+    def effective(self, command: np.ndarray) -> np.ndarray:
+        """D(i) with the compensator's widths: what the valve delivers for ``command``."""
+        return dead_zone_output(command, self.width, self.rated)
+
+
+def identify_dead_zone(current: np.ndarray, velocity: np.ndarray, threshold: float = 5e-4,
+                       rated: float = 0.040) -> tuple[float, float]:
+    """Dead-zone edges (A) from a slow current sweep: the smallest |i| that moves the cylinder.
+
+    ``current`` (A) and ``velocity`` (m/s) are samples of one cylinder while the valve current
+    is ramped slowly through zero (both directions). Returns (positive edge, negative edge
+    magnitude); an edge never reached is reported as ``rated``. A robust estimate uses the
+    lowest current at which |v| stays above ``threshold`` (m/s) for 5 consecutive samples.
+    """
+    current = np.asarray(current, dtype=float)
+    velocity = np.asarray(velocity, dtype=float)
+    if current.shape != velocity.shape or current.ndim != 1:
+        raise ValueError('current and velocity must be 1-D arrays of equal length')
+    edges = []
+    for sign in (1.0, -1.0):
+        moving = (sign * velocity > threshold) & (sign * current > 0)
+        run = np.convolve(moving.astype(float), np.ones(5), mode='same') >= 5
+        idx = np.flatnonzero(run)
+        edges.append(float(np.min(sign * current[idx])) if idx.size else rated)
+    return edges[0], edges[1]

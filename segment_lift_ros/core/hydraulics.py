@@ -1,0 +1,525 @@
+"""Nonlinear dual-cylinder electro-hydraulic lift plant (DESIGN §4).
+
+Each cylinder (index 0 = left, 1 = right) is a differential cylinder hanging from the erector:
+the **rod chamber** (area ``A_rod`` = A_0 = 82.425 cm²) is the lifting chamber and carries the
+segment, the **cap chamber** (``A_cap`` = A_p = 132.665 cm², area ratio k = 1.61) opposes it
+(paper eq. 3: m ÿ + B_p ẏ + p_2 A_p + F_L = A_0 p_1). Positive valve current lifts.
+
+Modelled per cylinder:
+
+* proportional valve: first-order spool lag (time constant ``spool_tau``), current saturation at
+  the rated current, spool overlap = dead zone (fraction of rated current), pressure-compensated
+  meter-in edge (flow ∝ opening while the supply margin exceeds ``comp_dp``, √Δp below it),
+  plain orifice meter-out edge (flow ∝ opening·√(Δp/Δp_rated)), flow regularised near Δp = 0;
+* balance (counterbalance) valve on the lifting chamber: free flow in through its check valve,
+  flow out only when the pilot (cap pressure × ``cbv_pilot_ratio``) plus load pressure exceeds
+  the setting ``cbv_crack``; its poppet opening lags with ``cbv_tau``; in series with the main
+  valve's meter-out edge;
+* both chamber pressures: ṗ = β_e / V(y) · (Q − A ẏ − leakage), with hose volume plus swept volume,
+  internal (cross-piston) and external leakage, shock/relief valves and cavitation floor;
+* rigid-body motion: both cylinders carry one segment, a rigid body with heave and pitch whose
+  centre of mass may sit off the middle (uneven load); its mass matrix couples the cylinders,
+  the erector frame adds a racking stiffness/damping between them; gravity, viscous damping
+  B_p, Stribeck (Coulomb + static) friction, the load interference force F_L, end stops;
+* the pump: ``pump_flow`` shared by both valves and by a translation motion (compound move);
+  when the demand exceeds it every meter-in flow is scaled (flow sharing);
+* disturbances: structural vibration force, leakage change, supply/flow drop, stuck or slow valve.
+
+Integration: linearly implicit Euler with sub-step ``dt_sub`` (default 0.2 ms, well under the
+≈ 30–50 Hz hydraulic natural frequency): spool and balance-valve lags exactly, pressures
+explicitly, velocities implicitly in the friction and viscous terms (so stiction at v = 0 is
+stable), positions from the new velocities. The kernel is numba-compiled when numba is
+present and runs as plain Python otherwise; both give the same numbers.
+
+The sensor (noise, quantisation, spikes, dropout, slow sampling) lives in ``core/sensor.py``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+try:  # numba makes the 50 sub-steps per control period cost microseconds.
+    from numba import njit
+except ImportError:  # pragma: no cover - exercised only without numba
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
+G = 9.81  # m/s²
+LPM = 1.0 / 60000.0  # (m³/s) per (L/min)
+
+
+def _pair(value: float) -> list[float]:
+    return [float(value), float(value)]
+
+
+@dataclass
+class PlantParams:
+    """Physical parameters; per-cylinder values are [left, right]. Defaults: paper Table 1."""
+
+    # Valve (proportional multi-way valve with pressure compensator)
+    rated_current: float = 0.040                                    # A
+    rated_flow: list[float] = field(default_factory=lambda: _pair(160 * LPM))  # m³/s at rated current
+    comp_dp: float = 1.0e6                                          # Pa, compensator Δp (meter-in)
+    meter_out_dp: float = 0.5e6                                     # Pa, Δp at rated flow, meter-out edge
+    spool_tau: list[float] = field(default_factory=lambda: _pair(0.015))     # s
+    dead_zone: list[float] = field(default_factory=lambda: _pair(0.08))      # fraction of rated current
+    # Cylinder
+    piston_diameter: float = 0.130                                  # m
+    rod_diameter: float = 0.080                                     # m
+    stroke: float = 1.2                                             # m
+    hose_volume: float = 0.0015                                     # m³ per chamber (dead volume)
+    bulk_modulus: float = 1.7e9                                     # Pa
+    supply_pressure: float = 25.0e6                                 # Pa
+    tank_pressure: float = 0.2e6                                    # Pa
+    relief_pressure: float = 28.0e6                                 # Pa, shock valves
+    internal_leakage: list[float] = field(default_factory=lambda: _pair(2.0e-13))  # m³/(s·Pa)
+    external_leakage: list[float] = field(default_factory=lambda: _pair(2.0e-14))  # m³/(s·Pa)
+    # Balance (counterbalance) valve on the rod (lifting) chamber
+    cbv_crack: float = 6.0e6                                        # Pa, setting
+    cbv_pilot_ratio: float = 3.0                                    # pilot area ratio
+    cbv_span: float = 1.5e6                                         # Pa from crack to fully open
+    cbv_tau: float = 0.010                                          # s
+    cbv_flow: float = 200 * LPM                                     # m³/s fully open at cbv_dp
+    cbv_dp: float = 1.0e6                                           # Pa
+    # Mechanics
+    segment_mass: float = 3300.0                                    # kg (both cylinders; 2 × 1650)
+    com_offset: float = 0.0                                         # m, centre of mass toward right (+)
+    cylinder_spacing: float = 1.2                                   # m
+    segment_length: float = 2.5                                     # m, for the pitch inertia
+    moving_mass: list[float] = field(default_factory=lambda: _pair(150.0))  # kg, piston+rod+grab
+    viscous_damping: list[float] = field(default_factory=lambda: _pair(1500.0))  # N·s/m
+    coulomb_friction: list[float] = field(default_factory=lambda: _pair(3200.0))  # N
+    static_friction: list[float] = field(default_factory=lambda: _pair(4000.0))   # N
+    stribeck_velocity: float = 0.004                                # m/s
+    friction_smoothing: float = 1.0e-5                              # m/s, tanh regularisation
+    load_force: list[float] = field(default_factory=lambda: _pair(9000.0))  # N, interference F_L
+    frame_stiffness: float = 2.0e6                                  # N/m, racking between cylinders
+    frame_damping: float = 2.0e4                                    # N·s/m
+    # Pump
+    pump_flow: float = 240 * LPM                                    # m³/s shared by all motions
+    # Integration
+    dt_sub: float = 2.0e-4                                          # s
+
+    @property
+    def area_cap(self) -> float:
+        return math.pi / 4.0 * self.piston_diameter ** 2
+
+    @property
+    def area_rod(self) -> float:
+        return math.pi / 4.0 * (self.piston_diameter ** 2 - self.rod_diameter ** 2)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> 'PlantParams':
+        """Build from a (partial) dict; unknown keys raise ValueError; scalars widen to pairs."""
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(f'unknown plant parameters: {unknown}')
+        params = cls()
+        for name, value in values.items():
+            default = getattr(params, name)
+            if isinstance(default, list):
+                value = _pair(value) if np.isscalar(value) else [float(v) for v in value]
+                if len(value) != 2:
+                    raise ValueError(f'{name} needs [left, right], got {value}')
+            else:
+                value = float(value)
+            setattr(params, name, value)
+        params.validate()
+        return params
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def validate(self) -> None:
+        positive = ['rated_current', 'comp_dp', 'meter_out_dp', 'piston_diameter', 'stroke',
+                    'hose_volume', 'bulk_modulus', 'supply_pressure', 'cbv_span', 'cbv_tau',
+                    'cbv_flow', 'cbv_dp', 'cylinder_spacing', 'segment_length', 'dt_sub',
+                    'stribeck_velocity', 'friction_smoothing']
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
+        if not 0 < self.rod_diameter < self.piston_diameter:
+            raise ValueError('rod diameter must be between 0 and the piston diameter')
+        if self.segment_mass < 0 or self.pump_flow <= 0:
+            raise ValueError('segment mass must be >= 0 and pump flow > 0')
+        if abs(self.com_offset) >= self.cylinder_spacing / 2:
+            raise ValueError('centre of mass must lie between the cylinders')
+        for name in ('rated_flow', 'spool_tau', 'moving_mass'):
+            if min(getattr(self, name)) <= 0:
+                raise ValueError(f'{name} must be > 0')
+        for name in ('dead_zone',):
+            if not all(0 <= v < 1 for v in getattr(self, name)):
+                raise ValueError(f'{name} must lie in [0, 1)')
+        for name in ('internal_leakage', 'external_leakage', 'viscous_damping',
+                     'coulomb_friction', 'static_friction'):
+            if min(getattr(self, name)) < 0:
+                raise ValueError(f'{name} must be >= 0')
+
+    def load_share(self) -> np.ndarray:
+        """Fraction of the segment weight on [left, right] (static, from the CoM offset)."""
+        w_right = 0.5 + self.com_offset / self.cylinder_spacing
+        return np.array([1.0 - w_right, w_right])
+
+    def natural_frequency(self, y: float) -> float:
+        """Hydraulic natural frequency (Hz) of one cylinder at stroke position y (linearised)."""
+        v_rod = self.hose_volume + self.area_rod * y
+        v_cap = self.hose_volume + self.area_cap * (self.stroke - y)
+        stiffness = self.bulk_modulus * (self.area_rod ** 2 / v_rod + self.area_cap ** 2 / v_cap)
+        mass = self.segment_mass / 2 + self.moving_mass[0]
+        return math.sqrt(stiffness / mass) / (2 * math.pi)
+
+
+@dataclass
+class Disturbances:
+    """Switchable disturbances and faults acting on the physics (the sensor has its own)."""
+
+    vibration_force: list[float] = field(default_factory=lambda: _pair(0.0))  # N amplitude
+    vibration_frequency: float = 12.0                # Hz
+    leakage_factor: list[float] = field(default_factory=lambda: _pair(1.0))   # × nominal leakage
+    supply_drop: float = 0.0                         # fraction of supply pressure lost
+    translate_flow: float = 0.0                      # m³/s drawn by the translation when active
+    translate_start: float = 0.0                     # s
+    translate_duration: float = 0.0                  # s (0 = no translation)
+    translate_vibration: float = 0.0                 # N amplitude added while translating
+    valve_stuck: list[float] = field(default_factory=lambda: _pair(0.0))      # 1 = spool frozen
+    valve_slow_factor: list[float] = field(default_factory=lambda: _pair(1.0))  # × spool_tau
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> 'Disturbances':
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown disturbance parameters: {unknown}')
+        dist = cls()
+        for name, value in values.items():
+            default = getattr(dist, name)
+            if isinstance(default, list):
+                value = _pair(value) if np.isscalar(value) else [float(v) for v in value]
+            else:
+                value = float(value)
+            setattr(dist, name, value)
+        return dist
+
+    def translating(self, t: float) -> bool:
+        return (self.translate_duration > 0
+                and self.translate_start <= t < self.translate_start + self.translate_duration)
+
+
+# ---- the numerical kernel ---------------------------------------------------------------
+# State vector per cylinder i (row i of a 2 x NS array):
+S_Y, S_V, S_PROD, S_PCAP, S_SPOOL, S_CBV = range(6)
+NS = 6
+# Per-cylinder parameter rows (2 x NC):
+(C_QRATED, C_TAU, C_DZ, C_LINT, C_LEXT, C_MASS, C_B, C_FC, C_FS, C_FL, C_VIBF,
+ C_STUCK, C_GRAVITY) = range(13)
+NC = 13
+# Global parameters (NG):
+(G_IRATED, G_COMPDP, G_MODP, G_AROD, G_ACAP, G_STROKE, G_VHOSE, G_BETA, G_PS, G_PT, G_PRELIEF,
+ G_CBVCRACK, G_CBVRATIO, G_CBVSPAN, G_CBVTAU, G_CBVK, G_M11, G_M12, G_M22, G_KFRAME, G_CFRAME,
+ G_VSTRIB, G_VSMOOTH, G_PUMP, G_VIBW, G_DPLIN) = range(26)
+NG = 26
+
+
+@njit(cache=True)
+def _sqrt_signed(dp, dp_lin):
+    """√|Δp|·sign(Δp), linear for |Δp| < dp_lin (laminar region; keeps the flow Lipschitz)."""
+    if dp >= dp_lin:
+        return math.sqrt(dp)
+    if dp <= -dp_lin:
+        return -math.sqrt(-dp)
+    return dp / math.sqrt(dp_lin)
+
+
+@njit(cache=True)
+def _friction(v, fc, fs, v_strib, v_smooth):
+    """Stribeck friction force (N) and its slope dF/dv (N·s/m), regularised at v = 0."""
+    level = fc + (fs - fc) * math.exp(-(v / v_strib) ** 2)
+    th = math.tanh(v / v_smooth)
+    dlevel = (fs - fc) * math.exp(-(v / v_strib) ** 2) * (-2.0 * v / v_strib ** 2)
+    force = level * th
+    slope = level * (1.0 - th * th) / v_smooth + dlevel * th
+    return force, slope
+
+
+@njit(cache=True)
+def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_flow):
+    """Integrate ``state`` (2 x NS, modified in place) over ``duration`` s with ``current`` (A).
+
+    ``extra_flow`` (m³/s) is pump flow drawn by other motions over this interval; ``out_flow``
+    (length 2) receives the mean meter-in flow of each valve. Returns the end time.
+    """
+    n = max(1, int(round(duration / dt_sub)))
+    h = duration / n
+    irated = glob[G_IRATED]
+    a_rod = glob[G_AROD]
+    a_cap = glob[G_ACAP]
+    beta = glob[G_BETA]
+    ps = glob[G_PS]
+    pt = glob[G_PT]
+    dp_lin = glob[G_DPLIN]
+    out_flow[0] = 0.0
+    out_flow[1] = 0.0
+    q_rod = np.zeros(2)
+    q_cap = np.zeros(2)
+    force = np.zeros(2)
+    slope = np.zeros(2)
+    t = t0
+    for _ in range(n):
+        # valve spools and flows
+        demand = 0.0
+        for i in range(2):
+            cmd = current[i] / irated
+            if cmd > 1.0:
+                cmd = 1.0
+            elif cmd < -1.0:
+                cmd = -1.0
+            if cyl[i, C_STUCK] < 0.5:
+                state[i, S_SPOOL] = cmd + (state[i, S_SPOOL] - cmd) * math.exp(-h / cyl[i, C_TAU])
+            x = state[i, S_SPOOL]
+            dz = cyl[i, C_DZ]
+            opening = 0.0
+            if x > dz:
+                opening = (x - dz) / (1.0 - dz)
+            elif x < -dz:
+                opening = (x + dz) / (1.0 - dz)
+            q_rated = cyl[i, C_QRATED]
+            p_rod = state[i, S_PROD]
+            p_cap = state[i, S_PCAP]
+            if opening >= 0.0:
+                # lift: P -> rod chamber (compensated), cap chamber -> T (orifice)
+                margin = ps - p_rod
+                comp = 1.0
+                if margin < glob[G_COMPDP]:
+                    comp = _sqrt_signed(margin, dp_lin) / math.sqrt(glob[G_COMPDP])
+                q_in = q_rated * opening * comp
+                q_out = q_rated * opening * _sqrt_signed(p_cap - pt, dp_lin) / math.sqrt(glob[G_MODP])
+                q_rod[i] = q_in if q_in > 0.0 else 0.0   # check valve of the balance valve
+                q_cap[i] = -q_out
+                demand += q_rod[i]
+            else:
+                # lower: P -> cap chamber (compensated), rod -> balance valve -> valve -> T
+                margin = ps - p_cap
+                comp = 1.0
+                if margin < glob[G_COMPDP]:
+                    comp = _sqrt_signed(margin, dp_lin) / math.sqrt(glob[G_COMPDP])
+                q_in = -q_rated * opening * comp
+                pilot = p_rod + glob[G_CBVRATIO] * p_cap - glob[G_CBVCRACK]
+                target = pilot / glob[G_CBVSPAN]
+                if target < 0.0:
+                    target = 0.0
+                elif target > 1.0:
+                    target = 1.0
+                state[i, S_CBV] = target + (state[i, S_CBV] - target) * math.exp(-h / glob[G_CBVTAU])
+                k_valve = -q_rated * opening / math.sqrt(glob[G_MODP])
+                k_cbv = glob[G_CBVK] * state[i, S_CBV]
+                if k_cbv > 1e-12 and k_valve > 1e-12:
+                    k_eq = 1.0 / math.sqrt(1.0 / k_valve ** 2 + 1.0 / k_cbv ** 2)
+                    q_out = k_eq * _sqrt_signed(p_rod - pt, dp_lin)
+                else:
+                    q_out = 0.0
+                if q_out < 0.0:
+                    q_out = 0.0
+                q_cap[i] = q_in if q_in > 0.0 else 0.0
+                q_rod[i] = -q_out
+                demand += q_cap[i]
+            if opening >= 0.0:
+                state[i, S_CBV] = state[i, S_CBV] * math.exp(-h / glob[G_CBVTAU])
+        # pump flow sharing
+        available = glob[G_PUMP] - extra_flow
+        if available < 0.0:
+            available = 0.0
+        scale = 1.0
+        if demand > available and demand > 0.0:
+            scale = available / demand
+        # pressures
+        for i in range(2):
+            if q_rod[i] > 0.0:
+                q_rod[i] *= scale
+            if q_cap[i] > 0.0:
+                q_cap[i] *= scale
+            out_flow[i] += (q_rod[i] if q_rod[i] > 0.0 else q_cap[i]) / n
+            y = state[i, S_Y]
+            v = state[i, S_V]
+            p_rod = state[i, S_PROD]
+            p_cap = state[i, S_PCAP]
+            v_rod = glob[G_VHOSE] + a_rod * y
+            v_cap = glob[G_VHOSE] + a_cap * (glob[G_STROKE] - y)
+            q_int = cyl[i, C_LINT] * (p_rod - p_cap)
+            dp_rod = beta / v_rod * (q_rod[i] - a_rod * v - q_int - cyl[i, C_LEXT] * p_rod)
+            dp_cap = beta / v_cap * (q_cap[i] + a_cap * v + q_int - cyl[i, C_LEXT] * p_cap)
+            p_rod += h * dp_rod
+            p_cap += h * dp_cap
+            p_rod = min(max(p_rod, 2.0e4), glob[G_PRELIEF])
+            p_cap = min(max(p_cap, 2.0e4), glob[G_PRELIEF])
+            state[i, S_PROD] = p_rod
+            state[i, S_PCAP] = p_cap
+        # forces (new pressures), friction slope for the implicit velocity update
+        vib_phase = math.sin(glob[G_VIBW] * t)
+        for i in range(2):
+            v = state[i, S_V]
+            f_fric, df = _friction(v, cyl[i, C_FC], cyl[i, C_FS], glob[G_VSTRIB], glob[G_VSMOOTH])
+            force[i] = (a_rod * state[i, S_PROD] - a_cap * state[i, S_PCAP] - cyl[i, C_GRAVITY]
+                        - cyl[i, C_FL] - cyl[i, C_B] * v - f_fric + cyl[i, C_VIBF] * vib_phase)
+            slope[i] = cyl[i, C_B] + df
+        rack = state[0, S_Y] - state[1, S_Y]
+        rack_v = state[0, S_V] - state[1, S_V]
+        f_frame = glob[G_KFRAME] * rack + glob[G_CFRAME] * rack_v
+        force[0] -= f_frame
+        force[1] += f_frame
+        # (M + h·D) Δv = h·F, M the coupled mass matrix, D the friction/viscous/frame slopes
+        m11 = glob[G_M11] + cyl[0, C_MASS] + h * (slope[0] + glob[G_CFRAME])
+        m22 = glob[G_M22] + cyl[1, C_MASS] + h * (slope[1] + glob[G_CFRAME])
+        m12 = glob[G_M12] - h * glob[G_CFRAME]
+        det = m11 * m22 - m12 * m12
+        dv0 = h * (m22 * force[0] - m12 * force[1]) / det
+        dv1 = h * (m11 * force[1] - m12 * force[0]) / det
+        state[0, S_V] += dv0
+        state[1, S_V] += dv1
+        for i in range(2):
+            state[i, S_Y] += h * state[i, S_V]
+            if state[i, S_Y] <= 0.0:
+                state[i, S_Y] = 0.0
+                if state[i, S_V] < 0.0:
+                    state[i, S_V] = 0.0
+            elif state[i, S_Y] >= glob[G_STROKE]:
+                state[i, S_Y] = glob[G_STROKE]
+                if state[i, S_V] > 0.0:
+                    state[i, S_V] = 0.0
+        t += h
+    return t
+
+
+# ---- the Python-facing plant ---------------------------------------------------------------
+
+@dataclass
+class PlantState:
+    """Physical state of both cylinders at time ``t`` (s)."""
+
+    t: float
+    position: np.ndarray        # m, [left, right]
+    velocity: np.ndarray        # m/s
+    p_rod: np.ndarray           # Pa, lifting chamber
+    p_cap: np.ndarray           # Pa
+    spool: np.ndarray           # normalised spool position [-1, 1]
+    valve_flow: np.ndarray      # m³/s mean meter-in flow over the last step
+    net_force: np.ndarray       # N, A_rod p_rod − A_cap p_cap
+
+
+class DualCylinderPlant:
+    """The two cylinders, the segment and the pump; ``step(current, dt)`` advances the physics."""
+
+    def __init__(self, params: PlantParams | None = None,
+                 disturbances: Disturbances | None = None) -> None:
+        self.params = params or PlantParams()
+        self.params.validate()
+        self.disturbances = disturbances or Disturbances()
+        self._state = np.zeros((2, NS))
+        self._flow = np.zeros(2)
+        self.t = 0.0
+        self._pack()
+        self.reset()
+
+    def _pack(self) -> None:
+        p, d = self.params, self.disturbances
+        share = p.load_share()
+        cyl = np.zeros((2, NC))
+        for i in range(2):
+            cyl[i, C_QRATED] = p.rated_flow[i]
+            cyl[i, C_TAU] = p.spool_tau[i] * d.valve_slow_factor[i]
+            cyl[i, C_DZ] = p.dead_zone[i]
+            cyl[i, C_LINT] = p.internal_leakage[i] * d.leakage_factor[i]
+            cyl[i, C_LEXT] = p.external_leakage[i] * d.leakage_factor[i]
+            cyl[i, C_MASS] = p.moving_mass[i]
+            cyl[i, C_B] = p.viscous_damping[i]
+            cyl[i, C_FC] = p.coulomb_friction[i]
+            cyl[i, C_FS] = max(p.static_friction[i], p.coulomb_friction[i])
+            cyl[i, C_FL] = p.load_force[i]
+            cyl[i, C_VIBF] = d.vibration_force[i]
+            cyl[i, C_STUCK] = d.valve_stuck[i]
+            cyl[i, C_GRAVITY] = (p.segment_mass * share[i] + p.moving_mass[i]) * G
+        # Rigid segment on two supports at ±l/2: CoM height z = w_L y_L + w_R y_R,
+        # pitch θ = (y_R − y_L)/l; T = ½M ż² + ½J θ̇² gives the mass matrix below.
+        length = p.cylinder_spacing
+        inertia = p.segment_mass * p.segment_length ** 2 / 12.0
+        w = share
+        glob = np.zeros(NG)
+        glob[G_IRATED] = p.rated_current
+        glob[G_COMPDP] = p.comp_dp
+        glob[G_MODP] = p.meter_out_dp
+        glob[G_AROD] = p.area_rod
+        glob[G_ACAP] = p.area_cap
+        glob[G_STROKE] = p.stroke
+        glob[G_VHOSE] = p.hose_volume
+        glob[G_BETA] = p.bulk_modulus
+        glob[G_PS] = p.supply_pressure * (1.0 - d.supply_drop)
+        glob[G_PT] = p.tank_pressure
+        glob[G_PRELIEF] = p.relief_pressure
+        glob[G_CBVCRACK] = p.cbv_crack
+        glob[G_CBVRATIO] = p.cbv_pilot_ratio
+        glob[G_CBVSPAN] = p.cbv_span
+        glob[G_CBVTAU] = p.cbv_tau
+        glob[G_CBVK] = p.cbv_flow / math.sqrt(p.cbv_dp)
+        glob[G_M11] = p.segment_mass * w[0] ** 2 + inertia / length ** 2
+        glob[G_M22] = p.segment_mass * w[1] ** 2 + inertia / length ** 2
+        glob[G_M12] = p.segment_mass * w[0] * w[1] - inertia / length ** 2
+        glob[G_KFRAME] = p.frame_stiffness
+        glob[G_CFRAME] = p.frame_damping
+        glob[G_VSTRIB] = p.stribeck_velocity
+        glob[G_VSMOOTH] = p.friction_smoothing
+        glob[G_PUMP] = p.pump_flow
+        glob[G_VIBW] = 2.0 * math.pi * d.vibration_frequency
+        glob[G_DPLIN] = 2.0e4
+        self._cyl, self._glob = cyl, glob
+
+    def set_disturbances(self, disturbances: Disturbances) -> None:
+        """Switch disturbances/faults on or off mid-run (state is kept)."""
+        self.disturbances = disturbances
+        self._pack()
+
+    def holding_pressures(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Chamber pressures (Pa) that hold the load at rest with the cap chamber at tank."""
+        p = self.params
+        p_cap = np.full(2, p.tank_pressure)
+        load = self._cyl[:, C_GRAVITY] + self._cyl[:, C_FL]
+        p_rod = (load + p.area_cap * p_cap) / p.area_rod
+        return p_rod, p_cap
+
+    def reset(self, position: tuple[float, float] | np.ndarray = (0.0, 0.0), t: float = 0.0) -> None:
+        """Rest at ``position`` (m) with the load hanging on the closed balance valves."""
+        y = np.clip(np.asarray(position, dtype=float), 0.0, self.params.stroke)
+        p_rod, p_cap = self.holding_pressures(y)
+        self._state[:] = 0.0
+        self._state[:, S_Y] = y
+        self._state[:, S_PROD] = p_rod
+        self._state[:, S_PCAP] = p_cap
+        self._flow[:] = 0.0
+        self.t = float(t)
+
+    def step(self, current: np.ndarray | tuple[float, float], dt: float) -> PlantState:
+        """Hold valve ``current`` (A, [left, right]) for ``dt`` s and integrate."""
+        current = np.asarray(current, dtype=float)
+        if current.shape != (2,) or not np.all(np.isfinite(current)) or not dt > 0:
+            raise ValueError(f'step needs 2 finite currents and dt > 0, got {current}, {dt}')
+        d = self.disturbances
+        extra = d.translate_flow if d.translating(self.t) else 0.0
+        if d.translate_vibration > 0:
+            vib = d.translate_vibration if d.translating(self.t) else 0.0
+            self._cyl[:, C_VIBF] = np.asarray(d.vibration_force) + vib
+        self.t = integrate(self._state, self._cyl, self._glob, current, self.t, float(dt),
+                           self.params.dt_sub, float(extra), self._flow)
+        return self.state
+
+    @property
+    def state(self) -> PlantState:
+        s = self._state
+        p = self.params
+        return PlantState(t=self.t, position=s[:, S_Y].copy(), velocity=s[:, S_V].copy(),
+                          p_rod=s[:, S_PROD].copy(), p_cap=s[:, S_PCAP].copy(),
+                          spool=s[:, S_SPOOL].copy(), valve_flow=self._flow.copy(),
+                          net_force=p.area_rod * s[:, S_PROD] - p.area_cap * s[:, S_PCAP])

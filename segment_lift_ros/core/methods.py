@@ -1,0 +1,124 @@
+"""The control methods of the comparison, built from one flat parameter dict.
+
+Methods (DESIGN §6, issue "comparison"):
+
+* ``pid``          PID per cylinder, no coupling, no dead-zone compensation;
+* ``smc``          plain SMC (classic exponential reaching law, no ESO disturbance, no AFC);
+* ``proposed``     improved-reaching-law SMC + ESO + AFC + deviation coupling with a
+                   single-neuron PID (the paper's method);
+* ``proposed_dz``  the proposed method plus valve dead-zone compensation (shipped default).
+
+The same builders serve the ROS nodes (smc_controller builds one side, synchroniser the mixer)
+and the ROS-free batch loop, so a batch run and a node run compute the same numbers.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .baselines import PIDController
+from .deadzone import DeadZoneCompensator
+from .observers import AdaptiveFeedforward
+from .smc import ClassicSMC, NominalModel, SlidingModeController, SMCGains
+from .synchronisation import DeviationCoupling, SingleNeuronPID, ValveMixer
+
+METHODS = ('pid', 'smc', 'proposed', 'proposed_dz')
+
+# Defaults per side; keys ending in _left/_right override the plain key for that side.
+DEFAULTS: dict[str, Any] = {
+    'method': 'proposed_dz',
+    'period': 0.01,
+    'rated_current': 0.040,
+    # nominal model (eq. 16 via eq. 6): velocity gain per effective ampere, bandwidth, damping
+    'velocity_gain': 8.8, 'model_bandwidth': 60.0, 'model_damping': 0.8,
+    'observer_bandwidth': 40.0,
+    # improved reaching law (paper gains)
+    'c1': 30.0, 'c2': 30.0, 'k0_left': 2.4, 'k1_left': 2.4, 'k0_right': 2.9, 'k1_right': 2.9,
+    'k0': 2.4, 'k1': 2.4, 'phi': 1.0,
+    # classic SMC baseline
+    'smc_epsilon': 2.4, 'smc_rate': 5.0,
+    # AFC (paper eq. 29: ω_d = 10 rad/s; λ scaled to A/m per sample)
+    'afc_omega': 10.0, 'afc_step': 0.0, 'afc_phase': 0.0, 'afc_limit': 0.004,
+    # PID baseline
+    'pid_kp': 0.5, 'pid_ki': 0.1, 'pid_kd': 0.0,
+    # single-neuron PID coupling (paper kp = ki = 0.01, kd = 0 as learning rates)
+    'sync_gain': 2.0e-4, 'sync_gain_rate': 0.0, 'sync_eta_p': 0.01, 'sync_eta_i': 0.01,
+    'sync_eta_d': 0.0, 'sync_limit': 0.008,
+    # dead zone (identified width, A) and compensation smoothing
+    'dead_zone_left': 0.0032, 'dead_zone_right': 0.0032, 'dead_zone_smoothing': 2.0e-6,
+}
+
+
+def _get(params: dict[str, Any], key: str, side: str | None = None) -> Any:
+    if side is not None and f'{key}_{side}' in params:
+        return params[f'{key}_{side}']
+    if key in params:
+        return params[key]
+    if side is not None and f'{key}_{side}' in DEFAULTS:
+        return DEFAULTS[f'{key}_{side}']
+    return DEFAULTS[key]
+
+
+def merged(params: dict[str, Any] | None) -> dict[str, Any]:
+    values = dict(DEFAULTS)
+    values.update(params or {})
+    if values['method'] not in METHODS:
+        raise ValueError(f'method must be one of {METHODS}, got {values["method"]!r}')
+    return values
+
+
+def nominal_model(params: dict[str, Any], side: str) -> NominalModel:
+    return NominalModel.valve_cylinder(float(_get(params, 'velocity_gain', side)),
+                                       float(_get(params, 'model_bandwidth', side)),
+                                       float(_get(params, 'model_damping', side)))
+
+
+def build_controller(params: dict[str, Any] | None, side: str):
+    """One cylinder's controller for ``params['method']``; ``update(y, ẏ, r, ṙ, r̈, u_eff)``."""
+    p = merged(params)
+    method = p['method']
+    period = float(p['period'])
+    limit = float(p['rated_current'])
+    if method == 'pid':
+        return PIDController(kp=float(_get(p, 'pid_kp', side)), ki=float(_get(p, 'pid_ki', side)),
+                             kd=float(_get(p, 'pid_kd', side)), period=period, output_limit=limit)
+    gains = SMCGains(c1=float(_get(p, 'c1', side)), c2=float(_get(p, 'c2', side)),
+                     k0=float(_get(p, 'k0', side)), k1=float(_get(p, 'k1', side)),
+                     phi=float(_get(p, 'phi', side)))
+    model = nominal_model(p, side)
+    if method == 'smc':
+        return ClassicSMC(model=model, gains=gains, period=period,
+                          observer_bandwidth=float(_get(p, 'observer_bandwidth', side)),
+                          output_limit=limit, epsilon=float(_get(p, 'smc_epsilon', side)),
+                          rate=float(_get(p, 'smc_rate', side)))
+    afc = AdaptiveFeedforward(omega=float(_get(p, 'afc_omega', side)), period=period,
+                              step=float(_get(p, 'afc_step', side)),
+                              phase=float(_get(p, 'afc_phase', side)),
+                              limit=float(_get(p, 'afc_limit', side)))
+    return SlidingModeController(model=model, gains=gains, period=period,
+                                 observer_bandwidth=float(_get(p, 'observer_bandwidth', side)),
+                                 output_limit=limit, afc=afc)
+
+
+def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
+    """The synchroniser's output stage for ``params['method']``."""
+    p = merged(params)
+    method = p['method']
+    coupling = None
+    if method in ('proposed', 'proposed_dz'):
+        def neuron(side: str) -> SingleNeuronPID:
+            return SingleNeuronPID(gain=float(_get(p, 'sync_gain', side)),
+                                   gain_rate=float(_get(p, 'sync_gain_rate', side)),
+                                   learning=(float(_get(p, 'sync_eta_p', side)),
+                                             float(_get(p, 'sync_eta_i', side)),
+                                             float(_get(p, 'sync_eta_d', side))),
+                                   period=float(p['period']),
+                                   output_limit=float(_get(p, 'sync_limit', side)))
+        coupling = DeviationCoupling(neuron('left'), neuron('right'))
+    compensator = None
+    if method == 'proposed_dz':
+        compensator = DeadZoneCompensator(
+            np.array([float(_get(p, 'dead_zone', 'left')), float(_get(p, 'dead_zone', 'right'))]),
+            rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']))
+    return ValveMixer(coupling, compensator, rated=float(p['rated_current']))

@@ -1,0 +1,136 @@
+"""Disturbance compensation: extended state observer and adaptive feed-forward cancellation.
+
+ESO (DESIGN §5.4). For the third-order model of paper eq. 16/18,
+
+    y''' = −aa0 y − aa1 y' − aa2 y'' + bb0 u + d,
+
+the observer estimates z = [y, y', y'', d] with d the lumped ("total") disturbance, modelled as
+constant (ḋ = 0):
+
+    ż = A z + B bb0 u + L (y_meas − z1),   L = [4ω_o, 6ω_o², 4ω_o³, ω_o⁴]
+
+which puts all four observer poles at −ω_o (bandwidth parametrisation). It is discretised
+exactly (zero-order hold over the control period) with the matrix exponential, so it stays
+stable for any ω_o·T. The model terms −aa0 y − aa1 y' − aa2 y'' are kept in A, so d only has to
+carry what the model misses (load, friction, leakage, dead-zone remainder, model error).
+
+AFC (paper eq. 29): a periodic disturbance at ω_d is cancelled by
+
+    u_afc(k) = p(k−1) sin(ω_d T k) + q(k−1) cos(ω_d T k)
+    p(k) = p(k−1) + λ e(k) sin(ω_d T k + θ),   q(k) = q(k−1) + λ e(k) cos(ω_d T k + θ)
+
+with e the tracking error (m), λ the step size (A/m per sample), θ the phase advance that
+makes the plant's phase lag at ω_d harmless. Correction: the paper does not bound p, q; here
+|p|, |q| are limited to ``limit`` (A) so a drifting error cannot wind the canceller up.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+
+def observer_gain(a: np.ndarray, bandwidth: float) -> np.ndarray:
+    """Gain L placing every pole of A − L C (C = [1, 0, …]) at −bandwidth (Ackermann).
+
+    With the model terms in A this is not the textbook [4ω, 6ω², 4ω³, ω⁴] (which holds only
+    for aa = 0), but it keeps the same observer polynomial (s + ω_o)^n.
+    """
+    n = a.shape[0]
+    c = np.zeros(n)
+    c[0] = 1.0
+    observability = np.vstack([c @ np.linalg.matrix_power(a, i) for i in range(n)])
+    coeffs = np.poly(np.full(n, -bandwidth))  # (s + ω)^n, highest power first
+    phi = sum(coef * np.linalg.matrix_power(a, n - i) for i, coef in enumerate(coeffs))
+    unit = np.zeros(n)
+    unit[-1] = 1.0
+    return phi @ np.linalg.solve(observability, unit)
+
+
+@dataclass
+class ExtendedStateObserver:
+    """Discrete-time ESO for y''' = −aa0 y − aa1 y' − aa2 y'' + bb0 u + d (SI: m, A, s)."""
+
+    aa: tuple[float, float, float]     # (aa0 1/s³, aa1 1/s², aa2 1/s)
+    bb0: float                         # m/(s³·A)
+    bandwidth: float                   # ω_o, rad/s
+    period: float                      # s
+    estimate_disturbance: bool = True  # False: a plain 3-state Luenberger observer (d ≡ 0)
+    z: np.ndarray = field(default_factory=lambda: np.zeros(4))
+
+    def __post_init__(self) -> None:
+        self._discretise()
+
+    def _discretise(self) -> None:
+        aa0, aa1, aa2 = self.aa
+        w = self.bandwidth
+        a = np.array([[0.0, 1.0, 0.0, 0.0],
+                      [0.0, 0.0, 1.0, 0.0],
+                      [-aa0, -aa1, -aa2, 1.0],
+                      [0.0, 0.0, 0.0, 0.0]])
+        n = 4 if self.estimate_disturbance else 3
+        a = a[:n, :n]
+        gain = observer_gain(a, w)
+        c = np.zeros(n)
+        c[0] = 1.0
+        closed = a - np.outer(gain, c)
+        b = np.zeros(n)
+        b[2] = self.bb0
+        inputs = np.column_stack([b, gain])
+        block = np.zeros((n + 2, n + 2))
+        block[:n, :n] = closed
+        block[:n, n:] = inputs
+        phi = expm(block * self.period)
+        self._ad = np.zeros((4, 4))
+        self._bd = np.zeros((4, 2))
+        self._ad[:n, :n] = phi[:n, :n]
+        self._bd[:n, :] = phi[:n, n:]
+
+    def set_model(self, aa: tuple[float, float, float], bb0: float) -> None:
+        """Switch to a new nominal model (e.g. from the identifier); the estimate is kept."""
+        self.aa = tuple(float(v) for v in aa)
+        self.bb0 = float(bb0)
+        self._discretise()
+
+    def reset(self, y: float = 0.0, dy: float = 0.0) -> None:
+        self.z = np.array([y, dy, 0.0, 0.0])
+
+    def update(self, y_meas: float, u: float) -> np.ndarray:
+        """Advance one period with the input ``u`` (A) applied over it and the new ``y_meas``."""
+        self.z = self._ad @ self.z + self._bd @ np.array([u, y_meas])
+        return self.z
+
+    @property
+    def disturbance(self) -> float:
+        return float(self.z[3])
+
+
+@dataclass
+class AdaptiveFeedforward:
+    """Adaptive feed-forward cancellation of a periodic disturbance (paper eq. 29)."""
+
+    omega: float = 10.0        # ω_d, rad/s
+    period: float = 0.01       # T, s (the control period)
+    step: float = 0.0          # λ, A/m per sample (0 disables)
+    phase: float = 0.0         # θ, rad
+    limit: float = 0.004       # A, bound on |p|, |q|
+    p: float = 0.0
+    q: float = 0.0
+    k: int = 0
+
+    def reset(self) -> None:
+        self.p = self.q = 0.0
+        self.k = 0
+
+    def update(self, error: float) -> float:
+        """Return u_afc(k) from p(k−1), q(k−1), then adapt p, q with e(k) (m)."""
+        angle = self.omega * self.period * self.k
+        u = self.p * math.sin(angle) + self.q * math.cos(angle)
+        self.p = float(np.clip(self.p + self.step * error * math.sin(angle + self.phase),
+                               -self.limit, self.limit))
+        self.q = float(np.clip(self.q + self.step * error * math.cos(angle + self.phase),
+                               -self.limit, self.limit))
+        self.k += 1
+        return u

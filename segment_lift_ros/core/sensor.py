@@ -1,0 +1,92 @@
+"""Displacement sensor model: noise, quantisation, spikes, vibration, dropout, slow sampling.
+
+The bench's pull-wire/magnetostrictive sensors (paper Table 4) are read by the PLC; the
+simulated reading of cylinder i at loop step t is
+
+    y_meas = Q(y_true + a_vib sin(2π f_vib t + φ_i) + n),  n ~ N(0, σ²),  Q = round to ``quantum``
+
+plus, with probability ``spike_probability`` per sample, a spike of ±``spike_amplitude``; inside
+the dropout window the reading is NaN (the driver reports no valid value). With
+``sample_period`` > 0 the sensor produces a new value only every ``sample_period`` seconds and
+the reading is held in between (the bench samples at 0.1 s while the loop runs at 10 ms).
+All random draws come from one seeded generator: a run is reproducible for a seed.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class SensorParams:
+    noise_std: float = 5.0e-5          # m (0.05 mm)
+    quantum: float = 1.0e-5            # m (0.01 mm resolution); 0 = none
+    spike_probability: float = 0.0     # per sample and cylinder
+    spike_amplitude: float = 0.02      # m
+    vibration_amplitude: float = 0.0   # m, structural vibration seen by the sensor
+    vibration_frequency: float = 12.0  # Hz
+    dropout_start: float = -1.0        # s (< 0: no dropout)
+    dropout_duration: float = 0.0      # s
+    dropout_side: int = 0              # 0 left, 1 right, 2 both
+    sample_period: float = 0.0         # s, 0 = a new sample every read
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> 'SensorParams':
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown sensor parameters: {unknown}')
+        params = cls(**{k: (int(v) if k == 'dropout_side' else float(v)) for k, v in values.items()})
+        if params.noise_std < 0 or params.quantum < 0 or params.sample_period < 0:
+            raise ValueError('noise_std, quantum and sample_period must be >= 0')
+        if not 0 <= params.spike_probability <= 1:
+            raise ValueError('spike_probability must lie in [0, 1]')
+        return params
+
+
+class DisplacementSensor:
+    """Turns true positions into readings; ``read(t, y_true) -> y_meas`` (m, NaN on dropout)."""
+
+    def __init__(self, params: SensorParams | None = None, seed: int = 0) -> None:
+        self.params = params or SensorParams()
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        self._phase = self._rng.uniform(0, 2 * math.pi, size=2)
+        self._held: np.ndarray | None = None
+        self._next_sample_t = -math.inf
+
+    def read(self, t: float, y_true: np.ndarray) -> np.ndarray:
+        p = self.params
+        # The draws happen on every read so the random stream does not depend on sampling.
+        noise = self._rng.normal(0.0, 1.0, size=2) * p.noise_std
+        spike_draw = self._rng.random(2)
+        spike_sign = np.where(self._rng.random(2) < 0.5, -1.0, 1.0)
+        if p.sample_period > 0 and self._held is not None and t < self._next_sample_t - 1e-9:
+            reading = self._held.copy()
+        else:
+            reading = (np.asarray(y_true, dtype=float) + noise
+                       + p.vibration_amplitude * np.sin(2 * math.pi * p.vibration_frequency * t
+                                                        + self._phase))
+            if p.quantum > 0:
+                reading = np.round(reading / p.quantum) * p.quantum
+            spikes = spike_draw < p.spike_probability
+            reading = np.where(spikes, reading + spike_sign * p.spike_amplitude, reading)
+            if p.sample_period > 0:
+                if self._next_sample_t == -math.inf:
+                    self._next_sample_t = t
+                while self._next_sample_t <= t + 1e-9:
+                    self._next_sample_t += p.sample_period
+            self._held = reading.copy()
+        if p.dropout_start >= 0 and p.dropout_start <= t < p.dropout_start + p.dropout_duration:
+            reading = reading.copy()
+            if p.dropout_side in (0, 2):
+                reading[0] = math.nan
+            if p.dropout_side in (1, 2):
+                reading[1] = math.nan
+        return reading
