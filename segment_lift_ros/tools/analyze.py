@@ -45,7 +45,9 @@ def analyze_run(run: RunData, *, band: float = M.DEFAULT_BAND,
         'bag': str(run.path), 'label': run.label, 'scenario': run.scenario,
         'method': run.method, 'namespace': run.namespace, 'signal': run.signal,
         'join': run.join, 'samples': len(run), 'duration': run.duration, 't0_ns': run.t0_ns,
-        'topics': dict(run.topics), 'custom_data': dict(run.custom_data),
+        'topics': dict(run.topics),
+        # short entries only: the recorder also embeds whole params/scenario YAML files
+        'custom_data': {k: v for k, v in run.custom_data.items() if len(v) <= 200},
         'motions': [{'index': i, **mo.to_dict()} for i, mo in enumerate(motions)],
         'summary': M.summarize(motions),
         'valve_saturation_time': sat,
@@ -64,7 +66,7 @@ def analyze_bags(paths: Sequence[str | Path], *, labels: Sequence[str] | None = 
     """Analyse bags; return one dict per bag (in order), SI units, NaN = undefined.
 
     Each dict: ``bag, label, scenario, method, namespace, signal, join, samples, duration,
-    t0_ns, topics, custom_data, warnings``; ``motions`` (list of dicts: ``index, t_start,
+    t0_ns, topics, custom_data (entries up to 200 characters), warnings``; ``motions`` (list of dicts: ``index, t_start,
     t_stop, t_end, samples, r_start, r_end, settling_time, steady_state_error, peak_error,
     rms_error, final_error, valve_saturation_time`` ([left, right]) and ``sync_max,
     sync_rms, sync_rel_max, sync_rel_rms``); ``summary`` (worst case over motions,
