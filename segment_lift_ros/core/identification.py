@@ -1,0 +1,635 @@
+"""Online identification of the discrete cylinder model (paper §3.2, eqs. 7–15; DESIGN §5.2).
+
+Model (eq. 7, generalised to configurable orders and delay)::
+
+    y(k) + a1 y(k-1) + ... + a_na y(k-na) = b1 u(k-delay) + ... + b_nb u(k-delay-nb+1) + d
+
+with ``y`` the cylinder displacement (m), ``u`` the valve current (A), ``d`` an optional
+constant disturbance (m per sample step). Least-squares form ``y(k) = φ(k)ᵀθ + e(k)``,
+
+    φ(k) = [-y(k-1), ..., -y(k-na), u(k-delay), ..., u(k-delay-nb+1) (, 1)]
+    θ    = [a1, ..., a_na, b1, ..., b_nb (, d)]
+
+**Correction 1 (eq. 9).** The paper's φ omits the input; it is included here.
+
+Three estimators, one class each, all with the same ``update(phi, y)`` interface:
+
+* :class:`RLSFF` — recursive least squares with forgetting factor λ (eqs. 10–12):
+  ``ε = y − φᵀθ̂(k−1)``, ``K = Pφ/(λ + φᵀPφ)``, ``θ̂ = θ̂ + Kε``, ``P = (P − KφᵀP)/λ``,
+  ``J(k) = λJ(k−1) + λε²/(λ + φᵀPφ)`` (the exactly weighted LS cost).
+  Under white *output* measurement noise the equation error ``e = A(q)v`` is coloured and
+  correlated with φ, so θ̂ is biased.
+* :class:`BCRLSFF` — bias-compensated RLS with forgetting factor (eq. 13)::
+
+      θ̂c(k) = θ̂(k) + N(k) σ̂²(k) P(k) D θ̂c(k−1),   D = diag(I_na, 0)
+      σ̂²(k) = J(k) / (N(k) [1 + θ̂c(k−1)ᵀ D θ̂(k)])
+
+  **Correction 2 (eq. 13).** With forgetting, the sample count ``k`` of the paper is the
+  effective memory ``N(k) = λN(k−1) + 1`` (``= k`` for λ = 1). The product ``N σ̂² P`` — and
+  therefore θ̂c — is the same either way; only the reported σ̂² needs the right ``N``.
+  The transposes missing in the print are restored.
+* :class:`ImprovedBCRLSFF` — the paper's "mean" improvement (eqs. 14–15). **Correction 3.**
+  Eq. 14 read literally, ``θ̂(k) = θ̂(k−1) + K(k)·mean(ε)`` with the gain of the current raw
+  regressor, pairs each gain with innovations of other samples and does not converge
+  (measured: 670 % parameter error on the test system of ``test_identification.py``). The
+  intended, consistent form: the moving-window mean (length W) of the innovation evaluated
+  at the current estimate is, by linearity, ``mean(y) − mean(φ)ᵀθ̂(k−1)``, so the recursion
+  runs on the window-mean equation ``ȳ(k) = φ̄(k)ᵀθ + w̄(k)`` with the gain built from φ̄.
+  The window mean correlates the noise over W samples, so D of eq. 13 becomes the noise
+  autocorrelation of the mean filter, ``r(m) = (W−|m|)/W²``:
+
+      θ̂c(k) = θ̂(k) + mean_W[ N σ̂² P (Q θ̂c(k−1) + ρ) ]          (eq. 15)
+      σ̂²(k) = J / (N [θ̄ᵀ R θ̄ + (ρ + Qθ̂c(k−1))ᵀ (θ̂(k) − θ̂c(k−1))]),  θ̄ = [1, a(θ̂c(k−1))]
+
+  with ``Q_ij = r(|i−j|)`` over the output coefficients, ``ρ_i = r(i)``, ``R_ij = r(|i−j|)``
+  (i, j = 0..na). For W = 1 this is exactly :class:`BCRLSFF`. The mean divides the energy
+  an outlier puts into J (hence into σ̂² and the compensation) by W, which is the
+  robustness the paper claims for it.
+
+Numerical safeguards (all estimators, over hours of data):
+
+* P is symmetrised every update and checked (finite, positive diagonal; Cholesky every
+  ``check_every`` updates); a failed check resets P to ``p0·I`` and counts ``p_resets``.
+* Anti-windup: when trace(P) exceeds ``p_max`` (poor excitation with λ < 1 makes P grow as
+  λ⁻ᵏ in unexcited directions) the update does not forget (λ = 1 for that step).
+* Optional outlier guard in the streaming path :meth:`RLSFF.step` (``outlier_threshold`` c,
+  off by default so the three methods stay the paper's): a sample whose a-priori innovation
+  exceeds c times the running innovation RMS is winsorised — replaced by the prediction
+  plus ``±c·rms`` — *before* it enters the update and the regressor history. (Down-weighting
+  the update alone is not enough for errors-in-variables models: the spike would still sit
+  in the next na regressors and corrupt the bias compensation.)
+* The bias compensation starts after ``warmup`` samples (before that P holds the prior, not
+  the data) and is skipped when its denominator or result is not usable.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Sequence
+
+import numpy as np
+
+METHODS: tuple[str, ...] = ('rls', 'bcrls', 'improved')
+
+
+# --- model structure ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ArxStructure:
+    """Orders of model (7): ``na`` output lags, ``nb`` input taps from ``delay`` samples back,
+    and whether the constant disturbance ``d`` is estimated."""
+
+    na: int = 3
+    nb: int = 1
+    delay: int = 1
+    estimate_d: bool = False
+
+    def __post_init__(self) -> None:
+        if not (1 <= self.na <= 10):
+            raise ValueError(f'na must be in 1..10, got {self.na}')
+        if not (1 <= self.nb <= 10):
+            raise ValueError(f'nb must be in 1..10, got {self.nb}')
+        if not (1 <= self.delay <= 50):
+            raise ValueError(f'delay must be in 1..50 samples (ZOH sampling), got {self.delay}')
+
+    @property
+    def n_params(self) -> int:
+        return self.na + self.nb + int(self.estimate_d)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        names = [f'a{i + 1}' for i in range(self.na)] + [f'b{j + 1}' for j in range(self.nb)]
+        return tuple(names + (['d'] if self.estimate_d else []))
+
+    @property
+    def u_history(self) -> int:
+        """How many past inputs (u(k-1), u(k-2), ...) a regressor needs."""
+        return self.delay + self.nb - 1
+
+    @property
+    def is_eq7(self) -> bool:
+        """True when θ maps onto the published ``[a1, a2, a3, b1, d]`` of eq. 7."""
+        return self.na <= 3 and self.nb == 1 and self.delay == 1
+
+    def regressors(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All regressors of a record: returns (Φ, target) for k = first usable .. N-1.
+
+        ``u[k]`` is the input applied from sample k to k+1 (A), ``y[k]`` the output at k (m).
+        """
+        u = np.asarray(u, dtype=float)
+        y = np.asarray(y, dtype=float)
+        start = max(self.na, self.delay + self.nb - 1)
+        n = y.size - start
+        if n <= 0:
+            return np.zeros((0, self.n_params)), np.zeros(0)
+        k = np.arange(start, y.size)
+        cols = [-y[k - i] for i in range(1, self.na + 1)]
+        cols += [u[k - self.delay - j] for j in range(self.nb)]
+        if self.estimate_d:
+            cols.append(np.ones(n))
+        return np.column_stack(cols), y[start:]
+
+    def to_model_vector(self, theta: Sequence[float]) -> np.ndarray:
+        """θ as the published ``[a1, a2, a3, b1, d]`` (missing output lags are 0)."""
+        if not self.is_eq7:
+            raise ValueError(f'structure na={self.na}, nb={self.nb}, delay={self.delay} '
+                             'does not map onto eq. 7 [a1, a2, a3, b1, d]')
+        theta = np.asarray(theta, dtype=float)
+        a = np.zeros(3)
+        a[:self.na] = theta[:self.na]
+        d = theta[-1] if self.estimate_d else 0.0
+        return np.array([a[0], a[1], a[2], theta[self.na], d])
+
+    def from_model_vector(self, model: Sequence[float]) -> np.ndarray:
+        """Inverse of :meth:`to_model_vector` (drops what the structure does not hold)."""
+        model = np.asarray(model, dtype=float)
+        theta = list(model[:self.na]) + [model[3]]
+        if self.estimate_d:
+            theta.append(model[4])
+        return np.asarray(theta)
+
+
+class RegressorBuffer:
+    """Builds φ(k) from a stream of ``(y(k), u(k−1))`` pairs for one cylinder.
+
+    ``build(u_prev)`` stores u(k−1) and returns φ(k) (None while the history fills; an
+    unknown input ``None`` restarts the input history), ``append(y_k)`` then stores the output
+    actually used; ``push`` does both. Call :meth:`reset` after a gap in the samples.
+    """
+
+    def __init__(self, structure: ArxStructure) -> None:
+        self.structure = structure
+        self._y: deque[float] = deque(maxlen=structure.na)
+        self._u: deque[float] = deque(maxlen=max(structure.u_history, 1))
+
+    def reset(self) -> None:
+        self._y.clear()
+        self._u.clear()
+
+    def build(self, u_prev: float | None) -> np.ndarray | None:
+        s = self.structure
+        if u_prev is None:
+            self._u.clear()
+        else:
+            self._u.appendleft(float(u_prev))      # _u[0] = u(k-1), _u[1] = u(k-2), ...
+        if len(self._y) < s.na or len(self._u) < s.u_history:
+            return None
+        values = [-v for v in self._y]               # _y[0] = y(k-1)
+        values += [self._u[s.delay + j - 1] for j in range(s.nb)]   # u(k - delay - j)
+        if s.estimate_d:
+            values.append(1.0)
+        return np.asarray(values)
+
+    def append(self, y_k: float) -> None:
+        self._y.appendleft(float(y_k))
+
+    def push(self, y_k: float, u_prev: float | None) -> np.ndarray | None:
+        phi = self.build(u_prev)
+        self.append(y_k)
+        return phi
+
+
+# --- configuration and state ----------------------------------------------------------
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings shared by the three estimators (dimensionless unless stated).
+
+    forgetting_factor: λ in (0, 1]; effective memory 1/(1−λ) samples.
+    window: W, samples of the moving-window mean (improved method only).
+    p0: initial covariance ``P(0) = p0·I`` (units of 1/φ²; large = weak prior).
+    p_max: trace(P) above which forgetting pauses (anti-windup); default ``10·n·p0``.
+    warmup: samples before bias compensation starts.
+    outlier_threshold: winsorising threshold in running innovation-RMS units, None = off.
+    check_every: updates between full Cholesky checks of P.
+    bc_margin: bound on the contraction ``N σ̂² ρ(PQ)`` of the bias-compensation recursion
+        (< 1); lower = less compensation in poorly excited directions.
+    theta0: initial θ (default zeros).
+    """
+
+    structure: ArxStructure = ArxStructure()
+    forgetting_factor: float = 0.999
+    window: int = 20
+    p0: float = 1e4
+    p_max: float | None = None
+    warmup: int = 100
+    outlier_threshold: float | None = None
+    check_every: int = 500
+    bc_margin: float = 0.99
+    theta0: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not (0.5 < self.forgetting_factor <= 1.0):
+            raise ValueError(f'forgetting_factor must be in (0.5, 1], got {self.forgetting_factor}')
+        if not (1 <= self.window <= 10_000):
+            raise ValueError(f'window must be in 1..10000, got {self.window}')
+        if not (np.isfinite(self.p0) and self.p0 > 0):
+            raise ValueError(f'p0 must be > 0, got {self.p0}')
+        if self.p_max is not None and not self.p_max > 0:
+            raise ValueError(f'p_max must be > 0, got {self.p_max}')
+        if self.outlier_threshold is not None and not self.outlier_threshold > 0:
+            raise ValueError(f'outlier_threshold must be > 0 or None, got {self.outlier_threshold}')
+        if not (0.0 < self.bc_margin < 1.0):
+            raise ValueError(f'bc_margin must be in (0, 1), got {self.bc_margin}')
+        if self.theta0 is not None and len(self.theta0) != self.structure.n_params:
+            raise ValueError(f'theta0 needs {self.structure.n_params} values')
+
+    @property
+    def trace_cap(self) -> float:
+        return self.p_max if self.p_max is not None else 10.0 * self.structure.n_params * self.p0
+
+
+@dataclass
+class EstimatorState:
+    """Recursive state. ``theta_ls`` is the plain RLS estimate, ``theta`` the one reported
+    (θ̂c for the bias-compensated methods)."""
+
+    theta_ls: np.ndarray
+    theta: np.ndarray
+    P: np.ndarray
+    J: float = 0.0              # weighted LS cost (eq. 10), units of y² (m²)
+    n_eff: float = 0.0          # effective sample count N(k) = λN(k−1) + 1
+    samples: int = 0            # updates accepted
+    sigma2: float = 0.0         # σ̂², estimated output-noise variance (m²)
+    innovation: float = 0.0     # last a-priori innovation ε (m)
+    innovation_ms: float = 0.0  # running mean square of ε (≈ 200-sample memory, m²)
+    outliers: int = 0           # samples winsorised by the outlier guard
+    p_resets: int = 0           # covariance resets after a failed check
+    frozen: int = 0             # updates that skipped forgetting (anti-windup)
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    innovation: float   # a-priori innovation ε(k) = y(k) − φ(k)ᵀθ̂(k−1) of the raw sample (m)
+    outlier: bool = False   # the sample was winsorised by the guard (step() only)
+
+
+# --- estimators -----------------------------------------------------------------------
+
+class RLSFF:
+    """Recursive least squares with forgetting factor (paper eqs. 10–12)."""
+
+    method = 'rls'
+
+    def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
+        self.config = config
+        self.structure = config.structure
+        self.state = self._initial_state()
+        self.regressor = RegressorBuffer(config.structure)
+
+    # -- public API
+    def reset(self) -> None:
+        """Forget everything: θ to θ0, P to p0·I, costs and history to zero."""
+        self.state = self._initial_state()
+        self.regressor.reset()
+
+    def reset_covariance(self) -> None:
+        """Re-open adaptation (e.g. after a known plant change) keeping θ."""
+        self.state.P = np.eye(self.structure.n_params) * self.config.p0
+        self.state.p_resets += 1
+
+    def restart(self) -> None:
+        """After a gap in the samples: drop the regressor history (and the improved method's
+        window) but keep θ and P."""
+        self.regressor.reset()
+        self.restart_window()
+
+    def restart_window(self) -> None:
+        """Drop the moving window (only the improved method keeps one)."""
+
+    def step(self, y_k: float, u_prev: float | None) -> UpdateResult | None:
+        """Streaming use: output y(k) (m) and the input u(k−1) applied since the previous
+        sample (A; None if unknown). Builds φ(k), applies the outlier guard, updates.
+        Returns None while the regressor history fills. Non-finite values raise ValueError
+        and change nothing."""
+        if not np.isfinite(y_k) or (u_prev is not None and not np.isfinite(u_prev)):
+            raise ValueError(f'y and u must be finite, got y={y_k}, u={u_prev}')
+        phi = self.regressor.build(u_prev)
+        if phi is None:
+            self.regressor.append(y_k)
+            return None
+        st, c = self.state, self.config.outlier_threshold
+        prediction = float(phi @ st.theta_ls)
+        eps = float(y_k) - prediction
+        if (c is not None and st.samples >= self.config.warmup and st.innovation_ms > 0
+                and abs(eps) > c * np.sqrt(st.innovation_ms)):
+            # Reject: the prediction stands in for the sample, here and in later regressors;
+            # the innovation RMS still grows (by the clipped value) so a real plant change
+            # soon stops looking like an outlier.
+            st.outliers += 1
+            self.regressor.append(prediction)
+            self._update(phi, prediction, np.copysign(c * np.sqrt(st.innovation_ms), eps))
+            return UpdateResult(eps, True)
+        self.regressor.append(y_k)
+        self._update(phi, float(y_k), eps)
+        return UpdateResult(eps)
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.state.theta.copy()
+
+    @property
+    def trace_p(self) -> float:
+        return float(np.trace(self.state.P))
+
+    @property
+    def sigma2(self) -> float:
+        """Estimated output-noise variance σ̂² (m²); RLS only has the residual variance."""
+        return self.state.sigma2
+
+    def excitation(self) -> float:
+        """Persistent-excitation level in [0, 1]: smallest eigenvalue of the normalised
+        information matrix (correlation form of P⁻¹). 0 = some direction unexcited."""
+        try:
+            info = np.linalg.inv(self.state.P)
+        except np.linalg.LinAlgError:
+            return 0.0
+        diag = np.sqrt(np.clip(np.diag(info), 1e-300, None))
+        corr = info / np.outer(diag, diag)
+        return float(max(np.linalg.eigvalsh(0.5 * (corr + corr.T))[0], 0.0))
+
+    def update(self, phi: np.ndarray, y: float) -> UpdateResult:
+        """One sample: regressor φ(k) (see module docstring) and output y(k) (m)."""
+        phi = np.asarray(phi, dtype=float)
+        if phi.shape != (self.structure.n_params,):
+            raise ValueError(f'phi must have {self.structure.n_params} values, got {phi.shape}')
+        if not (np.all(np.isfinite(phi)) and np.isfinite(y)):
+            raise ValueError('phi and y must be finite')
+        innovation = float(y - phi @ self.state.theta_ls)
+        self._update(phi, float(y), innovation)
+        return UpdateResult(innovation)
+
+    def _update(self, phi: np.ndarray, y: float, innovation: float) -> None:
+        self._rls_step(phi, y, innovation)
+        self._after_rls()
+
+    # -- internals
+    def _initial_state(self) -> EstimatorState:
+        n = self.structure.n_params
+        theta0 = (np.asarray(self.config.theta0, dtype=float) if self.config.theta0 is not None
+                  else np.zeros(n))
+        return EstimatorState(theta_ls=theta0.copy(), theta=theta0.copy(),
+                              P=np.eye(n) * self.config.p0)
+
+    def _rls_step(self, phi: np.ndarray, y: float, innovation: float) -> None:
+        """Eqs. 10–12 on (φ, y) with the covariance guards; ``innovation`` is the raw
+        sample's, for the diagnostics."""
+        cfg, st = self.config, self.state
+        lam = cfg.forgetting_factor
+        P = st.P
+        if lam < 1.0 and P.trace() > cfg.trace_cap:
+            lam = 1.0
+            st.frozen += 1
+        eps = y - phi @ st.theta_ls
+        Pphi = P @ phi
+        den = lam + float(phi @ Pphi)
+        K = Pphi / den
+        st.theta_ls = st.theta_ls + K * eps
+        P = (P - np.outer(K, Pphi)) / lam
+        P = 0.5 * (P + P.T)
+        st.J = lam * st.J + lam * eps * eps / den
+        st.n_eff = lam * st.n_eff + 1.0
+        st.samples += 1
+        st.innovation = innovation
+        alpha = 1.0 / min(st.samples, 200)
+        st.innovation_ms += alpha * (innovation * innovation - st.innovation_ms)
+        diag = np.diag(P)
+        if (not np.all(np.isfinite(P)) or np.any(diag <= 0.0) or not np.all(np.isfinite(st.theta_ls))
+                or (st.samples % cfg.check_every == 0 and not _is_positive_definite(P))):
+            P = np.eye(self.structure.n_params) * cfg.p0
+            st.p_resets += 1
+            if not np.all(np.isfinite(st.theta_ls)):
+                st.theta_ls = st.theta.copy() if np.all(np.isfinite(st.theta)) else \
+                    np.zeros(self.structure.n_params)
+        st.P = P
+
+    def _after_rls(self) -> None:
+        st = self.state
+        st.theta = st.theta_ls.copy()
+        na = self.structure.na
+        st.sigma2 = st.J / st.n_eff / (1.0 + float(st.theta[:na] @ st.theta[:na])) \
+            if st.n_eff > 0 else 0.0
+
+
+def _is_positive_definite(P: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(P)
+        return True
+    except np.linalg.LinAlgError:
+        return False
+
+
+def mean_filter_autocorrelation(window: int, lags: int) -> np.ndarray:
+    """r(m) = (W − |m|)/W² for m = 0..lags: autocorrelation of a W-sample moving mean of
+    unit-variance white noise."""
+    m = np.arange(lags + 1)
+    return np.where(m < window, (window - m) / float(window) ** 2, 0.0)
+
+
+class BCRLSFF(RLSFF):
+    """Bias-compensated RLS with forgetting factor (paper eq. 13, with corrections)."""
+
+    method = 'bcrls'
+    _data_window = 1     # moving-window mean of the data (eq. 14): 1 = none
+    _comp_window = 1     # moving-window mean of the compensation term (eq. 15): 1 = none
+
+    def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
+        super().__init__(config)
+        n, na = self.structure.n_params, self.structure.na
+        r = mean_filter_autocorrelation(self._data_window, na)
+        lag = np.abs(np.subtract.outer(np.arange(na + 1), np.arange(na + 1)))
+        self._R = r[lag]                             # (na+1)²: noise correlation of [y, φ_y]
+        self._Q = np.zeros((n, n))
+        self._Q[:na, :na] = self._R[1:, 1:]          # D of eq. 13 for W = 1
+        self._rho = np.zeros(n)
+        self._rho[:na] = r[1:]                       # 0 for W = 1
+        # Q over the output block as L Lᵀ: N·eig(Lᵀ P L) bounds σ̂² (see _after_rls).
+        q_vals, q_vecs = np.linalg.eigh(self._Q[:na, :na])
+        self._Lq = q_vecs * np.sqrt(np.clip(q_vals, 0.0, None))
+        self._comp: deque[np.ndarray] = deque(maxlen=self._comp_window)
+        self._comp_sum = np.zeros(n)
+
+    def reset(self) -> None:
+        super().reset()
+        self._comp.clear()
+        self._comp_sum = np.zeros(self.structure.n_params)
+
+    def _after_rls(self) -> None:
+        st, na = self.state, self.structure.na
+        if st.n_eff <= 0:
+            return
+        theta_c = st.theta                           # θ̂c(k−1)
+        theta_bar = np.concatenate(([1.0], theta_c[:na]))
+        g = self._Q @ theta_c + self._rho
+        den = float(theta_bar @ self._R @ theta_bar + g @ (st.theta_ls - theta_c))
+        if den > 1e-6 * float(theta_bar @ self._R @ theta_bar):
+            st.sigma2 = max(st.J / (st.n_eff * den), 0.0)
+        # The noise part σ²Q of the information matrix cannot exceed the whole of it:
+        # σ² < 1/μ, μ = max eig(N P Q). Near that bound the compensation divides by ~0
+        # (an unexcited direction); keep σ̂² ≤ bc_margin/μ so eq. 13 stays a contraction.
+        P_oo = st.P[:na, :na]
+        mu = st.n_eff * float(np.linalg.eigvalsh(self._Lq.T @ P_oo @ self._Lq)[-1])
+        sigma2 = min(st.sigma2, self.config.bc_margin / mu) if mu > 0 else st.sigma2
+        if st.samples < self.config.warmup:
+            st.theta = st.theta_ls.copy()
+            return
+        compensation = st.n_eff * sigma2 * (st.P @ g)
+        if not np.all(np.isfinite(compensation)):
+            return
+        if len(self._comp) == self._comp.maxlen:
+            self._comp_sum -= self._comp[0]
+        self._comp.append(compensation)
+        self._comp_sum += compensation
+        if st.samples % 1024 == 0:                   # drop accumulated rounding
+            self._comp_sum = np.sum(self._comp, axis=0)
+        theta_new = st.theta_ls + self._comp_sum / len(self._comp)
+        if np.all(np.isfinite(theta_new)):
+            st.theta = theta_new
+
+
+class ImprovedBCRLSFF(BCRLSFF):
+    """The paper's improved BCRLS-FF: moving-window mean of the innovation (eq. 14, as the
+    window-mean equation) and of the compensation term (eq. 15). See the module docstring."""
+
+    method = 'improved'
+
+    def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
+        self._data_window = self._comp_window = config.window
+        super().__init__(config)
+        n = self.structure.n_params
+        self._buf = np.zeros((config.window, n + 1))   # rows [y, φ]
+        self._fill = 0
+        self._pos = 0
+        self._sum = np.zeros(n + 1)
+        self._count = 0
+
+    def reset(self) -> None:
+        super().reset()
+        self.restart_window()
+
+    def restart_window(self) -> None:
+        self._buf[:] = 0.0
+        self._fill = self._pos = self._count = 0
+        self._sum = np.zeros(self.structure.n_params + 1)
+
+    def _update(self, phi: np.ndarray, y: float, innovation: float) -> None:
+        W = self.config.window
+        row = np.concatenate(([y], phi))
+        self._sum += row - self._buf[self._pos]
+        self._buf[self._pos] = row
+        self._pos = (self._pos + 1) % W
+        self._fill = min(self._fill + 1, W)
+        self._count += 1
+        if self._count % 4096 == 0:                  # drop accumulated rounding
+            self._sum = self._buf[:self._fill].sum(axis=0)
+        if self._fill < W:
+            return
+        mean = self._sum / W
+        self._rls_step(mean[1:], float(mean[0]), innovation)
+        self._after_rls()
+
+
+_CLASSES = {'rls': RLSFF, 'bcrls': BCRLSFF, 'improved': ImprovedBCRLSFF}
+
+
+def make_estimator(method: str, config: EstimatorConfig = EstimatorConfig()) -> RLSFF:
+    """Factory: ``method`` in :data:`METHODS`."""
+    if method not in _CLASSES:
+        raise ValueError(f'method must be one of {METHODS}, got {method!r}')
+    return _CLASSES[method](config)
+
+
+# --- batch use and model quality -------------------------------------------------------
+
+@dataclass
+class BatchResult:
+    method: str
+    theta: np.ndarray               # final estimate
+    history: np.ndarray             # θ after each regressor k = start..N-1 (rows)
+    innovations: np.ndarray         # a-priori innovations (m)
+    estimator: RLSFF = field(repr=False)
+
+
+def run_estimator(method: str, u: np.ndarray, y: np.ndarray,
+                  config: EstimatorConfig = EstimatorConfig(),
+                  keep_history: bool = True) -> BatchResult:
+    """Run one estimator over a record; ``u[k]`` applied from sample k to k+1 (A), ``y[k]`` (m)."""
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if u.shape != y.shape or u.ndim != 1:
+        raise ValueError(f'u and y must be 1-D and the same length, got {u.shape}, {y.shape}')
+    est = make_estimator(method, config)
+    history, innovations = [], []
+    for k in range(y.size):
+        result = est.step(y[k], u[k - 1] if k > 0 else None)
+        if result is None:
+            continue
+        innovations.append(result.innovation)
+        if keep_history:
+            history.append(est.state.theta)
+    n = config.structure.n_params
+    return BatchResult(method, est.theta, np.array(history).reshape(-1, n) if keep_history
+                       else np.zeros((0, n)), np.asarray(innovations), est)
+
+
+def predict_one_step(theta: np.ndarray, u: np.ndarray, y: np.ndarray,
+                     structure: ArxStructure = ArxStructure()) -> np.ndarray:
+    """One-step-ahead prediction ŷ(k) = φ(k)ᵀθ; the first samples (no history) copy y (m)."""
+    Phi, _ = structure.regressors(u, y)
+    pred = np.asarray(y, dtype=float).copy()
+    pred[len(pred) - len(Phi):] = Phi @ np.asarray(theta, dtype=float)
+    return pred
+
+
+def simulate(theta: np.ndarray, u: np.ndarray, y_init: np.ndarray,
+             structure: ArxStructure = ArxStructure()) -> np.ndarray:
+    """Free-run simulation of model (7) driven by ``u``, started from the first samples of
+    ``y_init`` (the measured output supplies the initial conditions only), m."""
+    from scipy.signal import lfilter, lfiltic
+    theta = np.asarray(theta, dtype=float)
+    u = np.asarray(u, dtype=float)
+    y_init = np.asarray(y_init, dtype=float)
+    s = structure
+    n = u.size
+    start = max(s.na, s.delay + s.nb - 1)
+    a = np.concatenate(([1.0], theta[:s.na]))
+    b = np.zeros(s.delay + s.nb)
+    b[s.delay:] = theta[s.na:s.na + s.nb]
+    d = theta[-1] if s.estimate_d else 0.0
+    # Input sequence including the constant disturbance as an extra unit input.
+    drive = lfilter(b, [1.0], u)
+    if d:
+        drive = drive + d
+    out = np.zeros(n)
+    out[:start] = y_init[:start]
+    if n <= start:
+        return out
+    # Run the recursion from `start` with initial conditions from the measured start.
+    past_y = y_init[start - 1::-1][:s.na] if start > 0 else np.zeros(0)
+    zi = lfiltic([1.0], a, past_y)
+    out[start:], _ = lfilter([1.0], a, drive[start:], zi=zi)
+    return out
+
+
+def rmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+
+
+def simulation_fit(theta: np.ndarray, u: np.ndarray, y: np.ndarray,
+                   structure: ArxStructure = ArxStructure()) -> float:
+    """Free-run fit ``1 − ‖y − ŷ_sim‖/‖y − mean(y)‖`` (1 = perfect, ≤ 0 = no better than the
+    mean), the MATLAB ``compare`` figure; non-finite simulations give −inf."""
+    y = np.asarray(y, dtype=float)
+    with np.errstate(all='ignore'):
+        sim = simulate(theta, u, y, structure)
+    if not np.all(np.isfinite(sim)):
+        return float('-inf')
+    spread = np.linalg.norm(y - y.mean())
+    if spread == 0:
+        return float('-inf')
+    return float(1.0 - np.linalg.norm(y - sim) / spread)
+
+
+def with_structure(config: EstimatorConfig, **structure_changes) -> EstimatorConfig:
+    """Copy of ``config`` with fields of its structure replaced."""
+    return replace(config, structure=replace(config.structure, **structure_changes))

@@ -1,0 +1,206 @@
+"""Core estimators (paper §3.2, DESIGN §5.2): bias, bias compensation, outliers, tracking,
+numerical robustness. No ROS."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from segment_lift_ros.core.identification import (
+    METHODS, ArxStructure, EstimatorConfig, RegressorBuffer, make_estimator, predict_one_step,
+    run_estimator, simulate, simulation_fit)
+
+# A known third-order ARX system: poles 0.9 and 0.6 ± 0.3j, b1 = 0.5.
+A_TRUE = np.array([-2.1, 1.58, -0.45])
+B_TRUE = 0.5
+THETA_TRUE = np.r_[A_TRUE, B_TRUE]
+
+
+def prbs(n: int, hold: int, rng: np.random.Generator) -> np.ndarray:
+    """±1 pseudo-random binary input held for ``hold`` samples."""
+    return np.repeat(rng.choice([-1.0, 1.0], size=n // hold + 1), hold)[:n]
+
+
+def arx_output(u: np.ndarray, a=A_TRUE, b=B_TRUE, d=0.0) -> np.ndarray:
+    """Noise-free output of y(k) + a1 y(k-1) + a2 y(k-2) + a3 y(k-3) = b u(k-1) + d."""
+    return lfilter([0.0, b], np.r_[1.0, a], u + d / b)
+
+
+def relative_errors(theta: np.ndarray, truth: np.ndarray = THETA_TRUE) -> np.ndarray:
+    return np.abs(theta[:truth.size] - truth) / np.abs(truth)
+
+
+@pytest.fixture(scope='module')
+def noisy_record():
+    """20,000 samples; white measurement noise on the output (σ = 0.3, output std ≈ 8),
+    so the equation error A(q)v is coloured; and a copy with 1 % spikes of ±20σ."""
+    rng = np.random.default_rng(7)
+    n = 20_000
+    u = prbs(n, 5, rng)
+    y = arx_output(u) + 0.3 * rng.standard_normal(n)
+    spikes = y.copy()
+    idx = rng.choice(n, size=n // 100, replace=False)
+    spikes[idx] += rng.choice([-1.0, 1.0], size=idx.size) * 20 * 0.3
+    return u, y, spikes
+
+
+CONFIG = EstimatorConfig(forgetting_factor=0.9999, window=20)
+
+
+@pytest.fixture(scope='module')
+def estimates(noisy_record):
+    u, y, spikes = noisy_record
+    return {method: (run_estimator(method, u, y, CONFIG, keep_history=False).theta,
+                     run_estimator(method, u, spikes, CONFIG, keep_history=False).theta)
+            for method in METHODS}
+
+
+def test_rls_is_biased_and_bias_compensation_recovers_true_parameters(estimates):
+    table = ['method     a1       a2       a3       b1     max rel. err']
+    for method, (theta, _) in estimates.items():
+        table.append(f'{method:<9}' + ''.join(f'{v:9.4f}' for v in theta)
+                     + f'   {relative_errors(theta).max():6.1%}')
+    print('\n' + '\n'.join(table))
+    # Errors-in-variables bias of plain least squares: far outside 5 %.
+    assert relative_errors(estimates['rls'][0]).max() > 0.25
+    for method in ('bcrls', 'improved'):
+        errors = relative_errors(estimates[method][0])
+        assert errors.max() < 0.05, (method, errors)
+
+
+def test_improved_bcrls_degrades_least_with_outliers(estimates):
+    worst = {m: relative_errors(with_spikes).max() for m, (_, with_spikes) in estimates.items()}
+    print('\nmax relative error with 1 % outliers:', {m: f'{e:.1%}' for m, e in worst.items()})
+    assert worst['improved'] < worst['bcrls'] < worst['rls']
+    assert worst['improved'] < 0.05
+
+
+def test_outlier_guard_limits_the_influence_of_spikes(noisy_record):
+    u, y, spikes = noisy_record
+    guarded = EstimatorConfig(forgetting_factor=0.9999, outlier_threshold=4.0)
+    plain = run_estimator('bcrls', u, spikes, CONFIG, keep_history=False)
+    result = run_estimator('bcrls', u, spikes, guarded, keep_history=False)
+    # The innovation std is ≈ σ·sqrt(1 + Σa²) ≈ 0.85, so ±6 spikes are ≈ 7 of it: most
+    # of the 200 are caught, almost none of the Gaussian samples (4σ: 6e-5 two-sided).
+    spike_count = len(u) // 100
+    assert 0.8 * spike_count < result.estimator.state.outliers < 1.2 * spike_count
+    assert relative_errors(result.theta).max() < 0.5 * relative_errors(plain.theta).max()
+    assert relative_errors(result.theta).max() < 0.05
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_forgetting_factor_tracks_a_parameter_step(method):
+    rng = np.random.default_rng(3)
+    n = 8_000
+    u = prbs(n, 4, rng)
+    a_after = np.array([-1.9, 1.25, -0.30])      # poles 0.75 and 0.575 ± 0.2j
+    first = arx_output(u[:n // 2])
+    # Continue the second system from the first one's state (same output history).
+    zi_y = first[-1:-4:-1]
+    from scipy.signal import lfiltic
+    zi = lfiltic([0.0, B_TRUE], np.r_[1.0, a_after], zi_y, u[n // 2 - 1::-1][:1])
+    second, _ = lfilter([0.0, B_TRUE], np.r_[1.0, a_after], u[n // 2:], zi=zi)
+    y = np.concatenate([first, second]) + 0.01 * rng.standard_normal(n)
+    truth_after = np.r_[a_after, B_TRUE]
+    tracking = run_estimator(method, u, y, EstimatorConfig(forgetting_factor=0.995, window=5))
+    frozen = run_estimator(method, u, y, EstimatorConfig(forgetting_factor=1.0, window=5))
+    half = n // 2 - 3                               # history row of sample n/2
+    assert relative_errors(tracking.history[half - 1]).max() < 0.05
+    assert relative_errors(tracking.theta, truth_after).max() < 0.05
+    # Without forgetting the estimate settles between the two systems.
+    assert relative_errors(frozen.theta, truth_after).max() > 0.10
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_anti_windup_bounds_covariance_when_excitation_vanishes(method):
+    rng = np.random.default_rng(5)
+    n = 3_000
+    u = prbs(n, 5, rng)
+    u[1000:2500] = 0.0                          # no excitation: the output settles to zero
+    y = arx_output(u) + 1e-3 * rng.standard_normal(n)
+    config = EstimatorConfig(forgetting_factor=0.98, window=5, p0=100.0)
+    est = make_estimator(method, config)
+    phi_all, target = config.structure.regressors(u, y)
+    traces = []
+    for phi, yk in zip(phi_all, target):
+        est.update(phi, yk)
+        traces.append(est.trace_p)
+    # 1,500 idle samples at λ = 0.98 would grow P by 0.98^-1500 ≈ 1e13 without the guard.
+    # Forgetting pauses above the cap, so one step can overshoot it by 1/λ at most.
+    assert max(traces) <= config.trace_cap / config.forgetting_factor * (1 + 1e-9)
+    assert est.state.frozen > 0
+    assert np.all(np.linalg.eigvalsh(est.state.P) > 0)
+    assert relative_errors(est.theta).max() < 0.05   # re-converged after excitation returned
+
+
+@pytest.mark.slow
+def test_covariance_stays_symmetric_positive_definite_over_an_hour_of_data():
+    """One hour at 100 Hz: excitation bursts and long holds, output noise, λ = 0.999."""
+    rng = np.random.default_rng(11)
+    n = 360_000
+    u = prbs(n, 5, rng)
+    for start in range(0, n, 60_000):             # 5 min cycles: 2 min excited, 3 min hold
+        u[start + 12_000:start + 60_000] = 0.02 * rng.standard_normal(48_000)
+    y = arx_output(u) + 0.05 * rng.standard_normal(n)
+    est = make_estimator('improved', EstimatorConfig(forgetting_factor=0.999, window=20))
+    phi_all, target = est.structure.regressors(u, y)
+    for phi, yk in zip(phi_all, target):
+        est.update(phi, yk)
+    P = est.state.P
+    assert np.allclose(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
+    assert np.linalg.eigvalsh(P)[0] > 0
+    assert est.state.p_resets == 0
+    assert np.all(np.isfinite(est.theta))
+    assert relative_errors(est.theta).max() < 0.05
+
+
+def test_regressor_buffer_streams_the_batch_regressors():
+    structure = ArxStructure(na=3, nb=2, delay=2, estimate_d=True)
+    rng = np.random.default_rng(0)
+    u, y = rng.standard_normal(50), rng.standard_normal(50)
+    batch, target = structure.regressors(u, y)
+    buffer = RegressorBuffer(structure)
+    streamed = [buffer.push(y[k], u[k - 1] if k > 0 else None) for k in range(50)]
+    assert all(phi is None for phi in streamed[:3])
+    assert np.array_equal(np.array(streamed[3:]), batch)
+    assert np.array_equal(target, y[3:])
+
+
+def test_configurable_order_delay_and_disturbance():
+    """Second order, two input taps, delay 2, constant disturbance d."""
+    rng = np.random.default_rng(2)
+    structure = ArxStructure(na=2, nb=2, delay=2, estimate_d=True)
+    a, b, d = np.array([-1.5, 0.7]), np.array([0.3, 0.2]), 0.05
+    u = prbs(5_000, 3, rng)
+    y = lfilter(np.r_[0.0, 0.0, b], np.r_[1.0, a], u) + lfilter([1.0], np.r_[1.0, a],
+                                                                  np.full(u.size, d))
+    truth = np.r_[a, b, d]
+    for method in METHODS:
+        theta = run_estimator(method, u, y, EstimatorConfig(structure=structure, window=5,
+                                                            forgetting_factor=1.0)).theta
+        assert np.allclose(theta, truth, rtol=1e-3, atol=1e-4), (method, theta)
+
+
+def test_simulation_with_true_parameters_reproduces_noise_free_output():
+    rng = np.random.default_rng(4)
+    u = prbs(2_000, 5, rng)
+    y = arx_output(u)
+    assert np.allclose(simulate(THETA_TRUE, u, y), y, atol=1e-9)
+    assert np.allclose(predict_one_step(THETA_TRUE, u, y), y, atol=1e-9)
+    assert simulation_fit(THETA_TRUE, u, y) > 0.999999
+    assert simulation_fit(THETA_TRUE * np.r_[1, 1, 1, 1.2], u, y) < 0.9
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_bad_sample_is_refused_and_changes_nothing(method):
+    est = make_estimator(method, EstimatorConfig(window=3))
+    est.update(np.array([0.1, 0.2, 0.3, 1.0]), 0.4)
+    before = (est.theta, est.state.P.copy(), est.state.samples)
+    with pytest.raises(ValueError):
+        est.update(np.array([0.1, np.nan, 0.3, 1.0]), 0.4)
+    with pytest.raises(ValueError):
+        est.update(np.array([0.1, 0.2, 0.3]), 0.4)
+    assert np.array_equal(est.theta, before[0]) and np.array_equal(est.state.P, before[1])
+    assert est.state.samples == before[2]
+    est.reset()
+    assert est.state.samples == 0 and np.all(est.theta == 0)
