@@ -128,7 +128,7 @@ class LiftStateMachine:
         """``estop``: any state -> ESTOP at once."""
         if self.state is LiftState.ESTOP:
             return self._stay(True, 'already in ESTOP')
-        return self._go(LiftState.ESTOP, 'ESTOP: valves to zero, latched until reset')
+        return self._go(LiftState.ESTOP, 'valves to zero, latched until reset')
 
     def fault(self, reason: str) -> Transition:
         """An interlock tripped: IDLE/HOLDING/MOVING -> FAULT with ``reason``. In FAULT the
