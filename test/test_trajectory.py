@@ -95,6 +95,12 @@ def test_replanning_mid_move_is_continuous():
     # Before the switch it is still the first plan.
     np.testing.assert_allclose(trajectory.sample(0.5)[0], first.sample(0.5)[0], atol=1e-12)
     np.testing.assert_allclose(trajectory.final_position, [0.12, 0.121], atol=1e-9)
+    # Dropping what ended before a time changes nothing from that time on.
+    trimmed = trajectory.trimmed(t_switch + 0.5)
+    assert len(trimmed.segment_end_times()) == 1
+    for t in np.arange(t_switch + 0.5, trajectory.end_time + 1.0, 0.37):
+        for a, b in zip(trimmed.sample(t), trajectory.sample(t)):
+            np.testing.assert_allclose(a, b, atol=1e-12)
 
 
 def test_time_from_start_is_honoured_as_minimum_duration():

@@ -206,6 +206,16 @@ class ReferenceTrajectory:
             return ReferenceTrajectory(self._initial, kept)
         return ReferenceTrajectory(self._initial, kept + list(other._pieces))
 
+    def trimmed(self, t: float) -> 'ReferenceTrajectory':
+        """The same reference for times >= ``t``, without the pieces that ended before it
+        (keeps a long-running manager's replanned trajectory from growing)."""
+        kept = [p for p in self._pieces if p.t_end > t]
+        if len(kept) == len(self._pieces):
+            return self
+        if not kept:
+            return ReferenceTrajectory.hold(self._final_position)
+        return ReferenceTrajectory(MotionState(*self.sample(t)), kept)
+
     def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(min, max) position (m) per cylinder over the whole trajectory, including any
         overshoot inside a ruckig profile (conservative for truncated pieces)."""

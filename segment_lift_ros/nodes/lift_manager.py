@@ -357,7 +357,8 @@ class LiftManagerNode(Node):
             return
         self._goal_count += 1
         self._goal_id = f'goal-{self._goal_count}'
-        self._trajectory = result.trajectory
+        # Pieces that ended a control period before now are never sampled again.
+        self._trajectory = result.trajectory.trimmed(self._latest_t - self._p['control_period'])
         self._motion_end = result.end_time
         self.get_logger().info(f'{self._goal_id} accepted: {result.describe()}')
         self._after_transition(self._machine.start_motion(), force_status=True)
@@ -391,7 +392,8 @@ class LiftManagerNode(Node):
             except PlanningError as err:
                 self.get_logger().error(f'stop profile failed ({err}): holding here')
                 stop = ReferenceTrajectory.hold(self._trajectory.state_at(now).position)
-            self._trajectory = self._trajectory.spliced(now, stop)
+            self._trajectory = self._trajectory.spliced(now, stop).trimmed(
+                now - self._p['control_period'])
             self._motion_end = max(self._trajectory.end_time, now)
             self.get_logger().info(f'stopping: at rest in {self._motion_end - now:.2f} s')
             self._publish_status()
