@@ -89,6 +89,14 @@ class Outcome(enum.IntEnum):
 
 
 USED_OUTCOMES = (Outcome.ACCEPTED, Outcome.INITIALISED, Outcome.REINITIALISED)
+# Plain ints for the per-step arrays (enum attribute access is slow in a 100 Hz loop).
+_ACCEPTED, _INITIALISED, _REINITIALISED, _REJECTED, _INVALID, _HELD, _IGNORED = (
+    int(o) for o in Outcome)
+
+
+def was_used(outcome) -> np.ndarray:
+    """True where an ``Outcome`` array says the sample entered the estimate."""
+    return np.asarray(outcome) <= _REINITIALISED
 
 
 @dataclass(frozen=True)
@@ -207,7 +215,8 @@ class DisplacementKalman:
     def __init__(self, config: KalmanConfig | None = None, n: int = 2) -> None:
         self.config = config if config is not None else KalmanConfig()
         self.n = int(n)
-        self.last_outcome = np.full(self.n, Outcome.IGNORED, dtype=np.int64)
+        self.last_outcome = np.full(self.n, _IGNORED, dtype=np.int64)
+        self._transition_cache: tuple = (None, None)
         self.reset()
 
     # --- state -------------------------------------------------------------------------
@@ -223,7 +232,7 @@ class DisplacementKalman:
                                  consecutive_rejections=np.zeros(self.n, dtype=np.int64),
                                  counts=FilterCounts.zeros(self.n),
                                  rejected_run=[[] for _ in range(self.n)])
-        self.last_outcome[:] = Outcome.IGNORED
+        self.last_outcome[:] = _IGNORED
 
     def configure(self, config: KalmanConfig) -> None:
         """Change the tuning live; the state is kept when the model order is unchanged."""
@@ -283,7 +292,10 @@ class DisplacementKalman:
         return previous is None or index > previous, index
 
     def _predict(self, dt: float) -> None:
-        F, Qn = transition(self.config.model, dt)
+        key = (self.config.model, dt)
+        if self._transition_cache[0] != key:         # dt is nearly always the loop period
+            self._transition_cache = (key, transition(*key))
+        F, Qn = self._transition_cache[1]
         s = self.state
         s.x = s.x @ F.T
         s.P = F @ s.P @ F.T + self.config.process_noise * Qn
@@ -313,7 +325,7 @@ class DisplacementKalman:
         accepted = np.zeros(self.n, dtype=bool)
         if s.t is not None and t - s.t <= 0.0:
             s.counts.ignored_steps += 1
-            self.last_outcome[:] = Outcome.IGNORED
+            self.last_outcome[:] = _IGNORED
             return self.position, self.velocity, accepted
 
         new_sample, index = self._is_new_sample(t)
@@ -321,16 +333,14 @@ class DisplacementKalman:
             self._predict(t - s.t)
         s.t, s.sample_index = t, index
 
-        outcome = np.full(self.n, Outcome.HELD if not new_sample else Outcome.INVALID,
-                          dtype=np.int64)
+        outcome = np.full(self.n, _INVALID if new_sample else _HELD, dtype=np.int64)
         if new_sample:
-            outcome[~valid] = Outcome.INVALID
             # First valid sample of a cylinder: take it as the position.
             first = valid & ~s.initialised
             if np.any(first):
                 self._reinitialise(first, y)
                 s.initialised |= first
-                outcome[first] = Outcome.INITIALISED
+                outcome[first] = _INITIALISED
             candidate = valid & ~first
             if np.any(candidate):
                 r = c.measurement_noise ** 2
@@ -352,14 +362,14 @@ class DisplacementKalman:
                         s.rejected_run[i].append((t, float(y[i])))
                     elif update[i] or reinit[i]:
                         s.rejected_run[i].clear()
-                outcome[update] = Outcome.ACCEPTED
-                outcome[reject] = Outcome.REJECTED
-                outcome[reinit] = Outcome.REINITIALISED
+                outcome[update] = _ACCEPTED
+                outcome[reject] = _REJECTED
+                outcome[reinit] = _REINITIALISED
                 s.counts.rejected += reject
                 s.counts.reinitialised += reinit
-            accepted = np.isin(outcome, USED_OUTCOMES)
+            accepted = outcome <= _REINITIALISED
             s.counts.accepted += accepted
-            s.counts.invalid += outcome == Outcome.INVALID
+            s.counts.invalid += outcome == _INVALID
         else:
             s.counts.held += 1
         self.last_outcome[:] = outcome
@@ -372,9 +382,8 @@ class DisplacementKalman:
         P = s.P[mask]
         K = P[:, :, 0] / S[mask, None]                      # (k, m)
         s.x[mask] = s.x[mask] + K * nu[mask, None]
-        H = np.zeros(m)
-        H[0] = 1.0
-        A = np.eye(m)[None] - K[:, :, None] * H[None, None, :]   # I - K H
+        A = np.broadcast_to(np.eye(m), P.shape).copy()      # I - K H, H = [1, 0(, 0)]
+        A[:, :, 0] -= K
         P = A @ P @ np.swapaxes(A, 1, 2) + r * K[:, :, None] * K[:, None, :]
         s.P[mask] = 0.5 * (P + np.swapaxes(P, 1, 2))
 
@@ -436,4 +445,4 @@ def filter_series(t, y, config: KalmanConfig | None = None,
 
 
 __all__ = ['DisplacementKalman', 'FilterCounts', 'KalmanConfig', 'KalmanState', 'MODELS',
-           'Outcome', 'USED_OUTCOMES', 'filter_series', 'transition']
+           'Outcome', 'USED_OUTCOMES', 'filter_series', 'transition', 'was_used']

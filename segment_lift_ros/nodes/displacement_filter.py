@@ -23,7 +23,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from segment_lift_ros import contract
-from segment_lift_ros.core.filtering import DisplacementKalman, KalmanConfig, Outcome
+from segment_lift_ros.core.filtering import (DisplacementKalman, KalmanConfig, Outcome,
+                                             was_used)
 from segment_lift_ros.nodes import _runtime
 
 NODE_NAME = 'displacement_filter'
@@ -166,8 +167,7 @@ class DisplacementFilterNode(Node):
     def _count(self, outcome: np.ndarray) -> None:
         self._last_outcome = outcome.copy()
         c = self._per_cylinder
-        c['accepted'] += np.isin(outcome, (Outcome.ACCEPTED, Outcome.INITIALISED,
-                                           Outcome.REINITIALISED))
+        c['accepted'] += was_used(outcome)
         c['rejected'] += outcome == Outcome.REJECTED
         c['invalid'] += outcome == Outcome.INVALID
         c['held'] += outcome == Outcome.HELD
