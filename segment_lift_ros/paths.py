@@ -18,7 +18,7 @@ def config_dir() -> Path:
             share = Path(get_package_share_directory(PACKAGE)) / 'config'
             if share.is_dir():
                 return share
-        except PackageNotFoundError:
+        except (PackageNotFoundError, OSError, ValueError):
             pass
     except ImportError:  # pragma: no cover - ament_index ships with rclpy
         pass

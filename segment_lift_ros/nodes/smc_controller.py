@@ -1,0 +1,107 @@
+"""``smc_controller``: one cylinder's controller (``side:=left|right``), DESIGN §5.3–5.4.
+
+Subscribes ``filtered/displacement`` and ``reference``; computes step k when it holds both
+stamped t_k and publishes ``<side>/control_effort`` (valve-current demand, A) with that stamp.
+A reference without points (no motion authority) resets the controller and answers 0 A.
+The law is picked by ``method`` (pid | smc | proposed | proposed_dz; see core/methods.py);
+with ``adaptive: true`` the nominal model follows the identifier's ``<side>/model``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from .. import contract
+from ..core import methods
+from ._runtime import declare, run_node
+from ._stamps import StampJoiner
+
+
+class SMCControllerNode(Node):
+    def __init__(self, node_name: str = 'smc_controller', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        self.side = contract.check_side(declare(self, 'side', 'left',
+                                                'which cylinder this controller drives: left|right',
+                                                read_only=True))
+        self.index = contract.side_index(self.side)
+        self.params = methods.declare_all(lambda *a: declare(self, *a))
+        self.adaptive = declare(self, 'adaptive', False,
+                                'follow the identifier\'s <side>/model (discrete eq. 7 -> eq. 16)')
+        self.controller = methods.build_controller(self.params, self.side)
+        self.period = float(self.params['period'])
+        self.last_demand = 0.0
+        self._logged: set[str] = set()
+        self.pub = self.create_publisher(JointState, contract.effort_topic(self.side),
+                                         contract.LOOP_QOS)
+        self.joiner = StampJoiner(('filtered', 'reference'), self._compute, self.pub.publish)
+        self.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, self._on_filtered,
+                                 contract.LOOP_QOS)
+        self.create_subscription(JointTrajectory, contract.REFERENCE, self._on_reference,
+                                 contract.LOOP_QOS)
+        self.create_subscription(Float64MultiArray, contract.model_topic(self.side),
+                                 self._on_model, contract.LATCHED_QOS)
+        self.get_logger().info(f'{self.side} controller ready (method {self.params["method"]})')
+
+    def _on_filtered(self, msg: JointState) -> None:
+        try:
+            sample = contract.read_joint_state(msg, require=('position', 'velocity'))
+        except contract.ContractError as err:
+            self._log_once('filtered', f'filtered/displacement ignored: {err}')
+            return
+        self.joiner.add('filtered', sample.stamp_ns, sample)
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            reference = contract.read_reference(msg)
+        except contract.ContractError as err:
+            self._log_once('reference', f'reference ignored: {err}')
+            return
+        self.joiner.add('reference', contract.stamp_to_ns(msg.header.stamp), reference)
+
+    def _compute(self, stamp: int, inputs: dict) -> JointState:
+        sample, reference = inputs['filtered'], inputs['reference']
+        i = self.index
+        if reference is None:
+            self.controller.reset()
+            self.last_demand = 0.0
+        else:
+            self.last_demand = self.controller.update(
+                float(sample.position[i]), float(sample.velocity[i]), float(reference.position[i]),
+                float(reference.velocity[i]), float(reference.acceleration[i]), self.last_demand)
+        return contract.make_effort(stamp, self.side, self.last_demand)
+
+    def _on_model(self, msg: Float64MultiArray) -> None:
+        if not self.adaptive:
+            return
+        try:
+            theta = contract.read_model(msg)
+            from ..core.model_conversion import discrete_to_continuous
+            model = discrete_to_continuous(theta, self.period)
+            if not hasattr(self.controller, 'set_model'):
+                return
+            from ..core.smc import NominalModel
+            nominal = NominalModel(float(model.aa0), float(model.aa1), float(model.aa2),
+                                   float(model.bb0))
+            if not (np.isfinite([nominal.aa0, nominal.aa1, nominal.aa2, nominal.bb0]).all()
+                    and nominal.bb0 > 0):
+                raise ValueError(f'converted model unusable: {nominal}')
+            self.controller.set_model(nominal)
+            self.get_logger().info(f'switched to identified model {nominal}')
+        except (contract.ContractError, ValueError, ImportError) as err:
+            self._log_once('model', f'model ignored: {err}')
+
+    def _log_once(self, key: str, text: str) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            self.get_logger().warning(text)
+
+
+def main(args=None) -> int:
+    return run_node(SMCControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
