@@ -2,6 +2,8 @@
 numerical robustness. No ROS."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.signal import lfilter
@@ -135,23 +137,35 @@ def test_anti_windup_bounds_covariance_when_excitation_vanishes(method):
 
 @pytest.mark.slow
 def test_covariance_stays_symmetric_positive_definite_over_an_hour_of_data():
-    """One hour at 100 Hz: excitation bursts and long holds, output noise, λ = 0.999."""
+    """One hour at 100 Hz: excitation bursts and long holds with sensor noise only."""
     rng = np.random.default_rng(11)
     n = 360_000
     u = prbs(n, 5, rng)
-    for start in range(0, n, 60_000):             # 5 min cycles: 2 min excited, 3 min hold
-        u[start + 12_000:start + 60_000] = 0.02 * rng.standard_normal(48_000)
+    for start in range(0, n, 60_000):             # 10 min cycles: 2 min excited, 8 min hold
+        u[start + 12_000:start + 60_000] = 0.0
     y = arx_output(u) + 0.05 * rng.standard_normal(n)
-    est = make_estimator('improved', EstimatorConfig(forgetting_factor=0.999, window=20))
-    phi_all, target = est.structure.regressors(u, y)
-    for phi, yk in zip(phi_all, target):
-        est.update(phi, yk)
-    P = est.state.P
+    config = EstimatorConfig(forgetting_factor=0.999, window=20, min_input_std=0.1)
+    result = run_estimator('improved', u, y, config, keep_history=False)
+    state = result.estimator.state
+    P = state.P
     assert np.allclose(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
     assert np.linalg.eigvalsh(P)[0] > 0
-    assert est.state.p_resets == 0
-    assert np.all(np.isfinite(est.theta))
-    assert relative_errors(est.theta).max() < 0.05
+    assert state.p_resets == 0
+    assert state.gated > 0.7 * n                   # the holds were not learnt from
+    assert relative_errors(result.theta).max() < 0.05
+
+
+def test_excitation_gate_keeps_the_model_through_a_noise_only_hold():
+    rng = np.random.default_rng(12)
+    n = 12_000
+    u = prbs(n, 5, rng)
+    u[4_000:] = 0.0                                 # long hold: only sensor noise remains
+    y = arx_output(u) + 0.05 * rng.standard_normal(n)
+    base = EstimatorConfig(forgetting_factor=0.998, window=20)
+    gated = run_estimator('improved', u, y, replace(base, min_input_std=0.1), keep_history=False)
+    ungated = run_estimator('improved', u, y, base, keep_history=False)
+    assert relative_errors(gated.theta).max() < 0.05
+    assert relative_errors(ungated.theta).max() > 0.2     # forgot the model in the hold
 
 
 def test_regressor_buffer_streams_the_batch_regressors():

@@ -52,6 +52,10 @@ Numerical safeguards (all estimators, over hours of data):
   ``check_every`` updates); a failed check resets P to ``p0·I`` and counts ``p_resets``.
 * Anti-windup: when trace(P) exceeds ``p_max`` (poor excitation with λ < 1 makes P grow as
   λ⁻ᵏ in unexcited directions) the update does not forget (λ = 1 for that step).
+* Excitation gate (streaming path, ``min_input_std``): while the standard deviation of the
+  input over the last ``excitation_window`` samples is below the threshold the estimator
+  does not learn (θ, P, J frozen). Without it, a long hold with sensor noise only is "data"
+  in which the output lags are pure noise, and a forgetting estimator forgets the model.
 * Optional outlier guard in the streaming path :meth:`RLSFF.step` (``outlier_threshold`` c,
   off by default so the three methods stay the paper's): a sample whose a-priori innovation
   exceeds c times the running innovation RMS is winsorised — replaced by the prediction
@@ -204,6 +208,8 @@ class EstimatorConfig:
     check_every: updates between full Cholesky checks of P.
     bc_margin: bound on the contraction ``N σ̂² ρ(PQ)`` of the bias-compensation recursion
         (< 1); lower = less compensation in poorly excited directions.
+    min_input_std: input standard deviation (A) below which learning pauses, None = off.
+    excitation_window: samples over which the input standard deviation is measured.
     theta0: initial θ (default zeros).
     """
 
@@ -216,6 +222,8 @@ class EstimatorConfig:
     outlier_threshold: float | None = None
     check_every: int = 500
     bc_margin: float = 0.99
+    min_input_std: float | None = None
+    excitation_window: int = 100
     theta0: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
@@ -231,6 +239,10 @@ class EstimatorConfig:
             raise ValueError(f'outlier_threshold must be > 0 or None, got {self.outlier_threshold}')
         if not (0.0 < self.bc_margin < 1.0):
             raise ValueError(f'bc_margin must be in (0, 1), got {self.bc_margin}')
+        if self.min_input_std is not None and not self.min_input_std >= 0:
+            raise ValueError(f'min_input_std must be >= 0 or None, got {self.min_input_std}')
+        if not self.excitation_window >= 1:
+            raise ValueError(f'excitation_window must be >= 1, got {self.excitation_window}')
         if self.theta0 is not None and len(self.theta0) != self.structure.n_params:
             raise ValueError(f'theta0 needs {self.structure.n_params} values')
 
@@ -253,7 +265,11 @@ class EstimatorState:
     sigma2: float = 0.0         # σ̂², estimated output-noise variance (m²)
     innovation: float = 0.0     # last a-priori innovation ε (m)
     innovation_ms: float = 0.0  # running mean square of ε (≈ 200-sample memory, m²)
-    outliers: int = 0           # samples winsorised by the outlier guard
+    outliers: int = 0           # samples rejected by the outlier guard
+    gated: int = 0              # samples not learnt from (input excitation below threshold)
+    u_mean: float = 0.0         # running mean of the input (A), excitation gate
+    u_ms: float = 0.0           # running mean square of the input deviation (A²)
+    learning: bool = True       # the excitation gate is open
     p_resets: int = 0           # covariance resets after a failed check
     frozen: int = 0             # updates that skipped forgetting (anti-windup)
 
@@ -261,7 +277,7 @@ class EstimatorState:
 @dataclass(frozen=True)
 class UpdateResult:
     innovation: float   # a-priori innovation ε(k) = y(k) − φ(k)ᵀθ̂(k−1) of the raw sample (m)
-    outlier: bool = False   # the sample was winsorised by the guard (step() only)
+    outlier: bool = False   # the sample was rejected by the outlier guard (step() only)
 
 
 # --- estimators -----------------------------------------------------------------------
@@ -305,10 +321,17 @@ class RLSFF:
         if not np.isfinite(y_k) or (u_prev is not None and not np.isfinite(u_prev)):
             raise ValueError(f'y and u must be finite, got y={y_k}, u={u_prev}')
         phi = self.regressor.build(u_prev)
+        st, c = self.state, self.config.outlier_threshold
+        if u_prev is not None:
+            alpha = 1.0 / self.config.excitation_window
+            deviation = u_prev - st.u_mean
+            st.u_mean += alpha * deviation
+            st.u_ms += alpha * (deviation * deviation - st.u_ms)
+        if self.config.min_input_std is not None:
+            st.learning = st.u_ms >= self.config.min_input_std ** 2
         if phi is None:
             self.regressor.append(y_k)
             return None
-        st, c = self.state, self.config.outlier_threshold
         prediction = float(phi @ st.theta_ls)
         eps = float(y_k) - prediction
         if (c is not None and st.samples >= self.config.warmup and st.innovation_ms > 0
@@ -375,6 +398,10 @@ class RLSFF:
         """Eqs. 10–12 on (φ, y) with the covariance guards; ``innovation`` is the raw
         sample's, for the diagnostics."""
         cfg, st = self.config, self.state
+        if not st.learning:
+            st.gated += 1
+            st.innovation = innovation
+            return
         lam = cfg.forgetting_factor
         P = st.P
         if lam < 1.0 and P.trace() > cfg.trace_cap:
