@@ -148,3 +148,16 @@ def test_parameters_are_described_validated_and_applied_live(ros_env):
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_sample_detection_parameter_reaches_the_filter(ros_env):
+    rclpy.init()
+    try:
+        node = DisplacementFilterNode(namespace=NAMESPACE, parameter_overrides=[
+            Parameter('sensor_period', value=0.1), Parameter('sample_detection', value='change')])
+        assert node._filter.config.sensor_period == 0.1
+        assert node._filter.config.sample_detection == 'change'
+        assert not node.set_parameters([Parameter('sample_detection', value='x')])[0].successful
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

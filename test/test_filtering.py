@@ -214,3 +214,32 @@ def test_wrong_shapes_and_stamps_are_refused_without_changing_state():
         kf.step(float('nan'), [0.1, 0.2])
     np.testing.assert_array_equal(kf.state.x, x)
     assert kf.state.t == 0.0
+
+
+def test_change_detection_follows_a_sensor_of_unknown_phase_where_clock_lags():
+    t, truth, z = ramp(duration=4.0)
+    # The sensor samples at 0.04 + 0.1 k s (real time: its phase is not the stamps').
+    sample_times = 0.04 + 0.1 * np.floor((t - 0.04) / 0.1 + 1e-9)
+    index = np.clip(np.round(sample_times / DT).astype(int), 0, None)
+    z_held = z[index]
+    after = t >= 1.0
+    errors = {}
+    for detection in ('clock', 'change'):
+        pos, vel, accepted = filter_series(t, z_held, KalmanConfig(
+            sensor_period=0.1, sample_detection=detection, initial_position=0.1))
+        errors[detection] = np.mean(pos[after, 0] - truth[after])
+        if detection == 'change':
+            assert accepted[:, 0].sum() == pytest.approx(40, abs=1)
+            assert np.max(np.abs(pos[after, 0] - truth[after])) < 0.2e-3
+            assert np.max(np.abs(vel[after, 0] - SPEED)) < 1e-3
+    # clock takes each value 0.06 s late: a lag of v * 0.06 s = 0.42 mm.
+    assert errors['clock'] == pytest.approx(-SPEED * 0.06, abs=0.1e-3)
+    assert abs(errors['change']) < 0.05e-3       # noise std of the mean ~ 0.01 mm
+
+
+def test_change_detection_still_updates_a_cylinder_at_rest_every_sensor_period():
+    t = np.arange(0.0, 2.0, DT)
+    z = np.full(t.size, 0.3)          # quantised sensor at rest: every sample reads the same
+    _, _, accepted = filter_series(t, z, KalmanConfig(sensor_period=0.1,
+                                                      sample_detection='change'))
+    assert np.flatnonzero(accepted[:, 0]).tolist() == list(range(0, t.size, 10))

@@ -39,10 +39,16 @@ filter per cylinder, vectorised over the two cylinders (joint order left, right)
 
 * ``sensor_period`` > 0: the sensor produces a new value only every ``sensor_period``
   seconds (bench: 0.1 s) while the loop runs faster (0.01 s) and the plant repeats the last
-  value in between. Only a step whose stamp crosses a multiple of ``sensor_period``
-  (``floor(t/T)`` increases) is a measurement update, at that step's stamp; the others are
-  predictions. Re-using a held value as a fresh measurement would pull the estimate toward
-  a stair-case and bias the velocity low; predicting across the hold does not.
+  value in between. Only a step carrying a new sample is a measurement update, at that
+  step's stamp; the others are predictions. Re-using a held value as a fresh measurement
+  would pull the estimate toward a stair-case; predicting across the hold does not.
+  ``sample_detection='clock'`` (default): a new sample is a stamp that crosses a multiple
+  of ``sensor_period`` (``floor(t/T)`` increases) — right when the sensor samples at k·T,
+  as the lockstep plant does from t = 0. If the sensor's phase is unknown (real time, wall
+  stamps) a held value would be taken up to one period late, a lag bias of up to v·T
+  (0.7 mm at 7 mm/s, 0.1 s): use ``'change'``, where a new sample is a reading that
+  differs from the previous one, or one that comes ``sensor_period`` after the last new
+  sample (a cylinder at rest reads the same value again).
 
 Tuning (σ_m = 0.05 mm; measured with this module; "ramp" = worst max |velocity error| over
 t ∈ [1, 3] s of a 7 mm/s ramp, 100 noise seeds; "lag" = peak position / velocity error of a
@@ -72,8 +78,11 @@ from dataclasses import dataclass
 import numpy as np
 
 MODELS = ('cv', 'ca')
+SAMPLE_DETECTIONS = ('clock', 'change')
 # Variance (m²) of the position before the first sample: "anywhere on a 1.2 m stroke".
 _UNKNOWN_POSITION_VARIANCE = 1.0
+# A sample due "sensor_period after the last one" may come this much early (s).
+_PERIOD_TOLERANCE = 1e-6
 
 
 class Outcome(enum.IntEnum):
@@ -115,6 +124,10 @@ class KalmanConfig:
     gate_min_abs: innovations below this never count as spikes (m).
     max_rejections: consecutive rejections after which the filter re-initialises (-).
     sensor_period: sensor sample period (s); 0 = every step is a new sample.
+    sample_detection: with sensor_period > 0, how a new sample is recognised: ``'clock'``
+        (the stamp crosses a multiple of sensor_period: exact in lockstep, where the sensor
+        samples at k·T) or ``'change'`` (the reading differs from the previous one, or
+        sensor_period has passed since the last new sample: for a sensor of unknown phase).
     initial_position: estimate before the first valid sample (m).
     initial_velocity_variance: variance of the velocity at (re)initialisation ((m/s)²).
     initial_acceleration_variance: same for the acceleration, ``'ca'`` only ((m/s²)²).
@@ -127,6 +140,7 @@ class KalmanConfig:
     gate_min_abs: float = 0.002
     max_rejections: int = 5
     sensor_period: float = 0.0
+    sample_detection: str = 'clock'
     initial_position: float = 0.0
     initial_velocity_variance: float = 4e-4
     initial_acceleration_variance: float = 1e-2
@@ -135,6 +149,9 @@ class KalmanConfig:
         problems = []
         if self.model not in MODELS:
             problems.append(f'model must be one of {MODELS}, got {self.model!r}')
+        if self.sample_detection not in SAMPLE_DETECTIONS:
+            problems.append(f'sample_detection must be one of {SAMPLE_DETECTIONS}, got '
+                            f'{self.sample_detection!r}')
         positive = ('measurement_noise', 'gate_sigma', 'initial_velocity_variance',
                     'initial_acceleration_variance')
         non_negative = ('process_noise', 'gate_min_abs', 'sensor_period')
@@ -201,7 +218,9 @@ class KalmanState:
     consecutive_rejections: np.ndarray  # (n,) int
     counts: FilterCounts
     t: float | None = None              # stamp of the last step (s)
-    sample_index: int | None = None     # floor(t / sensor_period) at the last step
+    sample_index: int | None = None     # floor(t / sensor_period) at the last step (clock)
+    last_reading: np.ndarray | None = None  # (n,) previous raw reading (change)
+    last_fresh: np.ndarray | None = None    # (n,) stamp of the last fresh sample (change)
     # Per cylinder, the (t, y) of the current run of consecutive rejected samples.
     rejected_run: list[list[tuple[float, float]]] | None = None
 
@@ -231,7 +250,9 @@ class DisplacementKalman:
         self.state = KalmanState(x=x, P=P, initialised=np.zeros(self.n, dtype=bool),
                                  consecutive_rejections=np.zeros(self.n, dtype=np.int64),
                                  counts=FilterCounts.zeros(self.n),
-                                 rejected_run=[[] for _ in range(self.n)])
+                                 rejected_run=[[] for _ in range(self.n)],
+                                 last_reading=np.full(self.n, np.nan),
+                                 last_fresh=np.full(self.n, np.nan))
         self.last_outcome[:] = _IGNORED
 
     def configure(self, config: KalmanConfig) -> None:
@@ -281,15 +302,26 @@ class DisplacementKalman:
 
     # --- one step ------------------------------------------------------------------------
 
-    def _is_new_sample(self, t: float) -> tuple[bool, int | None]:
-        """sensor_period logic: has the stamp crossed a multiple of the sensor period?"""
-        period = self.config.sensor_period
+    def _fresh_samples(self, t: float, y: np.ndarray) -> np.ndarray:
+        """sensor_period logic: which cylinders carry a new sensor sample at stamp t?"""
+        c, s = self.config, self.state
+        period = c.sensor_period
         if period <= 0:
-            return True, None
-        # Integer nanoseconds, so that t = 0.3 with T = 0.1 is sample 3, not 2.999...
-        index = int(round(t * 1e9)) // max(int(round(period * 1e9)), 1)
-        previous = self.state.sample_index
-        return previous is None or index > previous, index
+            return np.ones(self.n, dtype=bool)
+        if c.sample_detection == 'clock':
+            # Integer nanoseconds, so that t = 0.3 with T = 0.1 is sample 3, not 2.999...
+            index = int(round(t * 1e9)) // max(int(round(period * 1e9)), 1)
+            fresh = s.sample_index is None or index > s.sample_index
+            s.sample_index = index
+            return np.full(self.n, fresh)
+        # 'change': a held repeat is bit-identical to the previous reading.
+        with np.errstate(invalid='ignore'):
+            changed = ~(y == s.last_reading)
+        due = ~(t - s.last_fresh < period - _PERIOD_TOLERANCE)   # NaN (never) -> due
+        fresh = changed | due
+        s.last_reading = y.copy()
+        s.last_fresh = np.where(fresh, t, s.last_fresh)
+        return fresh
 
     def _predict(self, dt: float) -> None:
         key = (self.config.model, dt)
@@ -328,13 +360,14 @@ class DisplacementKalman:
             self.last_outcome[:] = _IGNORED
             return self.position, self.velocity, accepted
 
-        new_sample, index = self._is_new_sample(t)
+        fresh = self._fresh_samples(t, y)
         if s.t is not None:
             self._predict(t - s.t)
-        s.t, s.sample_index = t, index
+        s.t = t
 
-        outcome = np.full(self.n, _INVALID if new_sample else _HELD, dtype=np.int64)
-        if new_sample:
+        outcome = np.where(fresh, _INVALID, _HELD).astype(np.int64)
+        valid &= fresh
+        if np.any(fresh):
             # First valid sample of a cylinder: take it as the position.
             first = valid & ~s.initialised
             if np.any(first):
@@ -370,8 +403,7 @@ class DisplacementKalman:
             accepted = outcome <= _REINITIALISED
             s.counts.accepted += accepted
             s.counts.invalid += outcome == _INVALID
-        else:
-            s.counts.held += 1
+        s.counts.held += ~fresh
         self.last_outcome[:] = outcome
         return self.position, self.velocity, accepted
 
@@ -445,4 +477,5 @@ def filter_series(t, y, config: KalmanConfig | None = None,
 
 
 __all__ = ['DisplacementKalman', 'FilterCounts', 'KalmanConfig', 'KalmanState', 'MODELS',
-           'Outcome', 'USED_OUTCOMES', 'filter_series', 'transition', 'was_used']
+           'SAMPLE_DETECTIONS', 'Outcome', 'USED_OUTCOMES', 'filter_series', 'transition',
+           'was_used']

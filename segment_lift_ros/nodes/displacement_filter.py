@@ -46,6 +46,10 @@ FILTER_PARAMETERS = (
     ('sensor_period', 0.0, 'sensor sample period (s): only stamps crossing a multiple of it '
      'are new measurements, the plant repeats the last sample in between; 0 = every '
      'message is a new sample', 0.0, 10.0),
+    ('sample_detection', 'clock', "with sensor_period > 0, how a new sample is recognised: "
+     "'clock' = stamp crosses a multiple of sensor_period (lockstep plant, sensor sampling at "
+     "k·sensor_period); 'change' = the reading changed or sensor_period passed since the last "
+     'new sample (a sensor of unknown phase, real time)'),
     ('initial_position', 0.0, 'estimate published before the first valid sample (m)',
      0.0, 1.2),
     ('initial_velocity_variance', 4e-4, 'velocity variance at (re)initialisation ((m/s)²)',
