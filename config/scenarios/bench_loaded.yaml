@@ -9,6 +9,7 @@ params:
       com_offset: 0.15
   lift_manager:
     default_speed: 0.007
+    enable_on_start: true
 script:
   - {at: 0.3, action: enable}
   - {at: 1.0, action: move, positions: [0.14, 0.14]}

@@ -91,6 +91,10 @@ class LiftManagerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._p = _runtime.declare_many(self, PARAMETERS)
         self._p['status_period'] = _runtime.declare(self, *STATUS_PERIOD, read_only=True)
+        self._enable_on_start = _runtime.declare(
+            self, 'enable_on_start', False, 'simulation convenience: enable (HOLDING) at the '
+            'first measurement, so a lockstep run does not depend on when a service call '
+            'lands; a machine keeps false and is enabled by its orchestrator', read_only=True)
         self._config = ValidationConfig(**{k: self._p[k] for k in CONFIG_KEYS})
         self._planner = TrajectoryPlanner(self._config.limits())
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -247,6 +251,11 @@ class LiftManagerNode(Node):
             self.get_logger().info('filtered measurements flow again (wall clock)')
             self._publish_status()
         self._sync_error = float(y[0] - y[1])
+        if self._enable_on_start:
+            self._enable_on_start = False
+            if self._machine.state is LiftState.IDLE:
+                self._after_transition(self._machine.enable(True))
+                self._hold_here()
 
         fault = self._position_fault(y)
         reference = None

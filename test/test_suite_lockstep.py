@@ -1,0 +1,148 @@
+"""The whole suite in lockstep: separate processes vs one process, and refused commands."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros]
+
+
+@pytest.fixture
+def rclpy_context(ros_env):
+    import rclpy
+    rclpy.init(args=['test'])
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.mark.slow
+def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers(ros_env, tmp_path):
+    from segment_lift_ros.tools.analyze import analyze_bags
+    from segment_lift_ros.tools.bagdata import load_run
+    from segment_lift_ros.tools.launcher import RunConfig, run
+    from segment_lift_ros.tools.scenario import load_scenario
+
+    results, runs = {}, {}
+    for single in (False, True):
+        bag = tmp_path / ('single' if single else 'multi')
+        config = RunConfig(scenario=load_scenario('bench_loaded'), single_process=single,
+                           record=True, bag_dir=bag, seed=7)
+        suite, orchestrator = run(config)
+        assert not orchestrator.refusals
+        results[single] = analyze_bags([str(bag)])[0]
+        runs[single] = load_run(str(bag))
+
+    multi = results[False]
+    assert len(multi['motions']) == 1
+    motion = multi['motions'][0]
+    # paper requirement (DESIGN §6): steady-state error < 4 mm, synchronisation < 2 mm
+    assert max(motion['steady_state_error']) < 4e-3
+    assert motion['sync_max'] < 2e-3
+    assert max(motion['final_error']) < 0.5e-3
+    assert motion['r_end'] == pytest.approx([0.14, 0.14], abs=1e-9)
+
+    # same seed, same code, one process: the same numbers
+    single = results[True]['motions'][0]
+    for key in ('steady_state_error', 'sync_max', 'final_error', 'settling_time'):
+        assert np.allclose(np.asarray(single[key], float), np.asarray(motion[key], float),
+                           atol=1e-12, equal_nan=True), key
+    a, b = runs[False], runs[True]
+    common, ia, ib = np.intersect1d(a.stamp_ns, b.stamp_ns, return_indices=True)
+    assert common.size > 3000
+    assert np.array_equal(a.y_true[ia], b.y_true[ib])
+    assert np.array_equal(a.u[ia], b.u[ib])
+
+
+BAD_COMMANDS = {
+    'wrong joint names': dict(names=['left', 'right'], points=[([0.06, 0.06], 0.0)]),
+    'missing joint': dict(names=['left_cylinder'], points=[([0.06], 0.0)]),
+    'duplicate joint': dict(names=['left_cylinder', 'left_cylinder'], points=[([0.06, 0.06], 0.0)]),
+    'NaN': dict(points=[([math.nan, 0.06], 0.0)]),
+    'inf': dict(points=[([0.06, math.inf], 0.0)]),
+    'outside the stroke (above)': dict(points=[([1.5, 1.5], 0.0)]),
+    'outside the stroke (below)': dict(points=[([-0.1, -0.1], 0.0)]),
+    'faster than the speed limit': dict(points=[([0.5, 0.5], 0.1)]),
+    'empty': dict(points=[]),
+    'time going backwards': dict(points=[([0.07, 0.07], 10.0), ([0.08, 0.08], 5.0)]),
+    'wrong number of positions': dict(points=[([0.06, 0.06, 0.06], 0.0)]),
+}
+
+
+def _command(spec):
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from segment_lift_ros import contract
+    msg = JointTrajectory()
+    msg.joint_names = spec.get('names', list(contract.JOINT_NAMES))
+    for positions, t in spec['points']:
+        point = JointTrajectoryPoint(positions=positions)
+        point.time_from_start = contract.sec_to_duration(t)
+        msg.points.append(point)
+    return msg
+
+
+@pytest.mark.slow
+def test_every_malformed_command_is_refused_reported_and_moves_nothing(ros_env, rclpy_context):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from segment_lift_ros import contract
+    from segment_lift_ros.nodes._runtime import make_executor
+    from segment_lift_ros.tools.launcher import RunConfig, Suite
+    from segment_lift_ros.tools.scenario import load_scenario
+
+    suite = Suite(RunConfig(scenario=load_scenario('hold'), single_process=True, record=False))
+    node = rclpy.create_node('bad_orchestrator', namespace='/lift')
+    statuses, positions, references = [], [], []
+    node.create_subscription(DiagnosticArray, contract.STATUS,
+                             lambda m: statuses.append({kv.key: kv.value for s in m.status
+                                                        for kv in s.values} | {'_level': m.status[0].level}),
+                             contract.LATCHED_QOS)
+    node.create_subscription(JointState, 'plant/true_displacement',
+                             lambda m: positions.append(list(m.position)), contract.LOOP_QOS)
+    node.create_subscription(JointTrajectory, contract.REFERENCE,
+                             lambda m: references.append(list(m.points[0].positions)
+                                                         if m.points else None), contract.LOOP_QOS)
+    pub = node.create_publisher(JointTrajectory, contract.COMMAND, contract.LOOP_QOS)
+    executor = make_executor()
+    executor.add_node(node)
+
+    def spin_until(predicate, timeout=15.0):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            assert time.monotonic() < deadline, 'timed out'
+            assert not suite.check_alive(), suite.log_tail()
+            executor.spin_once(timeout_sec=0.05)
+
+    try:
+        suite.start()
+        suite.wait_for_nodes()
+        spin_until(lambda: pub.get_subscription_count() > 0 and len(positions) > 100
+                   and statuses and statuses[-1].get('state') == 'HOLDING')
+        n0, r0 = len(positions) - 1, len(references) - 1
+        hold = np.array(references[r0])
+        reasons = {}
+        for case, spec in BAD_COMMANDS.items():
+            count = int(statuses[-1].get('refusals', '0'))
+            pub.publish(_command(spec))
+            spin_until(lambda: int(statuses[-1].get('refusals', '0')) > count)
+            reasons[case] = statuses[-1]['last_refusal']
+            assert statuses[-1]['state'] == 'HOLDING', case
+        # let the loop run on for a while: nothing may start moving later either
+        n = len(positions)
+        spin_until(lambda: len(positions) > n + 300)
+        # the reference never left the hold position, and neither cylinder left it by 0.1 mm
+        assert all(r is not None and np.array_equal(r, hold) for r in references[r0:])
+        moved = np.max(np.abs(np.array(positions[n0:]) - hold))
+        assert moved < 1e-4, f'a cylinder moved {moved * 1e3:.3f} mm from the hold position'
+        assert all(reasons.values()), reasons
+        assert len(set(reasons.values())) >= 8      # distinct, specific reasons
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        suite.stop()
