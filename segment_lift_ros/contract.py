@@ -47,6 +47,8 @@ CLOCK = '/clock'
 PLANT_PRESSURES = 'plant/pressures'
 # displacement_filter diagnostics (DiagnosticArray, LATCHED_QOS): sample counts.
 FILTER_STATUS = 'filter/status'
+# identifier diagnostics (DiagnosticArray, LATCHED_QOS): per-side fit quality and validity.
+IDENTIFICATION_STATUS = 'identification/status'
 
 
 def model_topic(side: str) -> str:

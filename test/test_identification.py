@@ -218,3 +218,20 @@ def test_bad_sample_is_refused_and_changes_nothing(method):
     assert est.state.samples == before[2]
     est.reset()
     assert est.state.samples == 0 and np.all(est.theta == 0)
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_input_scaling_changes_numerics_not_the_estimate(method):
+    """u in A (±10 mA) with u_scale = 0.04 A identifies b1 in m/A like unit-scale data."""
+    rng = np.random.default_rng(6)
+    u = 0.01 * prbs(4_000, 5, rng)
+    y = arx_output(u, b=20.0) + 1e-3 * rng.standard_normal(u.size)
+    config = EstimatorConfig(forgetting_factor=1.0, window=5, u_scale=0.04, p0=1e8)
+    theta = run_estimator(method, u, y, config, keep_history=False).theta
+    if method != 'rls':
+        assert relative_errors(theta, np.r_[A_TRUE, 20.0]).max() < 0.05
+    # The same record with u in units of 10 mA and u_scale = 4: the same internal numbers.
+    unit = run_estimator(method, u / 0.01, y, replace(config, u_scale=4.0),
+                         keep_history=False).theta
+    assert np.allclose(theta[:3], unit[:3], rtol=1e-9)
+    assert np.isclose(theta[3] * 0.01, unit[3], rtol=1e-9)

@@ -210,13 +210,15 @@ class EstimatorConfig:
         (< 1); lower = less compensation in poorly excited directions.
     min_input_std: input standard deviation (A) below which learning pauses, None = off.
     excitation_window: samples over which the input standard deviation is measured.
-    theta0: initial θ (default zeros).
+    u_scale: the input enters the regressor as u/u_scale (e.g. the rated 0.04 A) so that p0
+        suits all parameters; θ is always reported in physical units.
+    theta0: initial θ in physical units (default zeros).
     """
 
     structure: ArxStructure = ArxStructure()
     forgetting_factor: float = 0.999
     window: int = 20
-    p0: float = 1e4
+    p0: float = 1e6
     p_max: float | None = None
     warmup: int = 100
     outlier_threshold: float | None = None
@@ -224,6 +226,7 @@ class EstimatorConfig:
     bc_margin: float = 0.99
     min_input_std: float | None = None
     excitation_window: int = 100
+    u_scale: float = 1.0
     theta0: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
@@ -243,6 +246,8 @@ class EstimatorConfig:
             raise ValueError(f'min_input_std must be >= 0 or None, got {self.min_input_std}')
         if not self.excitation_window >= 1:
             raise ValueError(f'excitation_window must be >= 1, got {self.excitation_window}')
+        if not (np.isfinite(self.u_scale) and self.u_scale > 0):
+            raise ValueError(f'u_scale must be > 0, got {self.u_scale}')
         if self.theta0 is not None and len(self.theta0) != self.structure.n_params:
             raise ValueError(f'theta0 needs {self.structure.n_params} values')
 
@@ -259,8 +264,10 @@ class EstimatorState:
     theta_ls: np.ndarray
     theta: np.ndarray
     P: np.ndarray
-    J: float = 0.0              # weighted LS cost (eq. 10), units of y² (m²)
+    J: float = 0.0              # weighted LS cost (eq. 10) including the prior term, m²
     n_eff: float = 0.0          # effective sample count N(k) = λN(k−1) + 1
+    prior_weight: float = 1.0   # Πλ: weight left on the prior P(0)⁻¹ = I/p0 at theta_prior
+    theta_prior: np.ndarray | None = None   # centre of the prior (θ0, or θ at a P reset)
     samples: int = 0            # updates accepted
     sigma2: float = 0.0         # σ̂², estimated output-noise variance (m²)
     innovation: float = 0.0     # last a-priori innovation ε (m)
@@ -290,6 +297,10 @@ class RLSFF:
     def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
         self.config = config
         self.structure = config.structure
+        s = self.structure
+        # Internal θ has b scaled by u_scale (φ carries u/u_scale): θ_phys = θ_int * _to_phys.
+        self._to_phys = np.ones(s.n_params)
+        self._to_phys[s.na:s.na + s.nb] = 1.0 / config.u_scale
         self.state = self._initial_state()
         self.regressor = RegressorBuffer(config.structure)
 
@@ -301,8 +312,21 @@ class RLSFF:
 
     def reset_covariance(self) -> None:
         """Re-open adaptation (e.g. after a known plant change) keeping θ."""
-        self.state.P = np.eye(self.structure.n_params) * self.config.p0
-        self.state.p_resets += 1
+        st = self.state
+        st.J = self.data_cost
+        st.P = np.eye(self.structure.n_params) * self.config.p0
+        st.theta_prior = st.theta_ls.copy()
+        st.prior_weight = 1.0
+        st.p_resets += 1
+
+    @property
+    def data_cost(self) -> float:
+        """The weighted LS cost of the data alone, m²: J(k) of the recursion (eq. 10) is the
+        minimum of data cost + λᵏ‖θ − θ0‖²/p0, so the prior term is taken off. Without this
+        the start-up transient sits in J (and in σ̂²) for ~1/(1−λ) samples."""
+        st = self.state
+        offset = st.theta_ls - st.theta_prior
+        return max(st.J - st.prior_weight * float(offset @ offset) / self.config.p0, 0.0)
 
     def restart(self) -> None:
         """After a gap in the samples: drop the regressor history (and the improved method's
@@ -320,7 +344,7 @@ class RLSFF:
         and change nothing."""
         if not np.isfinite(y_k) or (u_prev is not None and not np.isfinite(u_prev)):
             raise ValueError(f'y and u must be finite, got y={y_k}, u={u_prev}')
-        phi = self.regressor.build(u_prev)
+        phi = self.regressor.build(None if u_prev is None else u_prev / self.config.u_scale)
         st, c = self.state, self.config.outlier_threshold
         if u_prev is not None:
             alpha = 1.0 / self.config.excitation_window
@@ -349,7 +373,13 @@ class RLSFF:
 
     @property
     def theta(self) -> np.ndarray:
-        return self.state.theta.copy()
+        """The reported estimate in physical units (θ̂c for the bias-compensated methods)."""
+        return self.state.theta * self._to_phys
+
+    @property
+    def theta_ls(self) -> np.ndarray:
+        """The plain RLS estimate underneath, physical units."""
+        return self.state.theta_ls * self._to_phys
 
     @property
     def trace_p(self) -> float:
@@ -372,7 +402,8 @@ class RLSFF:
         return float(max(np.linalg.eigvalsh(0.5 * (corr + corr.T))[0], 0.0))
 
     def update(self, phi: np.ndarray, y: float) -> UpdateResult:
-        """One sample: regressor φ(k) (see module docstring) and output y(k) (m)."""
+        """One sample: regressor φ(k) (see module docstring, input entries already divided
+        by ``u_scale``) and output y(k) (m). No outlier guard or gate: see :meth:`step`."""
         phi = np.asarray(phi, dtype=float)
         if phi.shape != (self.structure.n_params,):
             raise ValueError(f'phi must have {self.structure.n_params} values, got {phi.shape}')
@@ -389,10 +420,10 @@ class RLSFF:
     # -- internals
     def _initial_state(self) -> EstimatorState:
         n = self.structure.n_params
-        theta0 = (np.asarray(self.config.theta0, dtype=float) if self.config.theta0 is not None
-                  else np.zeros(n))
+        theta0 = (np.asarray(self.config.theta0, dtype=float) / self._to_phys
+                  if self.config.theta0 is not None else np.zeros(n))
         return EstimatorState(theta_ls=theta0.copy(), theta=theta0.copy(),
-                              P=np.eye(n) * self.config.p0)
+                              P=np.eye(n) * self.config.p0, theta_prior=theta0.copy())
 
     def _rls_step(self, phi: np.ndarray, y: float, innovation: float) -> None:
         """Eqs. 10–12 on (φ, y) with the covariance guards; ``innovation`` is the raw
@@ -416,25 +447,27 @@ class RLSFF:
         P = 0.5 * (P + P.T)
         st.J = lam * st.J + lam * eps * eps / den
         st.n_eff = lam * st.n_eff + 1.0
+        st.prior_weight *= lam
         st.samples += 1
         st.innovation = innovation
         alpha = 1.0 / min(st.samples, 200)
         st.innovation_ms += alpha * (innovation * innovation - st.innovation_ms)
         diag = np.diag(P)
+        st.P = P
         if (not np.all(np.isfinite(P)) or np.any(diag <= 0.0) or not np.all(np.isfinite(st.theta_ls))
                 or (st.samples % cfg.check_every == 0 and not _is_positive_definite(P))):
-            P = np.eye(self.structure.n_params) * cfg.p0
-            st.p_resets += 1
             if not np.all(np.isfinite(st.theta_ls)):
                 st.theta_ls = st.theta.copy() if np.all(np.isfinite(st.theta)) else \
                     np.zeros(self.structure.n_params)
-        st.P = P
+            if not np.isfinite(st.J):
+                st.J = 0.0
+            self.reset_covariance()
 
     def _after_rls(self) -> None:
         st = self.state
         st.theta = st.theta_ls.copy()
         na = self.structure.na
-        st.sigma2 = st.J / st.n_eff / (1.0 + float(st.theta[:na] @ st.theta[:na])) \
+        st.sigma2 = self.data_cost / st.n_eff / (1.0 + float(st.theta[:na] @ st.theta[:na])) \
             if st.n_eff > 0 else 0.0
 
 
@@ -490,7 +523,7 @@ class BCRLSFF(RLSFF):
         g = self._Q @ theta_c + self._rho
         den = float(theta_bar @ self._R @ theta_bar + g @ (st.theta_ls - theta_c))
         if den > 1e-6 * float(theta_bar @ self._R @ theta_bar):
-            st.sigma2 = max(st.J / (st.n_eff * den), 0.0)
+            st.sigma2 = self.data_cost / (st.n_eff * den)
         # The noise part σ²Q of the information matrix cannot exceed the whole of it:
         # σ² < 1/μ, μ = max eig(N P Q). Near that bound the compensation divides by ~0
         # (an unexcited direction); keep σ̂² ≤ bc_margin/μ so eq. 13 stays a contraction.
@@ -593,7 +626,7 @@ def run_estimator(method: str, u: np.ndarray, y: np.ndarray,
             continue
         innovations.append(result.innovation)
         if keep_history:
-            history.append(est.state.theta)
+            history.append(est.theta)
     n = config.structure.n_params
     return BatchResult(method, est.theta, np.array(history).reshape(-1, n) if keep_history
                        else np.zeros((0, n)), np.asarray(innovations), est)
