@@ -14,6 +14,7 @@ with its dependencies, then generated the same way. A type found nowhere raises
 from __future__ import annotations
 
 import functools
+import importlib
 import os
 import struct
 import sys
@@ -152,3 +153,15 @@ def header_stamp_ns(data: bytes | memoryview) -> int | None:
     sec, nanosec = (_STAMP_LE if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
     total = sec * 1_000_000_000 + nanosec
     return total if total >= 0 else None
+
+
+def message_class(type_name: str) -> type:
+    """The generated Python class of ``pkg/msg/Name`` (import of the installed interface).
+
+    Raises UnknownTypeError when the interface package is not installed.
+    """
+    pkg, kind, name = normalize_type(type_name).split('/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+    except (ImportError, AttributeError) as exc:
+        raise UnknownTypeError(f'no Python class for {type_name}: {exc}') from exc

@@ -242,8 +242,8 @@ def _iter_file(path: Path, topics: set[str] | None,
     if has_summary(path):
         with open(path, 'rb') as stream:
             reader = SeekingReader(stream)
-            yield from reader.iter_messages(topics=topics, start_time=start_ns,
-                                            end_time=end_ns, log_time_order=True)
+            yield from reader.iter_messages(topics=topics, starting_at=start_ns,
+                                            ending_before=end_ns, log_time_order=True)
         return
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}

@@ -35,7 +35,6 @@ those files, plus ``custom_data`` entries ``key=value``) is stored in ``metadata
 """
 from __future__ import annotations
 
-import importlib
 import re
 import threading
 import time
@@ -56,12 +55,6 @@ from segment_lift_ros.nodes import _runtime
 DEFAULT_EXTRA_TOPICS = ['/clock', '/rosout', '/parameter_events']
 _REGISTER = object()  # queue marker: register a topic with the writer
 _IDLE_SLEEP_S = 0.005
-
-
-def message_class(type_name: str):
-    """The Python class of ``pkg/msg/Name`` (imported from the installed interface package)."""
-    pkg, kind, name = msgdefs.normalize_type(type_name).split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 def qos_to_dict(qos: QoSProfile) -> dict:
@@ -231,7 +224,7 @@ class RecorderNode(Node):
         if not digest.startswith('RIHS'):
             digest = msgdefs.type_hash(type_name)
         definition = msgdefs.message_definition(type_name)
-        cls = message_class(type_name)
+        cls = msgdefs.message_class(type_name)
         self._queue.append((_REGISTER, name, (type_name, dump_qos_profiles(
             [qos_to_dict(q) for q in offers]), digest, definition)))
         if msgdefs.starts_with_header(type_name):
