@@ -235,3 +235,132 @@ def test_input_scaling_changes_numerics_not_the_estimate(method):
                          keep_history=False).theta
     assert np.allclose(theta[:3], unit[:3], rtol=1e-9)
     assert np.isclose(theta[3] * 0.01, unit[3], rtol=1e-9)
+
+
+# --- the offline tool: segment-lift identify ---------------------------------------------
+
+def cylinder_theta(omega_h: float, velocity_gain: float, dt: float = 0.01) -> np.ndarray:
+    """Model (7) of an integrating cylinder K_v ω²/(s(s² + 1.6ωs + ω²)) sampled at dt."""
+    from segment_lift_ros.core.model_conversion import ContinuousModel, continuous_to_discrete
+    den = np.polymul([1.0, 0.0], [1.0, 1.6 * omega_h, omega_h ** 2])
+    return continuous_to_discrete(ContinuousModel(den[3], den[2], den[1],
+                                                  velocity_gain * omega_h ** 2), dt)
+
+
+TOOL_TRUTH = {'left': dict(omega=2 * np.pi * 5, velocity_gain=5.0),
+              'right': dict(omega=2 * np.pi * 8, velocity_gain=4.0)}
+
+
+@pytest.fixture(scope='module')
+def cylinder_record():
+    """60 s at 100 Hz: ±5 mA PRBS (held 0.1 s) into both cylinders, 0.05 mm sensor noise."""
+    rng = np.random.default_rng(0)
+    n, dt = 6_000, 0.01
+    t = np.arange(n) * dt
+    columns = [t]
+    for side in ('left', 'right'):
+        theta = cylinder_theta(TOOL_TRUTH[side]['omega'], TOOL_TRUTH[side]['velocity_gain'])
+        u = np.repeat(rng.choice([-0.005, 0.005], size=n // 10 + 1), 10)[:n]
+        y = 0.3 + lfilter([0.0, theta[3]], np.r_[1.0, theta[:3]], u)
+        columns += [u, y + 5e-5 * rng.standard_normal(n)]
+    return np.column_stack(columns)
+
+
+def write_csv(path, record):
+    np.savetxt(path, record, delimiter=',', header='t,u_left,y_left,u_right,y_right',
+               comments='')
+    return path
+
+
+def write_bag(path, record, namespace='/lift'):
+    """filtered/displacement (position) and valve_command (effort, stamp of the measurement
+    it answers, logged 1 ms later), as the suite records them."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    t0 = 1_000_000_000
+
+    def joint_state(ns, **fields):
+        header = T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id='')
+        values = {k: np.ascontiguousarray(fields.get(k, ()), dtype=np.float64)
+                  for k in ('position', 'velocity', 'effort')}
+        return T['sensor_msgs/msg/JointState'](
+            header=header, name=['right_cylinder', 'left_cylinder'], **values)
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        cy = w.add_connection(f'{namespace}/filtered/displacement', 'sensor_msgs/msg/JointState',
+                              typestore=ts)
+        cu = w.add_connection(f'{namespace}/valve_command', 'sensor_msgs/msg/JointState',
+                              typestore=ts)
+        for t, u_l, y_l, u_r, y_r in record:
+            ns = t0 + int(round(t * 1e9))
+            # Joint order reversed in the messages: matched by name.
+            w.write(cy, ns, ts.serialize_cdr(joint_state(ns, position=[y_r, y_l]),
+                                             'sensor_msgs/msg/JointState'))
+            w.write(cu, ns + 1_000_000, ts.serialize_cdr(joint_state(ns, effort=[u_r, u_l]),
+                                                         'sensor_msgs/msg/JointState'))
+    return path
+
+
+def test_identify_tool_on_csv_recovers_the_cylinders_and_writes_outputs(cylinder_record,
+                                                                        tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from segment_lift_ros.tools import identify
+    csv = write_csv(tmp_path / 'run.csv', cylinder_record)
+    code = identify.main([str(csv), '--json', str(tmp_path / 'est.json'),
+                          '--params', str(tmp_path / 'params.yaml'),
+                          '--plot-dir', str(tmp_path / 'plots')])
+    out = capsys.readouterr().out
+    print(out)
+    assert code == 0
+    assert 'free-run mm' in out and 'improved' in out
+    estimates = json.loads((tmp_path / 'est.json').read_text())
+    assert set(estimates) == {'left', 'right'}
+    for side in estimates:
+        assert set(estimates[side]) == set(METHODS)
+        for values in estimates[side].values():
+            assert list(values) == ['a1', 'a2', 'a3', 'b1', 'd']
+    params = yaml.safe_load((tmp_path / 'params.yaml').read_text())
+    for side, truth in TOOL_TRUTH.items():
+        nominal = params[f'/**/smc_{side}']['ros__parameters']
+        # The controller's model: speed per ampere within 5 %, bandwidth within 10 %.
+        assert nominal['velocity_gain'] == pytest.approx(truth['velocity_gain'], rel=0.05)
+        assert nominal['model_bandwidth'] == pytest.approx(truth['omega'], rel=0.10)
+    assert (tmp_path / 'plots' / 'identification_left.png').stat().st_size > 10_000
+
+
+def test_identify_tool_reads_a_bag_like_the_csv(cylinder_record, tmp_path):
+    from segment_lift_ros.tools import identify
+    from_csv = identify.load(write_csv(tmp_path / 'run.csv', cylinder_record))
+    from_bag = identify.load(write_bag(tmp_path / 'bag', cylinder_record), dt=0.01)
+    assert from_bag.dt == from_csv.dt == pytest.approx(0.01)
+    n = min(len(from_csv.t), len(from_bag.t))
+    assert n >= len(cylinder_record) - 1
+    assert np.allclose(from_bag.y[:n], from_csv.y[:n], atol=1e-12)
+    assert np.allclose(from_bag.u[:n], from_csv.u[:n], atol=1e-12)
+    results = identify.identify(from_bag, methods=('improved',))
+    assert results['left']['improved'].valid and results['right']['improved'].valid
+
+
+def test_identify_tool_improved_beats_rls_on_held_back_data(cylinder_record, tmp_path):
+    from segment_lift_ros.tools import identify
+    data = identify.load(write_csv(tmp_path / 'run.csv', cylinder_record))
+    results = identify.identify(data)
+    for side in ('left', 'right'):
+        assert results[side]['improved'].rmse_free_run < results[side]['rls'].rmse_free_run
+
+
+def test_identify_tool_refuses_bad_input_and_writes_nothing(tmp_path, capsys):
+    from segment_lift_ros.tools import identify
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('t,u_left,y_left\n0,0,0\n0.01,0,0\n')
+    assert identify.main([str(bad), '--json', str(tmp_path / 'e.json')]) == 1
+    assert 'lacks columns' in capsys.readouterr().err
+    assert not (tmp_path / 'e.json').exists()
+    assert identify.main([str(tmp_path / 'missing_bag')]) == 1
+    assert identify.main([str(bad), '--methods', 'lms']) == 2

@@ -1,0 +1,247 @@
+"""Offline pre-processing of a recorded displacement for identification (paper §3.1, Fig. 3;
+DESIGN §5.1), and the cheap alternatives it is compared with.
+
+The paper's pipeline, per record (both cylinders together where the method is
+multichannel):
+
+1. Normalise each channel (zero mean, unit standard deviation): the VMD/MVMD tolerances
+   and the TVF-EMD amplitude thresholds are absolute. Undone at the end.
+2. TVF-EMD with K = 5 (``core.tvfemd``): four IMFs and the residue (the fifth).
+3. Select the IMF of maximum kurtosis (paper: "IMF5 containing the useful signal"), per
+   channel. **Interpretation:** the useful signal is that IMF *plus every lower-frequency
+   component below it* (the partial reconstruction c_j + … + c_K). In the paper the choice
+   is the residue IMF5 itself (j = K), so this is the same there; where the kurtosis picks a
+   noise IMF (a smooth ramp has kurtosis ≈ 1.8, below Gaussian noise's 3) dropping the
+   trend would destroy the displacement.
+4. Kalman smoothing (constant-velocity model, Rauch–Tung–Striebel: offline, zero lag) and
+   Savitzky–Golay smoothing (``scipy.signal.savgol_filter``).
+5. MVMD with K = 3 (``core.mvmd``) over the channels (one common set of centre frequencies).
+6. Select the useful mode: the lowest centre frequency (the paper's "IMF1").
+7. Butterworth low-pass (``scipy.signal``, zero-phase ``sosfiltfilt``) of that mode, plus
+   the other modes whose centre frequency lies below the cut-off ("MVMD reconstruction").
+8. Un-normalise.
+
+Cheap alternatives: :func:`median_lowpass` (median filter + zero-phase Butterworth) and
+:func:`causal_median_lowpass` (running median of past samples + causal Butterworth).
+All functions take and return numpy arrays in the caller's units (m) and sample rate (Hz).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import butter, medfilt, savgol_filter, sosfilt, sosfilt_zi, sosfiltfilt
+
+
+def default_cutoff(fs: float) -> float:
+    """Default low-pass cut-off (Hz): fs/8 (1.25 Hz at the bench's 10 Hz)."""
+    return fs / 8.0
+
+
+def _check_signal(x: np.ndarray, minimum: int = 16) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f'expected a 1-D signal, got shape {x.shape}')
+    if x.size < minimum:
+        raise ValueError(f'signal has {x.size} samples, needs at least {minimum}')
+    if not np.all(np.isfinite(x)):
+        raise ValueError('signal contains NaN or inf')
+    return x
+
+
+def _butter_sos(fs: float, cutoff: float, order: int) -> np.ndarray:
+    if not (0 < cutoff < fs / 2):
+        raise ValueError(f'cut-off must be in (0, fs/2 = {fs / 2}) Hz, got {cutoff}')
+    return butter(order, cutoff, btype='low', fs=fs, output='sos')
+
+
+def median_lowpass(x: np.ndarray, fs: float, cutoff: float, kernel: int = 5,
+                   order: int = 4) -> np.ndarray:
+    """Median filter (``kernel`` samples, removes spikes) then zero-phase Butterworth
+    (``order``, ``cutoff`` Hz; forward-backward, so the magnitude order doubles, no lag)."""
+    x = _check_signal(x)
+    if kernel % 2 != 1 or kernel < 1:
+        raise ValueError(f'kernel must be an odd number of samples, got {kernel}')
+    padded = np.concatenate([np.full(kernel // 2, x[0]), x, np.full(kernel // 2, x[-1])])
+    cleaned = medfilt(padded, kernel)[kernel // 2:kernel // 2 + x.size]
+    return sosfiltfilt(_butter_sos(fs, cutoff, order), cleaned)
+
+
+def causal_median_lowpass(x: np.ndarray, fs: float, cutoff: float, kernel: int = 5,
+                          order: int = 2) -> np.ndarray:
+    """Running median over the last ``kernel`` samples, then a causal Butterworth: what an
+    online filter could do (it lags the signal; the identification sees that lag)."""
+    x = _check_signal(x)
+    if kernel < 1:
+        raise ValueError(f'kernel must be >= 1, got {kernel}')
+    padded = np.concatenate([np.full(kernel - 1, x[0]), x])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, kernel)
+    cleaned = np.median(windows, axis=1)
+    sos = _butter_sos(fs, cutoff, order)
+    # Start at rest on the first sample (no start-up transient from 0).
+    return sosfilt(sos, cleaned, zi=sosfilt_zi(sos) * cleaned[0])[0]
+
+
+# --- building blocks of the paper's pipeline --------------------------------------------
+
+def kurtosis(x: np.ndarray) -> float:
+    """Pearson kurtosis E[(x−μ)⁴]/σ⁴ (3 for Gaussian noise, 1.8 for a uniform ramp)."""
+    x = np.asarray(x, dtype=float)
+    d = x - x.mean()
+    var = np.mean(d * d)
+    return float(np.mean(d ** 4) / var ** 2) if var > 0 else 0.0
+
+
+def kalman_smooth(x: np.ndarray, fs: float, measurement_std: float | None = None,
+                  process_std: float | None = None) -> np.ndarray:
+    """Constant-velocity Kalman filter + Rauch–Tung–Striebel smoother (offline, zero lag).
+
+    State [position, velocity]; white acceleration of spectral density ``process_std²``;
+    measurement noise ``measurement_std`` (default: robust estimate from the second
+    difference, MAD/0.6745/√6). ``process_std`` default: chosen so the steady-state filter
+    bandwidth is fs/10.
+    """
+    x = _check_signal(x, minimum=4)
+    dt = 1.0 / fs
+    if measurement_std is None:
+        d2 = np.diff(x, 2)
+        measurement_std = float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / np.sqrt(6.0))
+        measurement_std = max(measurement_std, 1e-12 * (np.std(x) + 1e-300))
+    r = measurement_std ** 2
+    if process_std is None:
+        omega = 2 * np.pi * fs / 10.0          # bandwidth ≈ (q/r)^(1/4) for this model
+        process_std = np.sqrt(r) * omega ** 2
+    q = process_std ** 2
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    n = x.size
+    xf = np.zeros((n, 2))
+    Pf = np.zeros((n, 2, 2))
+    xp_all = np.zeros((n, 2))
+    Pp_all = np.zeros((n, 2, 2))
+    state = np.array([x[0], 0.0])
+    P = np.diag([r, (np.std(np.diff(x)) * fs) ** 2 + 1e-300])
+    for k in range(n):
+        if k > 0:
+            state = F @ state
+            P = F @ P @ F.T + Q
+        xp_all[k], Pp_all[k] = state, P
+        S = P[0, 0] + r
+        K = P[:, 0] / S
+        state = state + K * (x[k] - state[0])
+        P = P - np.outer(K, P[0, :])
+        xf[k], Pf[k] = state, P
+    xs = xf.copy()
+    for k in range(n - 2, -1, -1):
+        C = Pf[k] @ F.T @ np.linalg.inv(Pp_all[k + 1])
+        xs[k] = xf[k] + C @ (xs[k + 1] - xp_all[k + 1])
+    return xs[:, 0]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of :func:`paper_pipeline` (paper values as defaults).
+
+    tvf_imfs: K of TVF-EMD (paper 5). tvf_threshold, tvf_order: bandwidth-ratio threshold
+    ξ and B-spline order of TVF-EMD (Li et al. 2017 defaults 0.1, 26).
+    savgol_window (samples, odd), savgol_order: Savitzky–Golay.
+    mvmd_modes: K of MVMD (paper 3); mvmd_alpha: bandwidth penalty; mvmd_tol: convergence.
+    cutoff: Butterworth cut-off (Hz), None = fs/8; butter_order.
+    selection: 'kurtosis' (paper) or 'residue' (always the last TVF-EMD component).
+    """
+
+    tvf_imfs: int = 5
+    tvf_threshold: float = 0.1
+    tvf_order: int = 26
+    savgol_window: int = 11
+    savgol_order: int = 3
+    mvmd_modes: int = 3
+    mvmd_alpha: float = 2000.0
+    mvmd_tol: float = 1e-7
+    mvmd_max_iter: int = 500
+    cutoff: float | None = None
+    butter_order: int = 4
+    selection: str = 'kurtosis'
+
+
+@dataclass
+class PipelineResult:
+    """Everything the pipeline produced, per channel where it applies (arrays (N, C))."""
+
+    y: np.ndarray                        # final signal, caller's units
+    imfs: list[np.ndarray]               # per channel: TVF-EMD components (K, N), normalised
+    selected_imf: list[int]              # per channel: index of the max-kurtosis IMF
+    kurtosis: list[np.ndarray]           # per channel: kurtosis of each IMF
+    useful: np.ndarray                   # (N, C) selected partial reconstruction, normalised
+    smoothed: np.ndarray                 # (N, C) after Kalman + Savitzky–Golay, normalised
+    modes: np.ndarray                    # (K, N, C) MVMD modes
+    centre_frequencies: np.ndarray       # (K,) Hz, ascending
+    useful_mode: int
+    timings: dict[str, float] = field(default_factory=dict)   # s per stage
+
+
+def paper_pipeline(y: np.ndarray, fs: float, config: PipelineConfig = PipelineConfig()
+                   ) -> PipelineResult:
+    """The paper's pre-processing (module docstring) of ``y`` (N,) or (N, C), units kept."""
+    import time
+    from segment_lift_ros.core.mvmd import mvmd
+    from segment_lift_ros.core.tvfemd import tvf_emd
+
+    y = np.asarray(y, dtype=float)
+    single = y.ndim == 1
+    Y = y[:, None] if single else y
+    if Y.ndim != 2 or Y.shape[0] < 64:
+        raise ValueError(f'expected (N,) or (N, C) with N >= 64, got {y.shape}')
+    if not np.all(np.isfinite(Y)):
+        raise ValueError('signal contains NaN or inf')
+    if config.selection not in ('kurtosis', 'residue'):
+        raise ValueError(f"selection must be 'kurtosis' or 'residue', got {config.selection!r}")
+    cutoff = config.cutoff if config.cutoff is not None else default_cutoff(fs)
+    sos = _butter_sos(fs, cutoff, config.butter_order)
+    timings: dict[str, float] = {}
+    mean = Y.mean(axis=0)
+    std = Y.std(axis=0)
+    std[std == 0] = 1.0
+    Z = (Y - mean) / std
+
+    t0 = time.perf_counter()
+    imfs, selected, kurt, useful = [], [], [], np.zeros_like(Z)
+    for c in range(Z.shape[1]):
+        comps = tvf_emd(Z[:, c], max_imf=config.tvf_imfs, thresh_bwr=config.tvf_threshold,
+                        bsp_order=config.tvf_order)
+        k = np.array([kurtosis(comp) for comp in comps])
+        j = int(np.argmax(k)) if config.selection == 'kurtosis' else len(comps) - 1
+        imfs.append(comps)
+        kurt.append(k)
+        selected.append(j)
+        useful[:, c] = comps[j:].sum(axis=0)
+    timings['tvf_emd'] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    window = min(config.savgol_window, (Z.shape[0] // 2) * 2 - 1)
+    smoothed = np.column_stack([
+        savgol_filter(kalman_smooth(useful[:, c], fs), window, config.savgol_order)
+        for c in range(Z.shape[1])])
+    timings['kalman_savgol'] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    modes, omega = mvmd(smoothed, config.mvmd_modes, alpha=config.mvmd_alpha,
+                        tol=config.mvmd_tol, max_iter=config.mvmd_max_iter)
+    timings['mvmd'] = time.perf_counter() - t0
+    freqs = omega * fs                          # omega in cycles/sample
+    order = np.argsort(freqs)
+    modes, freqs = modes[order], freqs[order]
+    useful_mode = 0
+
+    t0 = time.perf_counter()
+    keep = [i for i in range(len(freqs)) if i == useful_mode or freqs[i] < cutoff]
+    reconstructed = sosfiltfilt(sos, modes[keep].sum(axis=0), axis=0)
+    timings['butterworth'] = time.perf_counter() - t0
+    out = reconstructed * std + mean
+    return PipelineResult(y=out[:, 0] if single else out, imfs=imfs, selected_imf=selected,
+                          kurtosis=kurt, useful=useful, smoothed=smoothed, modes=modes,
+                          centre_frequencies=freqs, useful_mode=useful_mode, timings=timings)
+
+
+__all__ = ['PipelineConfig', 'PipelineResult', 'causal_median_lowpass', 'default_cutoff',
+           'kalman_smooth', 'kurtosis', 'median_lowpass', 'paper_pipeline']
