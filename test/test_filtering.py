@@ -243,3 +243,47 @@ def test_change_detection_still_updates_a_cylinder_at_rest_every_sensor_period()
     _, _, accepted = filter_series(t, z, KalmanConfig(sensor_period=0.1,
                                                       sample_detection='change'))
     assert np.flatnonzero(accepted[:, 0]).tolist() == list(range(0, t.size, 10))
+
+
+def jerk_limited_start(speed: float, duration: float = 4.0, accel: float = 0.05,
+                       jerk: float = 0.5, start: float = 1.0):
+    """Time (s), position (m), velocity (m/s): rest, then a jerk-limited start to ``speed``."""
+    t = np.arange(0.0, duration, DT)
+    a = v = 0.0
+    velocity = np.empty(t.size)
+    for k, tk in enumerate(t):
+        dv = (speed if tk >= start else 0.0) - v
+        target = np.clip(np.sign(dv) * np.sqrt(2 * jerk * abs(dv)), -accel, accel)
+        a += np.clip(target - a, -jerk * DT, jerk * DT)
+        v += a * DT
+        velocity[k] = v
+    return t, 0.1 + np.cumsum(velocity) * DT, velocity
+
+
+@pytest.mark.parametrize('sensor_period, process_noise, max_lag', [
+    (0.0, None, 1.0e-3),      # default tuning at 100 Hz: ≈ 0.84 mm peak lag
+    (0.1, 1e-5, 1.5e-3),      # recommended 10 Hz tuning: ≈ 1.0 mm, no false rejections
+])
+def test_jerk_limited_20mm_per_s_start_is_followed_without_rejections(sensor_period,
+                                                                      process_noise, max_lag):
+    t, truth, _ = jerk_limited_start(0.020)
+    z = truth + np.random.default_rng(3).normal(0.0, SIGMA, t.size)
+    if sensor_period:
+        z = held(t, z, sensor_period)
+    config = KalmanConfig(initial_position=0.1, sensor_period=sensor_period,
+                          **({} if process_noise is None else {'process_noise': process_noise}))
+    kf = DisplacementKalman(config)
+    pos = np.array([kf.step(t[k], [z[k], z[k]])[0][0] for k in range(t.size)])
+    assert kf.counts.rejected[0] == 0
+    assert np.max(np.abs(pos - truth)) < max_lag
+
+
+def test_default_tuning_at_10hz_gates_a_20mm_per_s_start_and_recovers():
+    """The documented failure of a too-slow filter at 10 Hz: rejections, then re-init."""
+    t, truth, _ = jerk_limited_start(0.020)
+    z = held(t, truth + np.random.default_rng(3).normal(0.0, SIGMA, t.size), 0.1)
+    kf = DisplacementKalman(KalmanConfig(initial_position=0.1, sensor_period=0.1))
+    pos = np.array([kf.step(t[k], [z[k], z[k]])[0][0] for k in range(t.size)])
+    assert kf.counts.rejected[0] >= kf.config.max_rejections
+    assert kf.counts.reinitialised[0] >= 1
+    assert np.max(np.abs(pos[-50:] - truth[-50:])) < 0.5e-3      # back on track at the end

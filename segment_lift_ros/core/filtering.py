@@ -50,20 +50,24 @@ filter per cylinder, vectorised over the two cylinders (joint order left, right)
   differs from the previous one, or one that comes ``sensor_period`` after the last new
   sample (a cylinder at rest reads the same value again).
 
-Tuning (σ_m = 0.05 mm; measured with this module; "ramp" = worst max |velocity error| over
-t ∈ [1, 3] s of a 7 mm/s ramp, 100 noise seeds; "lag" = peak position / velocity error of a
-jerk-limited ramp-up to 20 mm/s at 0.04 m/s²)::
+Tuning (σ_m = 0.05 mm, measured with this module). "ramp": worst max |velocity error| over
+t ∈ [1, 3] s of a steady 7 mm/s ramp, 100 noise seeds. "lag": peak position error while
+starting a 20 mm/s lift with |a| ≤ 0.05 m/s², |jerk| ≤ 0.5 m/s³ (the lift manager's
+limits). "10 Hz": sensor_period = 0.1 s, held samples, loop at 100 Hz::
 
-    model q (m²/s⁵)   ramp 100 Hz   ramp 10 Hz held   lag 100 Hz          lag 10 Hz held
-    ca    1e-7        0.20 mm/s     0.68 mm/s         0.94 mm  8.4 mm/s   7.2 mm  12 mm/s
-    ca    3e-7 (def)  0.25 mm/s     0.68 mm/s         0.65 mm  6.8 mm/s   1.7 mm  11 mm/s
-    ca    1e-6        0.32 mm/s     0.69 mm/s         0.44 mm  6.0 mm/s   1.4 mm  9.9 mm/s
-    ca    1e-5        0.53 mm/s     1.1 mm/s          0.21 mm  4.3 mm/s   0.8 mm  7.5 mm/s
-    ca    1e-4        1.0 mm/s      2.2 mm/s          0.12 mm  2.8 mm/s   0.5 mm  6.4 mm/s
+    model q (m²/s⁵)   ramp 100 Hz   ramp 10 Hz   lag 100 Hz   lag 10 Hz
+    ca    1e-7        0.20 mm/s     0.68 mm/s    1.1 mm       10 mm (gated, re-initialised)
+    ca    3e-7 (def)  0.25 mm/s     0.68 mm/s    0.84 mm      7.2 mm (gated, re-initialised)
+    ca    1e-6        0.32 mm/s     0.69 mm/s    0.58 mm      1.7 mm
+    ca    1e-5        0.53 mm/s     1.1 mm/s     0.31 mm      1.0 mm
+    ca    1e-4        1.0 mm/s      2.2 mm/s     0.17 mm      0.76 mm
 
-With a slow filter the innovation of a fast manoeuvre can exceed the gate (≥ 2 mm): the
-samples are rejected until ``max_rejections`` and the filter re-initialises. Raise
-``process_noise`` for aggressive motion (≥ 0.1 m/s²) or a 10 Hz sensor.
+The default suits the 100 Hz lockstep simulation. With a 10 Hz sensor use q ≥ 1e-5: a
+slow filter lags so far behind a real acceleration that the innovation exceeds the gate
+(2 mm), the samples are rejected as spikes and the filter coasts until ``max_rejections``
+re-initialises it. The same happens for any motion change faster than the gate allows:
+the estimate then coasts for max_rejections samples (0.05 s at 100 Hz, 0.5 s at 10 Hz —
+consider max_rejections = 2 there).
 
 Before the first valid sample of a cylinder its estimate is ``initial_position`` with zero
 velocity; the first valid sample initialises the position directly (no gating).
@@ -117,8 +121,8 @@ class KalmanConfig:
         (m²/s³) for ``model='cv'``, jerk (m²/s⁵) for ``model='ca'``. Larger = faster and
         noisier. With σ_m = 0.05 mm at 100 Hz the default (ca, 3e-7 m²/s⁵) gives a
         steady-state std of ≈ 0.015 mm (position) and ≈ 0.09 mm/s (velocity), bandwidth
-        ≈ (q/(σ_m² dt))^(1/6) ≈ 4.8 rad/s; the price is lag while accelerating (≈ 0.6 mm,
-        ≈ 7 mm/s peak at the onset of a 0.04 m/s² ramp-up). See the tuning table below.
+        ≈ (q/(σ_m² dt))^(1/6) ≈ 4.8 rad/s; the price is lag while accelerating (≈ 0.8 mm
+        peak when starting a 20 mm/s lift at 0.05 m/s²). See the module's tuning table.
     model: ``'cv'`` (constant velocity) or ``'ca'`` (constant acceleration).
     gate_sigma: innovation gate in standard deviations of S (-).
     gate_min_abs: innovations below this never count as spikes (m).
