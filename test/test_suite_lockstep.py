@@ -43,14 +43,18 @@ def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers
     assert motion['sync_max'] < 2e-3
     assert max(motion['final_error']) < 0.5e-3
     assert motion['r_end'] == pytest.approx([0.14, 0.14], abs=1e-9)
+    assert motion['t_start'] == pytest.approx(1.0, abs=0.011)   # the scripted start time
 
     # same seed, same code, one process: the same numbers
     single = results[True]['motions'][0]
+    a, b = runs[False], runs[True]
+    common, ia, ib = np.intersect1d(a.stamp_ns, b.stamp_ns, return_indices=True)
+    differs = np.flatnonzero(np.any(a.y_true[ia] != b.y_true[ib], axis=1))
+    assert differs.size == 0, f'runs differ from t = {common[differs[0]] * 1e-9:.2f} s on'
+    assert a.stamp_ns[0] == b.stamp_ns[0] == 0
     for key in ('steady_state_error', 'sync_max', 'final_error', 'settling_time'):
         assert np.allclose(np.asarray(single[key], float), np.asarray(motion[key], float),
                            atol=1e-12, equal_nan=True), key
-    a, b = runs[False], runs[True]
-    common, ia, ib = np.intersect1d(a.stamp_ns, b.stamp_ns, return_indices=True)
     assert common.size > 3000
     assert np.array_equal(a.y_true[ia], b.y_true[ib])
     assert np.array_equal(a.u[ia], b.u[ib])
@@ -96,7 +100,8 @@ def test_every_malformed_command_is_refused_reported_and_moves_nothing(ros_env, 
     from segment_lift_ros.tools.launcher import RunConfig, Suite
     from segment_lift_ros.tools.scenario import load_scenario
 
-    suite = Suite(RunConfig(scenario=load_scenario('hold'), single_process=True, record=False))
+    suite = Suite(RunConfig(scenario=load_scenario('hold'), single_process=True, record=False,
+                            overrides={'plant': {'start_paused': False}}))
     node = rclpy.create_node('bad_orchestrator', namespace='/lift')
     statuses, positions, references = [], [], []
     node.create_subscription(DiagnosticArray, contract.STATUS,

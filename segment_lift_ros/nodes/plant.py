@@ -9,7 +9,9 @@ for step k, waits for the ``valve_command`` stamped with step k's time, integrat
 repeats. If the command for step k does not come within ``resend_timeout`` (wall clock) the
 measurement for step k is sent again (the other nodes answer a repeated stamp with their
 cached output), so a message lost while the graph is still discovering itself cannot stall
-the loop. Real time (``mode: realtime``): a wall timer integrates every ``period`` with the
+the loop. With ``start_paused`` the plant waits for a ``plant/start`` (std_srvs/Trigger)
+call before step 0, so an orchestrator that needs seconds of discovery still commands the
+scenario from t = 0. Real time (``mode: realtime``): a wall timer integrates every ``period`` with the
 latest valve command held; a command older than ``command_timeout`` closes the valves.
 """
 from __future__ import annotations
@@ -23,6 +25,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from .. import contract
 from ..core.hydraulics import Disturbances, DualCylinderPlant, PlantParams
@@ -70,6 +73,20 @@ class PlantNode(Node):
         self.end_time = declare(self, 'end_time', 0.0,
                                 'lockstep: stop stepping at this sim time (s); 0 = never',
                                 0.0, 1e9)
+        self.start_paused = declare(self, 'start_paused', False,
+                                    'lockstep: wait for the plant/start service before step 0 '
+                                    '(like a paused physics engine), so an orchestrator that '
+                                    'joins late still sees the scenario from t = 0')
+        self.start_subscribers = declare(self, 'start_subscribers', 1,
+                                         'lockstep: matched plant/displacement subscriptions '
+                                         'needed before step 0 (2 when a recorder must see '
+                                         'the run from t = 0)', 1, 100)
+        self.pace_topic = declare(self, 'pace_topic', '',
+                                  'lockstep: std_msgs/Header stamps of an observer (the '
+                                  'recorder\'s recorder/progress); step k waits until it has '
+                                  'acknowledged step k - pace_lag (\'\' = off)')
+        self.pace_lag = declare(self, 'pace_lag', 20, 'lockstep: steps an observer may lag',
+                                1, 10000)
         self.command_timeout = declare(self, 'command_timeout', 0.1,
                                        'realtime: close the valves when the last command is '
                                        'older than this (s)', 0.001, 10.0)
@@ -99,6 +116,13 @@ class PlantNode(Node):
             self._started = False
             self._finished = False
             self._last_send = 0.0
+            self._released = not self.start_paused
+            self._acknowledged = -1
+            self._held_step = False
+            if self.pace_topic:
+                from std_msgs.msg import Header
+                self.create_subscription(Header, self.pace_topic, self._on_progress, 100)
+            self.create_service(Trigger, 'plant/start', self._on_start)
             self.create_timer(0.05, self._lockstep_watchdog, clock=self._wall)
         else:
             self._last_cmd_wall = -1e9
@@ -134,13 +158,23 @@ class PlantNode(Node):
         self._last_send = time.monotonic()
 
     # -- lockstep --------------------------------------------------------------------------
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response):
+        response.success = True
+        response.message = 'already running' if self._released else 'simulation released'
+        self._released = True
+        return response
+
     def _lockstep_watchdog(self) -> None:
         if not self._started:
-            if self.pub_meas.get_subscription_count() > 0 and self.sub_cmd.get_publisher_count() > 0:
+            if (self._released
+                    and self.pub_meas.get_subscription_count() >= self.start_subscribers
+                    and self.pub_true.get_subscription_count() >= self.start_subscribers - 1
+                    and self.sub_cmd.get_publisher_count() > 0):
                 self._started = True
                 self._publish_step()
             return
-        if not self._finished and time.monotonic() - self._last_send > self.resend_timeout:
+        if (not self._finished and not self._held_step
+                and time.monotonic() - self._last_send > self.resend_timeout):
             self._publish_cached()
 
     def _on_command(self, msg: JointState) -> None:
@@ -165,7 +199,20 @@ class PlantNode(Node):
             return
         self.plant.step(self.current, self.period)
         self.step_index += 1
+        if self._paced_out():
+            self._held_step = True     # published when the observer catches up
+            return
         self._publish_step()
+
+    def _paced_out(self) -> bool:
+        return bool(self.pace_topic) and self._acknowledged < (
+            (self.step_index - self.pace_lag) * self.period_ns)
+
+    def _on_progress(self, msg) -> None:
+        self._acknowledged = max(self._acknowledged, contract.stamp_to_ns(msg.stamp))
+        if self._held_step and not self._paced_out():
+            self._held_step = False
+            self._publish_step()
 
     # -- real time -------------------------------------------------------------------------
     def _realtime_tick(self) -> None:

@@ -119,6 +119,11 @@ class RecorderNode(Node):
             ('queue_depth', 1000, 'keep-last depth of each recording subscription, messages',
              1, 1000000),
             ('fsync', False, 'fsync every chunk (survives power loss; slower)'),
+            ('progress_topic', 'recorder/progress', "std_msgs/Header with the stamp of the "
+             "latest progress_source message received; a lockstep plant paces itself on it "
+             "so a busy recorder never loses messages ('' = off)"),
+            ('progress_source', 'plant/displacement', 'topic (relative to the recording '
+             'namespace) whose stamps progress_topic reports'),
         ])
         if p['compression'] not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, "
@@ -165,6 +170,14 @@ class RecorderNode(Node):
         self._thread = threading.Thread(target=self._write_loop, name='bag-writer',
                                         daemon=True)
         self._thread.start()
+        self._progress_pub = None
+        self._progress_source = ''
+        if p['progress_topic']:
+            from std_msgs.msg import Header
+            self._progress_pub = self.create_publisher(Header, p['progress_topic'], 10)
+            self._progress_source = (self._namespace.rstrip('/') + '/'
+                                     + p['progress_source'].lstrip('/'))
+            self._progress_msg = Header
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover()
         self._timer = self.create_timer(p['discovery_period'], self._discover,
@@ -239,6 +252,18 @@ class RecorderNode(Node):
     def _make_callback(self, name: str):
         append = self._queue.append
         now = self.get_clock().now
+        if name == self._progress_source and self._progress_pub is not None:
+            publish, header = self._progress_pub.publish, self._progress_msg
+            stamp_of = msgdefs.header_stamp_ns
+
+            def on_source_message(data: bytes) -> None:
+                append((name, now().nanoseconds, data))
+                stamp = stamp_of(data)
+                if stamp is not None:
+                    msg = header()
+                    msg.stamp.sec, msg.stamp.nanosec = divmod(stamp, 1_000_000_000)
+                    publish(msg)
+            return on_source_message
 
         def on_message(data: bytes) -> None:
             append((name, now().nanoseconds, data))

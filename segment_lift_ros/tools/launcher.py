@@ -43,6 +43,14 @@ LOOP_NODES = (
 )
 
 
+# What the recorder must have subscribed before a lockstep run is released.
+RECORDED_LOOP_TOPICS = (contract.PLANT_DISPLACEMENT, 'plant/true_displacement',
+                        contract.PLANT_PRESSURES, contract.FILTERED_DISPLACEMENT,
+                        contract.REFERENCE, contract.VALVE_COMMAND, 'left/control_effort',
+                        'right/control_effort', contract.STATE, contract.STATUS,
+                        contract.IN_POSITION, contract.COMMAND)
+
+
 @dataclass
 class RunConfig:
     scenario: Scenario
@@ -63,9 +71,16 @@ class Suite:
     def __init__(self, config: RunConfig) -> None:
         self.config = config
         self.processes: list[tuple[str, subprocess.Popen]] = []
+        # time.monotonic() when run() saw every node up / the script end (benchmark hook).
+        self.nodes_up_at: float | None = None
+        self.script_done_at: float | None = None
         overrides = dict(config.overrides)
         plant = dict(overrides.get('plant', {}))
         plant['mode'] = config.mode
+        plant.setdefault('start_paused', config.mode == 'lockstep')
+        plant.setdefault('start_subscribers', 2 if config.record else 1)
+        if config.record and config.mode == 'lockstep':
+            plant.setdefault('pace_topic', 'recorder/progress')
         if config.seed is not None:
             plant['seed'] = int(config.seed)
         if config.mode == 'realtime':
@@ -149,6 +164,29 @@ class Suite:
         finally:
             probe.destroy_node()
 
+    def wait_for_recorder(self, timeout: float = 20.0) -> None:
+        """Block until the recorder subscribes every loop topic, so the bag starts at t = 0."""
+        import rclpy
+        ns = self.config.namespace.rstrip('/')
+        topics = [f'{ns}/{t}' for t in RECORDED_LOOP_TOPICS] + [contract.CLOCK]
+        if self.config.mode != 'lockstep':
+            topics.remove(contract.CLOCK)
+        probe = rclpy.create_node('launcher_recorder_probe')
+        try:
+            deadline = time.monotonic() + timeout
+            while True:
+                missing = [t for t in topics
+                           if not any(info.node_name == 'recorder'
+                                      for info in probe.get_subscriptions_info_by_topic(t))]
+                if not missing:
+                    return
+                if self.check_alive() or time.monotonic() > deadline:
+                    raise RuntimeError(f'recorder is not subscribed to {missing}\n'
+                                       + self.log_tail())
+                time.sleep(0.1)
+        finally:
+            probe.destroy_node()
+
     def log_tail(self, lines: int = 15) -> str:
         out = []
         for path in sorted(self.log_dir.glob('*.log')):
@@ -210,8 +248,10 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
     try:
         suite.start()
         suite.wait_for_nodes(ready_timeout)
+        suite.nodes_up_at = time.monotonic()
         orchestrator = run_scenario(config.scenario, config.namespace, sim_time=True,
                                     stop_check=lambda: bool(suite.check_alive()))
+        suite.script_done_at = time.monotonic()
         dead = suite.check_alive()
         if dead:
             raise RuntimeError(f'node processes died: {dead}\n{suite.log_tail()}')

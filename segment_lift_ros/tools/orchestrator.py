@@ -30,7 +30,7 @@ class Orchestrator(Node):
     """Runs a scenario script; ``done`` turns true at the ``end`` step."""
 
     def __init__(self, scenario: Scenario, namespace: str = contract.DEFAULT_NAMESPACE,
-                 sim_time: bool = True, lead: float = 0.5) -> None:
+                 sim_time: bool = True, lead: float = 1.0) -> None:
         super().__init__('orchestrator', namespace=namespace,
                          parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
         self.scenario = scenario
@@ -50,11 +50,18 @@ class Orchestrator(Node):
         self.services_ = {name: self.create_client(kind, name) for name, kind in
                         ((contract.SRV_ENABLE, SetBool), (contract.SRV_STOP, Trigger),
                          (contract.SRV_ESTOP, Trigger), (contract.SRV_RESET, Trigger))}
+        self.start_client = self.create_client(Trigger, 'plant/start') if sim_time else None
         self._calls: list = []
 
     def ready(self) -> bool:
         return (self.pub_command.get_subscription_count() > 0
-                and all(c.service_is_ready() for c in self.services_.values()))
+                and all(c.service_is_ready() for c in self.services_.values())
+                and (self.start_client is None or self.start_client.service_is_ready()))
+
+    def release(self) -> None:
+        """Lockstep: let a plant that starts paused take step 0 (no-op when it runs)."""
+        if self.start_client is not None:
+            self._calls.append(self.start_client.call_async(Trigger.Request()))
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -128,6 +135,7 @@ def run_scenario(scenario: Scenario, namespace: str = contract.DEFAULT_NAMESPACE
                 raise TimeoutError('the lift manager did not come up (command subscriber and '
                                    'enable/stop/estop/reset services)')
             executor.spin_once(timeout_sec=0.05)
+        node.release()
         limit = wall_timeout or (60.0 + 10.0 * scenario.duration)
         deadline = time.monotonic() + limit
         while rclpy.ok() and not node.done and not stop_check():
