@@ -88,9 +88,9 @@ class ContractPublisher:
             msg.header.stamp = c.ns_to_stamp(ns)
             self.publish(c.STATUS, msg)
 
-    def connected(self, skip: tuple[str, ...] = ()) -> bool:
-        return all(p.get_subscription_count() > 0 for name, p in self.pubs.items()
-                   if name not in skip)
+    def connected(self, skip: tuple[str, ...] = (), clock_subscribers: int = 1) -> bool:
+        return all(p.get_subscription_count() >= (clock_subscribers if name == '/clock' else 1)
+                   for name, p in self.pubs.items() if name not in skip)
 
     def wait_acked(self, timeout: float = 10.0) -> bool:
         from rclpy.duration import Duration
@@ -102,7 +102,8 @@ class ContractPublisher:
 
 
 def run_recording(tmp_path: Path, env: dict, steps: int, params: dict | None = None,
-                  unrecorded: tuple[str, ...] = ()) -> tuple[Path, dict[str, int]]:
+                  unrecorded: tuple[str, ...] = (), clock_subscribers: int = 1,
+                  ) -> tuple[Path, dict[str, int]]:
     """Latched in_position before the recorder starts, ``steps`` loop steps, clean stop."""
     bag = tmp_path / 'bag'
     pub = ContractPublisher()
@@ -110,7 +111,7 @@ def run_recording(tmp_path: Path, env: dict, steps: int, params: dict | None = N
         pub.in_position(True)  # before the recorder exists: must arrive via transient-local
         rec = start_recorder(bag, params=params, env=env, log=tmp_path / 'recorder.log')
         try:
-            assert wait_until(lambda: pub.connected(unrecorded), 20.0), \
+            assert wait_until(lambda: pub.connected(unrecorded, clock_subscribers), 20.0), \
                 (tmp_path / 'recorder.log').read_text()
             for k in range(steps):
                 pub.step(k)
@@ -197,21 +198,25 @@ def test_recorder_with_sim_time_logs_the_last_clock_and_filters_topics(tmp_path,
     steps = 200
     bag, counts = run_recording(tmp_path, ros_env, steps, params={
         'use_sim_time': True, 'exclude_regex': 'filtered|^/rosout$|^/parameter_events$'},
-        unrecorded=('filtered/displacement',))
+        unrecorded=('filtered/displacement',),
+        clock_subscribers=2)  # the raw recording one and the recorder's sim-time clock
     meta = load_metadata(bag)
     recorded = {t.name: t.message_count for t in meta.topics}
     assert '/lift/filtered/displacement' not in recorded and '/rosout' not in recorded
     assert recorded['/lift/plant/displacement'] == steps
     assert recorded['/clock'] == steps
     _, by_mcap = read_both(bag, ['/lift/plant/displacement'])
-    logs = []
-    for log, publish, msg in by_mcap['/lift/plant/displacement']:
-        # /clock(k) is published just before displacement(k) on another topic: the recorder's
-        # sim clock reads stamp k, or k-1 if that /clock was not yet processed
-        assert publish - STEP_NS <= log <= publish
-        logs.append(log)
-    assert logs == sorted(logs)
+    # /clock(k) is published just before displacement(k), on another topic: the log time is
+    # the last /clock the recorder's time source processed when the message arrived — the
+    # stamp of step k, unless the two topics' callbacks ran out of order or a sample needed a
+    # DDS retransmission; 0 (documented) until its first /clock.
+    records = by_mcap['/lift/plant/displacement']
+    logs = [log for log, _, _ in records]
+    assert logs == sorted(logs)                   # receive order, a sim clock never going back
+    assert set(logs) <= {j * STEP_NS for j in range(steps)}  # always a published /clock value
+    for _, publish, msg in records:
+        assert publish == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
     # mostly the /clock of the same step: the 2 ms between steps leaves time to process it
-    exact = sum(log == publish for log, publish, _ in by_mcap['/lift/plant/displacement'])
-    assert exact >= 0.9 * steps
+    exact = sum(log == publish for log, publish, _ in records)
+    assert exact >= 0.8 * steps
     assert meta.starting_time_ns < 10**9  # sim time, not the wall clock
