@@ -37,7 +37,6 @@ setup(
     maintainer_email='segment-lift-ros@tbm-erector.org',
     description='Synchronised dual-cylinder hydraulic segment lift (ROS 2 node suite).',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in
                             {**NODE_EXECUTABLES, **TOOLS}.items()],

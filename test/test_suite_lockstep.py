@@ -151,3 +151,28 @@ def test_every_malformed_command_is_refused_reported_and_moves_nothing(ros_env, 
         executor.remove_node(node)
         node.destroy_node()
         suite.stop()
+
+
+@pytest.mark.slow
+def test_batch_run_reproduces_the_lockstep_ros_run(ros_env, tmp_path):
+    """core.batch builds the nodes' objects from the same params: bit-identical for a seed."""
+    from segment_lift_ros.core.batch import simulate
+    from segment_lift_ros.tools.bagdata import load_run
+    from segment_lift_ros.tools.launcher import RunConfig, run
+    from segment_lift_ros.tools.scenario import load_scenario, run_params
+
+    scenario = load_scenario('bench_loaded')
+    bag = tmp_path / 'ros'
+    run(RunConfig(scenario=scenario, single_process=True, bag_dir=bag, seed=11))
+    ros = load_run(str(bag))
+    content = run_params(scenario, {'plant': {'seed': 11}})
+    batch = simulate({k[4:]: v['ros__parameters'] for k, v in content.items()},
+                     scenario.script, scenario.duration)
+    stamps = np.round(batch['t'] * 1e9).astype(np.int64)
+    common, ia, ib = np.intersect1d(ros.stamp_ns, stamps, return_indices=True)
+    assert common.size >= 3190
+    for ros_name, batch_name in (('y_true', 'y_true'), ('u', 'u'), ('r', 'r')):
+        x, y = getattr(ros, ros_name)[ia], batch[batch_name][ib]
+        ok = np.all(np.isfinite(x) & np.isfinite(y), axis=1)
+        assert ok.sum() >= 3190
+        assert np.max(np.abs(x[ok] - y[ok])) <= 1e-12, ros_name

@@ -52,24 +52,36 @@ class ClosedLoop:
                  sensor_params: SensorParams | None = None,
                  filter_config: KalmanConfig | None = None,
                  control: dict | None = None, seed: int = 0,
-                 initial_position: tuple[float, float] = (0.0, 0.0)) -> None:
+                 initial_position: tuple[float, float] = (0.0, 0.0),
+                 side_control: dict[str, dict] | None = None,
+                 period: float | None = None) -> None:
+        """``control`` configures both controllers and the synchroniser (core/methods.py keys);
+        ``side_control`` adds per-side keys on top (as the smc_left / smc_right nodes read
+        their own params sections)."""
         self.control = merged(control)
-        self.period = float(self.control['period'])
+        self.period = float(period if period is not None else self.control['period'])
         self.plant = DualCylinderPlant(plant_params, disturbances)
         self.plant.reset(initial_position)
         self.sensor = DisplacementSensor(sensor_params, seed=seed)
         self.filter = DisplacementKalman(filter_config)
-        self.controllers = [build_controller(self.control, side) for side in ('left', 'right')]
+        side_control = side_control or {}
+        self.controllers = [build_controller({**self.control, **side_control.get(side, {})}, side)
+                            for side in ('left', 'right')]
         self.mixer = build_mixer(self.control)
         self.applied = np.zeros(2)
         self.k = 0
 
-    def step(self, reference: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-             log: RunLog | None = None) -> np.ndarray:
-        t = self.k * self.period
+    def step(self, reference, log: RunLog | None = None) -> np.ndarray:
+        """One control period. ``reference`` is (r, ṙ, r̈) arrays, None (no motion authority)
+        or a callable ``(t, filtered position) -> (r, ṙ, r̈) | None`` evaluated after the
+        filter, as the lift manager does with each filtered measurement."""
+        stamp_ns = self.k * int(round(self.period * 1e9))
+        t = stamp_ns * 1e-9                  # exactly as the nodes convert their stamps
         state = self.plant.state
         y_meas = self.sensor.read(t, state.position)
         position, velocity, _ = self.filter.step(t, y_meas, np.isfinite(y_meas))
+        if callable(reference):
+            reference = reference(t, position)
         if reference is None:           # no motion authority: valves closed, loop reset
             for controller in self.controllers:
                 controller.reset()
@@ -109,5 +121,5 @@ class ClosedLoop:
         log = RunLog()
         steps = int(round(duration / self.period))
         for _ in range(steps):
-            self.step(reference(self.k * self.period), log)
+            self.step(lambda t, y: reference(t), log)
         return log.arrays()

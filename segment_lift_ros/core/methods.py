@@ -25,7 +25,9 @@ from .synchronisation import DeviationCoupling, SingleNeuronPID, ValveMixer
 
 METHODS = ('pid', 'smc', 'proposed', 'proposed_dz')
 
-# Defaults per side; keys ending in _left/_right override the plain key for that side.
+# One controller node per side reads these from its own params section (the shipped file
+# gives smc_left k0 = k1 = 2.4 and smc_right 2.9, the paper's gains); the synchroniser, which
+# drives both valves, takes the per-valve dead-zone widths *_left / *_right.
 DEFAULTS: dict[str, Any] = {
     'method': 'proposed_dz',
     'period': 0.01,
@@ -34,8 +36,7 @@ DEFAULTS: dict[str, Any] = {
     'velocity_gain': 8.8, 'model_bandwidth': 60.0, 'model_damping': 0.8,
     'observer_bandwidth': 40.0,
     # improved reaching law (paper gains)
-    'c1': 30.0, 'c2': 30.0, 'k0_left': 2.4, 'k1_left': 2.4, 'k0_right': 2.9, 'k1_right': 2.9,
-    'k0': 2.4, 'k1': 2.4, 'phi': 1.0,
+    'c1': 30.0, 'c2': 30.0, 'k0': 2.4, 'k1': 2.4, 'phi': 1.0,
     # classic SMC baseline
     'smc_epsilon': 2.4, 'smc_rate': 5.0,
     # AFC (paper eq. 29: ω_d = 10 rad/s; λ scaled to A/m per sample)
@@ -137,10 +138,6 @@ PARAMETER_DOC: dict[str, tuple[str, float | None, float | None]] = {
     'c2': ('sliding surface c2 (1/s)', 0.0, 1e6),
     'k0': ('reaching law k0 (mm/s³, paper units)', 0.0, 1e9),
     'k1': ('reaching law k1 (mm/s³, paper units)', 0.0, 1e9),
-    'k0_left': ('left reaching law k0 (mm/s³)', 0.0, 1e9),
-    'k1_left': ('left reaching law k1 (mm/s³)', 0.0, 1e9),
-    'k0_right': ('right reaching law k0 (mm/s³)', 0.0, 1e9),
-    'k1_right': ('right reaching law k1 (mm/s³)', 0.0, 1e9),
     'phi': ('reaching law boundary layer φ (mm/s²)', 1e-9, 1e9),
     'smc_epsilon': ('classic SMC switching gain ε (mm/s³)', 0.0, 1e9),
     'smc_rate': ('classic SMC exponential rate k (1/s)', 0.0, 1e6),
