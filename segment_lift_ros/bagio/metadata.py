@@ -110,7 +110,7 @@ def _enum(value: Any, table: dict[int, str]) -> str:
 
 
 def parse_qos_profiles(text: str | list | None) -> list[QosProfileDict]:
-    """Parse an ``offered_qos_profiles`` string (or an already-parsed list; v8 integer enums too)."""
+    """Parse an ``offered_qos_profiles`` string (or a parsed list; v8 integer enums too)."""
     if not text:
         return []
     items = yaml.safe_load(text) if isinstance(text, str) else text
