@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -79,15 +80,29 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
         executor.shutdown()
 
 
+def init_with_stop_flag(args: Sequence[str] | None) -> threading.Event:
+    """``rclpy.init`` without rclpy's own signal handler; SIGINT/SIGTERM set the returned flag.
+
+    rclpy's handler shuts the context down inside the signal, while a callback may still be
+    publishing ("publisher's context is invalid", a crash in spin_once). Here the spin loop
+    sees the flag, returns, and the context is shut down after the last callback.
+    """
+    from rclpy.signals import SignalHandlerOptions
+    stop = threading.Event()
+    rclpy.init(args=args if args is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """``main()`` body of an executable: init, build the node, spin, clean up."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    # SIGTERM (sent by the launcher) ends the spin loop like Ctrl-C.
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    stop = init_with_stop_flag(args)
     node = None
     try:
         node = factory()
-        spin_nodes([node])
+        spin_nodes([node], should_stop=stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

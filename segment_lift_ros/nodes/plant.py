@@ -67,7 +67,7 @@ class PlantNode(Node):
         self.seed = declare(self, 'seed', 0, 'random seed of the sensor model', 0, 2**31 - 1)
         initial = declare(self, 'initial_position', [0.0, 0.0],
                           'initial cylinder positions [left, right] (m)')
-        self.resend_timeout = declare(self, 'resend_timeout', 1.0,
+        self.resend_timeout = declare(self, 'resend_timeout', 0.3,
                                       'lockstep: resend the measurement if no valve command '
                                       'arrives within this wall time (s)', 0.05, 60.0)
         self.end_time = declare(self, 'end_time', 0.0,

@@ -85,6 +85,9 @@ class Suite:
             plant['seed'] = int(config.seed)
         if config.mode == 'realtime':
             plant['end_time'] = 0.0
+            # on the wall clock the orchestrator enables the lift; nothing enables itself
+            overrides['lift_manager'] = {**overrides.get('lift_manager', {}),
+                                         'enable_on_start': False}
         overrides['plant'] = plant
         self.params = run_params(config.scenario, overrides)
         self.workdir = Path(tempfile.mkdtemp(prefix='segment_lift_'))

@@ -8,14 +8,13 @@ the same numbers for the same seed.
 """
 from __future__ import annotations
 
-import signal
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 
-from ..nodes._runtime import spin_nodes
+from ..nodes._runtime import init_with_stop_flag, spin_nodes
 
 
 def build_nodes(names: list[str]):
@@ -46,12 +45,11 @@ def main(argv: list[str] | None = None) -> int:
         i = argv.index('--nodes')
         names = argv[i + 1].split(',')
         del argv[i:i + 2]
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    stop = init_with_stop_flag(argv)
     nodes = []
     try:
         nodes = build_nodes(names)
-        spin_nodes(nodes)
+        spin_nodes(nodes, should_stop=stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
