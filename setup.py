@@ -29,6 +29,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + PACKAGE + '/config/tuned', glob('config/tuned/*.yaml')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'ruckig', 'rosbags', 'mcap',
                       'mcap-ros2-support', 'matplotlib', 'numba'],

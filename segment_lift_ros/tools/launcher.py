@@ -235,7 +235,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
 def _config(args, mode: str) -> RunConfig:
     overrides = {}
     if args.method:
-        overrides['all_controllers'] = {'method': args.method}
+        from .scenario import method_overlay
+        overrides = method_overlay(args.method)
     return RunConfig(scenario=load_scenario(args.scenario), namespace=args.namespace, mode=mode,
                      single_process=args.single_process, record=not args.no_record,
                      bag_dir=args.bag, seed=args.seed, overrides=overrides,

@@ -83,3 +83,30 @@ def run_params(scenario: Scenario, overrides: dict[str, dict[str, Any]] | None =
 
 def node_params(content: dict[str, Any], node: str) -> dict[str, Any]:
     return (content.get(f'/**/{node}') or {}).get('ros__parameters', {}) or {}
+
+
+def method_overlay(method: str) -> dict[str, dict[str, Any]]:
+    """Params overlay selecting a control method with its tuned gains.
+
+    ``config/tuned/<method>.yaml`` (written by ``segment-lift tune``) holds per-node sections
+    (``smc_left``, ``smc_right``, ``synchroniser``); without it only the method switches.
+    """
+    from ..core.methods import METHODS
+    from ..paths import config_dir
+    if method not in METHODS:
+        raise ValueError(f'unknown method {method!r}; known: {METHODS}')
+    overlay: dict[str, dict[str, Any]] = {'all_controllers': {'method': method}}
+    tuned = config_dir() / 'tuned' / f'{method}.yaml'
+    if tuned.is_file():
+        data = yaml.safe_load(tuned.read_text()) or {}
+        for node, values in (data.get('params') or {}).items():
+            overlay[node] = _deep_merge(overlay.get(node, {}), values or {})
+    return overlay
+
+
+def merge_overlays(*overlays: dict[str, dict[str, Any]] | None) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for overlay in overlays:
+        for node, values in (overlay or {}).items():
+            out[node] = _deep_merge(out.get(node, {}), values or {})
+    return out
