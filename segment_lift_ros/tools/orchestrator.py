@@ -76,6 +76,8 @@ class Orchestrator(Node):
             due = at - self.lead if action == 'move' else at
             if now < due:
                 return
+            if action == 'move' and self.state not in ('HOLDING', 'MOVING') and now < at:
+                return  # a goal is only useful once the lift is enabled: wait (until `at`)
             self.pending.pop(0)
             self._do(step, at)
 
