@@ -13,8 +13,9 @@ multichannel):
    is the residue IMF5 itself (j = K), so this is the same there; where the kurtosis picks a
    noise IMF (a smooth ramp has kurtosis ≈ 1.8, below Gaussian noise's 3) dropping the
    trend would destroy the displacement.
-4. Kalman smoothing (constant-velocity model, Rauch–Tung–Striebel: offline, zero lag) and
-   Savitzky–Golay smoothing (``scipy.signal.savgol_filter``).
+4. Kalman smoothing (constant-velocity model, Rauch–Tung–Striebel: offline, zero lag, with
+   an innovation gate against spikes) and Savitzky–Golay smoothing
+   (``scipy.signal.savgol_filter``).
 5. MVMD with K = 3 (``core.mvmd``) over the channels (one common set of centre frequencies).
 6. Select the useful mode: the lowest centre frequency (the paper's "IMF1").
 7. Butterworth low-pass (``scipy.signal``, zero-phase ``sosfiltfilt``) of that mode, plus
@@ -92,14 +93,15 @@ def kurtosis(x: np.ndarray) -> float:
     return float(np.mean(d ** 4) / var ** 2) if var > 0 else 0.0
 
 
-def kalman_smooth(x: np.ndarray, fs: float, measurement_std: float | None = None,
-                  process_std: float | None = None) -> np.ndarray:
+def kalman_smooth(x: np.ndarray, fs: float, bandwidth: float | None = None,
+                  measurement_std: float | None = None, gate: float | None = 5.0) -> np.ndarray:
     """Constant-velocity Kalman filter + Rauch–Tung–Striebel smoother (offline, zero lag).
 
-    State [position, velocity]; white acceleration of spectral density ``process_std²``;
-    measurement noise ``measurement_std`` (default: robust estimate from the second
-    difference, MAD/0.6745/√6). ``process_std`` default: chosen so the steady-state filter
-    bandwidth is fs/10.
+    State [position, velocity]; white acceleration of spectral density q = r·(2π·bandwidth)⁴
+    so the steady-state filter passes about ``bandwidth`` Hz (default fs/5); measurement
+    noise ``measurement_std`` (default: robust estimate from the second difference,
+    MAD/0.6745/√6). ``gate``: a sample whose innovation exceeds gate·√S is not used
+    (spike), None = use all.
     """
     x = _check_signal(x, minimum=4)
     dt = 1.0 / fs
@@ -108,10 +110,8 @@ def kalman_smooth(x: np.ndarray, fs: float, measurement_std: float | None = None
         measurement_std = float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / np.sqrt(6.0))
         measurement_std = max(measurement_std, 1e-12 * (np.std(x) + 1e-300))
     r = measurement_std ** 2
-    if process_std is None:
-        omega = 2 * np.pi * fs / 10.0          # bandwidth ≈ (q/r)^(1/4) for this model
-        process_std = np.sqrt(r) * omega ** 2
-    q = process_std ** 2
+    omega = 2 * np.pi * (bandwidth if bandwidth is not None else fs / 5.0)
+    q = r * omega ** 4                          # bandwidth ≈ (q/r)^(1/4) for this model
     F = np.array([[1.0, dt], [0.0, 1.0]])
     Q = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
     n = x.size
@@ -127,9 +127,11 @@ def kalman_smooth(x: np.ndarray, fs: float, measurement_std: float | None = None
             P = F @ P @ F.T + Q
         xp_all[k], Pp_all[k] = state, P
         S = P[0, 0] + r
-        K = P[:, 0] / S
-        state = state + K * (x[k] - state[0])
-        P = P - np.outer(K, P[0, :])
+        innovation = x[k] - state[0]
+        if gate is None or innovation * innovation <= gate * gate * S:
+            K = P[:, 0] / S
+            state = state + K * innovation
+            P = P - np.outer(K, P[0, :])
         xf[k], Pf[k] = state, P
     xs = xf.copy()
     for k in range(n - 2, -1, -1):
@@ -144,8 +146,11 @@ class PipelineConfig:
 
     tvf_imfs: K of TVF-EMD (paper 5). tvf_threshold, tvf_order: bandwidth-ratio threshold
     ξ and B-spline order of TVF-EMD (Li et al. 2017 defaults 0.1, 26).
-    savgol_window (samples, odd), savgol_order: Savitzky–Golay.
-    mvmd_modes: K of MVMD (paper 3); mvmd_alpha: bandwidth penalty; mvmd_tol: convergence.
+    savgol_window (samples, odd), savgol_order: Savitzky–Golay (7, 3: passes ≈ 0.2·fs).
+    kalman_gate: spike gate of the Kalman smoother (innovation standard deviations).
+    mvmd_modes: K of MVMD (paper 3); mvmd_alpha: bandwidth penalty (100: wide modes for a
+    broadband displacement); mvmd_tau: dual step (> 0 so the modes sum to the signal, which
+    the reconstruction needs); mvmd_tol: convergence (absolute, on normalised data).
     cutoff: Butterworth cut-off (Hz), None = fs/8; butter_order.
     selection: 'kurtosis' (paper) or 'residue' (always the last TVF-EMD component).
     """
@@ -153,10 +158,12 @@ class PipelineConfig:
     tvf_imfs: int = 5
     tvf_threshold: float = 0.1
     tvf_order: int = 26
-    savgol_window: int = 11
+    savgol_window: int = 7
     savgol_order: int = 3
+    kalman_gate: float | None = 5.0
     mvmd_modes: int = 3
-    mvmd_alpha: float = 2000.0
+    mvmd_alpha: float = 100.0
+    mvmd_tau: float = 0.1
     mvmd_tol: float = 1e-7
     mvmd_max_iter: int = 500
     cutoff: float | None = None
@@ -220,13 +227,14 @@ def paper_pipeline(y: np.ndarray, fs: float, config: PipelineConfig = PipelineCo
     t0 = time.perf_counter()
     window = min(config.savgol_window, (Z.shape[0] // 2) * 2 - 1)
     smoothed = np.column_stack([
-        savgol_filter(kalman_smooth(useful[:, c], fs), window, config.savgol_order)
+        savgol_filter(kalman_smooth(useful[:, c], fs, bandwidth=2 * cutoff,
+                                    gate=config.kalman_gate), window, config.savgol_order)
         for c in range(Z.shape[1])])
     timings['kalman_savgol'] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     modes, omega = mvmd(smoothed, config.mvmd_modes, alpha=config.mvmd_alpha,
-                        tol=config.mvmd_tol, max_iter=config.mvmd_max_iter)
+                        tau=config.mvmd_tau, tol=config.mvmd_tol, max_iter=config.mvmd_max_iter)
     timings['mvmd'] = time.perf_counter() - t0
     freqs = omega * fs                          # omega in cycles/sample
     order = np.argsort(freqs)

@@ -49,12 +49,12 @@ ESTIMATOR_PARAMETERS = (
     ('nb', 1, 'input taps of the model; eq. 7 has 1', 1, 10),
     ('delay', 1, 'input delay (samples); eq. 7 has 1', 1, 50),
     ('estimate_d', True, 'estimate the constant disturbance d of eq. 7 (m per sample)'),
-    ('p0', 1e8, 'initial covariance P(0) = p0·I (1/regressor², regressor input in units of '
+    ('p0', 1e10, 'initial covariance P(0) = p0·I (1/regressor², regressor input in units of '
      'u_scale)', 1e-3, 1e12),
     ('u_scale', 0.04, 'input scaling of the regressor (A); the rated valve current',
      1e-6, 10.0),
-    ('outlier_threshold', 5.0, 'reject a sample whose innovation exceeds this many running '
-     'innovation RMS (-); 0 = off', 0.0, 100.0),
+    ('outlier_threshold', 0.0, 'reject a sample whose innovation exceeds this many running '
+     'innovation RMS (-); 0 = off (the filter node already rejects spikes)', 0.0, 100.0),
     ('min_input_std', 1e-4, 'learning pauses while the valve current standard deviation '
      'over excitation_window is below this (A); 0 = always learn', 0.0, 0.04),
     ('excitation_window', 100, 'samples over which the input excitation is measured', 1, 100000),

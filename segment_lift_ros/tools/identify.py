@@ -231,7 +231,7 @@ def identify(data: IdentificationData, methods: Sequence[str] = METHODS,
              limits: ValidityLimits = ValidityLimits()) -> dict[str, dict[str, MethodResult]]:
     """Each method on each side: estimate on the first ``1 - holdout``, score on the rest."""
     config = config or EstimatorConfig(structure=ArxStructure(estimate_d=True), u_scale=0.04,
-                                       p0=1e8)
+                                       p0=1e10, forgetting_factor=1.0)
     structure = config.structure
     if not structure.is_eq7:
         raise IdentifyError('the tool reports eq. 7 models: use na <= 3, nb = 1, delay = 1')
@@ -388,10 +388,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--cutoff', type=float, default=None,
                    help='low-pass cut-off (Hz) for lowpass/causal/paper (default fs/8)')
     p.add_argument('--methods', default=','.join(METHODS), help='comma-separated estimators')
-    p.add_argument('--forgetting-factor', type=float, default=0.999)
+    p.add_argument('--forgetting-factor', type=float, default=1.0,
+                   help='λ of the estimators; 1 suits one time-invariant record, < 1 a '
+                        'record whose plant drifts')
     p.add_argument('--window', type=int, default=20, help='moving-window mean (improved)')
     p.add_argument('--no-d', action='store_true', help='do not estimate the disturbance d')
-    p.add_argument('--p0', type=float, default=1e8, help='initial covariance scale')
+    p.add_argument('--p0', type=float, default=1e10,
+                   help='initial covariance scale; a weak prior, as the window-mean '
+                        'regressors are nearly collinear')
     p.add_argument('--u-scale', type=float, default=0.04, help='input scaling (A)')
     p.add_argument('--outlier-threshold', type=float, default=None,
                    help='reject samples beyond this many innovation RMS (default off)')
