@@ -1,0 +1,507 @@
+"""``segment-lift tune``: one documented tuning procedure for every control method.
+
+    segment-lift tune --method M [--budget 80] [--scenario bench_loaded] [--seed 1]
+                      [--eval-seeds 2] [--jobs 2] [--short F] [--write] [--config-dir DIR]
+                      [--json FILE]
+
+The baselines get exactly what the proposed method gets (issue "comparison": tuned
+honestly, same procedure and budget on the nominal scenario):
+
+* **Runs.** Batch mode (``tools.batch``, bit-identical to a lockstep ROS run) of the
+  nominal scenario (default ``bench_loaded``) with the candidate gains overlaid on every
+  controller section (``smc_left``, ``smc_right``, ``synchroniser``: the same gains on both
+  sides). Each candidate is run with the plant/sensor seeds ``seed, seed+1, …`` (``--eval-seeds``,
+  default 2) and its cost is the mean over those runs; the seed also scrambles the Sobol
+  sequence. A candidate evaluated on all its seeds is one *evaluation* of the budget.
+* **Cost** (mm and s, lower is better), from the analysis tool's metrics (worst case over
+  the run's motions)::
+
+      J = max(e_ss_L, e_ss_R) + sync_max + 2·max(final_L, final_R)
+          + 0.2·max(0, settling − 3 s) + 1000·[diverged]
+
+  ``settling`` is the larger of the two cylinders'. A cylinder that never settles within
+  the motion (e_ss undefined) counts its peak error as e_ss and the motion's length as its
+  settling time; a missing final error (no hold) counts the peak error. *Diverged*: peak
+  |e| > 30 mm or sync_max > 10 mm (where the lift manager would FAULT) or a non-finite
+  displacement; the penalty is added to the cost so diverged candidates still rank.
+* **Search space** (:data:`SEARCH_SPACES`): a fixed box per method; a log-uniform
+  coordinate where a gain spans decades (all of them here). Lower bounds that stand for
+  "off" (``pid_kd`` 1e-5 A·s/m, ``afc_step`` 1e-3 A/m per sample) are negligibly small.
+  Gains outside the space keep ``core.methods.DEFAULTS``.
+* **Budget** ``B`` (default 80): evaluation 1 is the defaults (``core.methods.DEFAULTS``
+  clipped into the box), evaluations 2 … ⌊B/2⌋ a scrambled Sobol sequence
+  (``scipy.stats.qmc.Sobol``, seed ``seed``) over the box; the remaining ``B − ⌊B/2⌋`` go to
+  Nelder–Mead (``scipy.optimize.minimize``, adaptive, bounds = the box, ``maxfev``) started
+  from the best point so far with an initial simplex of steps 0.15 of each (unit-scaled)
+  coordinate. The best evaluation of all is the result (so the cost never gets worse than
+  the defaults'). Repeated points are not re-run or re-counted.
+* **Parallel**: evaluations run on ``--jobs`` processes (default 2; numba compiled in each
+  worker before the first run): the Sobol design and the initial simplex in one batch, and
+  each Nelder–Mead candidate's seeds side by side.
+
+``--write`` stores ``<config-dir>/tuned/<method>.yaml`` (default the shipped config):
+``{method, procedure: {...}, metrics: {...}, params: {smc_left, smc_right, synchroniser}}``,
+which ``scenario.method_overlay`` reads.
+
+Python API: :func:`tune` (returns a :class:`TuneResult`), :func:`cost`,
+:func:`evaluate_gains`, :data:`SEARCH_SPACES`, :func:`tuned_document`.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import math
+import multiprocessing as mp
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from segment_lift_ros.core.methods import DEFAULTS, METHODS
+from segment_lift_ros.tools.scenario import Scenario, load_scenario
+
+DIVERGED_ERROR = 0.030      # m, |e| beyond which a run counts as diverged
+DIVERGED_SYNC = 0.010       # m, |y_L − y_R| beyond which a run counts as diverged
+DIVERGED_PENALTY = 1000.0   # added to J (mm units)
+SETTLING_ALLOWANCE = 3.0    # s, settling beyond this costs 0.2 per s
+SETTLING_WEIGHT = 0.2       # per s
+FINAL_WEIGHT = 2.0
+SIMPLEX_STEP = 0.15         # initial Nelder–Mead step in unit coordinates
+
+COST_DEFINITION = (
+    'J = max(e_ss_L, e_ss_R) + sync_max + 2*max(final_L, final_R) + 0.2*max(0, settling - 3 s) '
+    '+ 1000*[diverged] (mm, s; worst case over motions; mean over the evaluation seeds). '
+    'Unsettled cylinder: e_ss := peak error, settling := motion length; no hold: final := peak '
+    'error. Diverged: peak |e| > 30 mm or sync_max > 10 mm or non-finite displacement.')
+
+
+@dataclass(frozen=True)
+class Dim:
+    """One coordinate of a search space: ``low``..``high`` (``unit``), log or linear."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = True
+    unit: str = ''
+
+    def value(self, u: float) -> float:
+        """Unit coordinate ``u`` ∈ [0, 1] -> gain."""
+        u = min(max(float(u), 0.0), 1.0)
+        if self.log:
+            return float(math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low))))
+        return float(self.low + u * (self.high - self.low))
+
+    def coordinate(self, value: float) -> float:
+        """Gain -> unit coordinate (clipped into the box)."""
+        value = min(max(float(value), self.low), self.high)
+        if self.log:
+            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
+        return (value - self.low) / (self.high - self.low)
+
+    def describe(self) -> dict[str, Any]:
+        return {'low': self.low, 'high': self.high, 'scale': 'log' if self.log else 'linear',
+                'unit': self.unit}
+
+
+_C1 = Dim('c1', 1.0, 3000.0, unit='1/s^2')
+_C2 = Dim('c2', 1.0, 300.0, unit='1/s')
+_OBSERVER = Dim('observer_bandwidth', 5.0, 200.0, unit='rad/s')
+_K0 = Dim('k0', 0.1, 1.0e5, unit='mm/s^3')
+_K1 = Dim('k1', 0.1, 1.0e5, unit='mm/s^3')
+
+SEARCH_SPACES: dict[str, tuple[Dim, ...]] = {
+    'pid': (Dim('pid_kp', 0.1, 100.0, unit='A/m'),
+            Dim('pid_ki', 0.01, 100.0, unit='A/(m*s)'),
+            Dim('pid_kd', 1.0e-5, 1.0, unit='A*s/m')),
+    'smc': (_C1, _C2,
+            Dim('smc_epsilon', 0.1, 1.0e6, unit='mm/s^3'),
+            Dim('smc_rate', 0.1, 1000.0, unit='1/s'),
+            _OBSERVER),
+    'proposed': (_C1, _C2, _K0, _K1,
+                 Dim('phi', 0.01, 100.0, unit='mm/s^2'),
+                 _OBSERVER,
+                 Dim('sync_gain', 1.0e-5, 4.0e-3, unit='A/mm'),
+                 Dim('afc_step', 1.0e-3, 10.0, unit='A/m per sample')),
+}
+SEARCH_SPACES['proposed_dz'] = SEARCH_SPACES['proposed']
+
+
+# --- cost ---------------------------------------------------------------------------------
+
+def _finite(value) -> bool:
+    return value is not None and isinstance(value, (int, float)) and math.isfinite(value)
+
+
+def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+    """J of one analysed run (``batch_metrics`` / ``analyze_bags`` dict); (J, parts in mm, s)."""
+    summary = result['summary']
+    motions = result.get('motions') or []
+    peak = [float(v) for v in summary['peak_error']] if motions else [math.inf, math.inf]
+    e_ss, settle, final = [], [], []
+    length = max([m['t_end'] - m['t_start'] for m in motions] or [math.inf])
+    for j in range(2):
+        value = summary['steady_state_error'][j] if motions else math.nan
+        e_ss.append(value if _finite(value) else peak[j])
+        value = summary['settling_time'][j] if motions else math.nan
+        settle.append(value if _finite(value) else length)
+        value = summary['final_error'][j] if motions else math.nan
+        final.append(value if _finite(value) else peak[j])
+    sync = float(summary['sync_max']) if motions else math.inf
+    diverged = (not all(math.isfinite(p) for p in peak) or max(peak) > DIVERGED_ERROR
+                or not math.isfinite(sync) or sync > DIVERGED_SYNC)
+    parts = {'e_ss_mm': 1e3 * max(e_ss), 'sync_max_mm': 1e3 * sync,
+             'final_mm': 1e3 * max(final), 'settling_s': max(settle), 'diverged': bool(diverged)}
+    terms = [parts['e_ss_mm'], parts['sync_max_mm'], FINAL_WEIGHT * parts['final_mm'],
+             SETTLING_WEIGHT * max(0.0, parts['settling_s'] - SETTLING_ALLOWANCE)]
+    j_value = sum(t if math.isfinite(t) else 1.0e4 for t in terms)
+    if diverged:
+        j_value += DIVERGED_PENALTY
+    return float(j_value), parts
+
+
+def gains_overlay(method: str, gains: dict[str, float]) -> dict[str, dict[str, Any]]:
+    """The overlay a candidate runs with, and the ``params`` a tuned file stores."""
+    values = {k: float(v) for k, v in gains.items()}
+    return {node: dict(values) for node in ('smc_left', 'smc_right', 'synchroniser')}
+
+
+def _metrics_of(result: dict[str, Any]) -> dict[str, Any]:
+    s = result['summary']
+
+    def mm(v):
+        return round(1e3 * v, 4) if _finite(v) else None
+
+    def sec(v):
+        return round(v, 3) if _finite(v) else None
+
+    return {'e_ss_left_mm': mm(s['steady_state_error'][0]),
+            'e_ss_right_mm': mm(s['steady_state_error'][1]),
+            'sync_max_mm': mm(s['sync_max']), 'sync_rms_mm': mm(s['sync_rms']),
+            'final_left_mm': mm(s['final_error'][0]), 'final_right_mm': mm(s['final_error'][1]),
+            'settling_left_s': sec(s['settling_time'][0]),
+            'settling_right_s': sec(s['settling_time'][1]),
+            'peak_left_mm': mm(s['peak_error'][0]), 'peak_right_mm': mm(s['peak_error'][1])}
+
+
+# --- worker side --------------------------------------------------------------------------
+
+def _warm_numba() -> None:
+    """Compile (or load from cache) the plant kernels in this process before timing runs."""
+    from segment_lift_ros.core.batch import simulate
+    from segment_lift_ros.tools.batch import node_params_of
+    scenario = load_scenario('bench_loaded')
+    simulate(node_params_of(scenario), [], 0.02)
+
+
+def _job(args: tuple) -> dict[str, Any]:
+    scenario, method, gains, seed = args
+    from segment_lift_ros.tools.batch import batch_metrics
+    overlay = {'all_controllers': {'method': method}, **gains_overlay(method, gains)}
+    try:
+        result = batch_metrics(scenario, None, overlay, seed)
+    except (FloatingPointError, ValueError, ZeroDivisionError, OverflowError) as err:
+        return {'seed': seed, 'cost': DIVERGED_PENALTY + 1.0e4, 'parts': {'error': str(err)},
+                'metrics': {}, 'wall_time': 0.0, 'sim_time': 0.0}
+    j_value, parts = cost(result)
+    return {'seed': seed, 'cost': j_value, 'parts': parts, 'metrics': _metrics_of(result),
+            'wall_time': result['wall_time'], 'sim_time': result['sim_time']}
+
+
+def evaluate_gains(method: str, gains: dict[str, float], scenario: Scenario | str = 'bench_loaded',
+                   seeds: Sequence[int] = (1,), pool=None) -> dict[str, Any]:
+    """Cost of one candidate: mean J over ``seeds`` (and the per-seed results)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
+    jobs = [(sc, method, dict(gains), int(s)) for s in seeds]
+    runs = pool.map(_job, jobs) if pool is not None else [_job(j) for j in jobs]
+    return {'cost': float(np.mean([r['cost'] for r in runs])), 'runs': runs}
+
+
+# --- the procedure ------------------------------------------------------------------------
+
+@dataclass
+class Evaluation:
+    index: int
+    stage: str                    # 'defaults' | 'sobol' | 'nelder-mead'
+    gains: dict[str, float]
+    cost: float
+    runs: list[dict[str, Any]]
+
+
+@dataclass
+class TuneResult:
+    method: str
+    scenario: str
+    seed: int
+    seeds: list[int]
+    budget: int
+    space: tuple[Dim, ...]
+    evaluations: list[Evaluation] = field(default_factory=list)
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+
+    @property
+    def best(self) -> Evaluation:
+        return min(self.evaluations, key=lambda e: (e.cost, e.index))
+
+    @property
+    def start(self) -> Evaluation:
+        return self.evaluations[0]
+
+
+class _BudgetSpent(Exception):
+    pass
+
+
+class _Evaluator:
+    """Counts evaluations, caches points, runs batches on the pool."""
+
+    def __init__(self, method: str, scenario: Scenario, seeds: list[int], space, budget: int,
+                 pool, result: TuneResult, log) -> None:
+        self.method, self.scenario, self.seeds = method, scenario, seeds
+        self.space, self.budget, self.pool = space, budget, pool
+        self.result, self.log = result, log
+        self.cache: dict[tuple, float] = {}
+
+    def gains(self, u: np.ndarray) -> dict[str, float]:
+        return {d.name: d.value(x) for d, x in zip(self.space, u)}
+
+    @staticmethod
+    def key(u: np.ndarray) -> tuple:
+        return tuple(np.round(np.clip(np.asarray(u, dtype=float), 0.0, 1.0), 12))
+
+    def batch(self, points: list[np.ndarray], stage: str | list[str]) -> list[float]:
+        """Evaluate the new points among ``points`` (within the budget) in one parallel map."""
+        stages = [stage] * len(points) if isinstance(stage, str) else list(stage)
+        todo, todo_stages = [], []
+        for u, name in zip(points, stages):
+            k = self.key(u)
+            if k not in self.cache and k not in [self.key(p) for p in todo]:
+                todo.append(np.asarray(u, dtype=float))
+                todo_stages.append(name)
+        todo = todo[:max(0, self.budget - len(self.result.evaluations))]
+        jobs = [(self.scenario, self.method, self.gains(u), s) for u in todo for s in self.seeds]
+        runs = (self.pool.map(_job, jobs, chunksize=1) if self.pool is not None
+                else [_job(j) for j in jobs])
+        n = len(self.seeds)
+        for i, u in enumerate(todo):
+            chunk = runs[i * n:(i + 1) * n]
+            value = float(np.mean([r['cost'] for r in chunk]))
+            self.cache[self.key(u)] = value
+            ev = Evaluation(len(self.result.evaluations) + 1, todo_stages[i], self.gains(u),
+                            value, chunk)
+            self.result.evaluations.append(ev)
+            self.result.sim_time += sum(r['sim_time'] for r in chunk)
+            self.log(ev, self.result.best.cost)
+        return [self.cache.get(self.key(u), math.inf) for u in points]
+
+    def __call__(self, u: np.ndarray) -> float:
+        k = self.key(u)
+        if k in self.cache:
+            return self.cache[k]
+        if len(self.result.evaluations) >= self.budget:
+            raise _BudgetSpent
+        return self.batch([u], 'nelder-mead')[0]
+
+
+def _pool(jobs: int):
+    if jobs <= 1:
+        return None
+    _warm_numba()            # forked workers inherit the compiled kernels
+    methods = mp.get_all_start_methods()
+    ctx = mp.get_context('fork' if 'fork' in methods else 'spawn')
+    return ctx.Pool(jobs, initializer=_warm_numba)
+
+
+def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded', seed: int = 1,
+         eval_seeds: int = 2, jobs: int = 2, log=None) -> TuneResult:
+    """Run the procedure of the module docstring; return every evaluation and the best."""
+    from scipy.optimize import minimize
+    from scipy.stats import qmc
+    if method not in METHODS:
+        raise ValueError(f'unknown method {method!r}; known: {METHODS}')
+    if budget < 1:
+        raise ValueError(f'budget must be >= 1, got {budget}')
+    if eval_seeds < 1:
+        raise ValueError(f'eval_seeds must be >= 1, got {eval_seeds}')
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
+    space = SEARCH_SPACES[method]
+    seeds = [int(seed) + i for i in range(eval_seeds)]
+    result = TuneResult(method, sc.name, int(seed), seeds, int(budget), space)
+    log = log or (lambda ev, best: None)
+    started = time.perf_counter()
+    pool = _pool(jobs)
+    try:
+        evaluator = _Evaluator(method, sc, seeds, space, budget, pool, result, log)
+        dim = len(space)
+        start = np.array([d.coordinate(DEFAULTS[d.name]) for d in space])
+        n_design = max(1, budget // 2)
+        design = [start]
+        if n_design > 1:
+            with warnings.catch_warnings():
+                warnings.simplefilter('ignore')      # n need not be a power of 2
+                sobol = qmc.Sobol(dim, scramble=True, seed=int(seed)).random(n_design - 1)
+            design += list(sobol)
+        evaluator.batch(design, ['defaults'] + ['sobol'] * (len(design) - 1))
+        remaining = budget - len(result.evaluations)
+        if remaining > 0:
+            best = result.best
+            x0 = np.array([d.coordinate(best.gains[d.name]) for d in space])
+            simplex = [x0]
+            for i in range(dim):
+                x = x0.copy()
+                x[i] = x[i] + SIMPLEX_STEP if x[i] + SIMPLEX_STEP <= 1.0 else x[i] - SIMPLEX_STEP
+                simplex.append(x)
+            evaluator.batch(simplex, 'nelder-mead')   # in parallel; NM then reads the cache
+            try:
+                minimize(evaluator, x0, method='Nelder-Mead', bounds=[(0.0, 1.0)] * dim,
+                         options={'maxfev': budget * 10, 'initial_simplex': np.array(simplex),
+                                  'adaptive': True, 'xatol': 1e-4, 'fatol': 1e-4})
+            except _BudgetSpent:
+                pass
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    result.wall_time = time.perf_counter() - started
+    return result
+
+
+# --- output -------------------------------------------------------------------------------
+
+def tuned_document(result: TuneResult) -> dict[str, Any]:
+    """The ``config/tuned/<method>.yaml`` content of a tuning result."""
+    best = result.best
+    per_seed = {int(r['seed']): r['metrics'] for r in best.runs}
+    return {
+        'method': result.method,
+        'procedure': {
+            'tool': 'segment-lift tune (segment_lift_ros/tools/tune.py, module docstring)',
+            'scenario': result.scenario,
+            'seed': result.seed,
+            'evaluation_seeds': list(result.seeds),
+            'budget': result.budget,
+            'cost': COST_DEFINITION,
+            'search_space': {d.name: d.describe() for d in result.space},
+            'design': ('evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled '
+                       f'Sobol (seed {result.seed}) up to budget//2; then Nelder-Mead (scipy, '
+                       'adaptive, bounded, maxfev = the rest) from the best; best of all kept'),
+            'date': dt.datetime.now().astimezone().isoformat(timespec='seconds'),
+            'best_cost': round(best.cost, 6),
+            'best_evaluation': best.index,
+            'start_cost': round(result.start.cost, 6),
+            'evaluations': len(result.evaluations),
+            'simulated_s': round(result.sim_time, 1),
+            'wall_s': round(result.wall_time, 1),
+        },
+        'metrics': {'cost_parts': {int(r['seed']): r['parts'] for r in best.runs},
+                    'per_seed': per_seed},
+        'params': gains_overlay(result.method, best.gains),
+    }
+
+
+def write_tuned(result: TuneResult, config_dir: str | Path | None = None) -> Path:
+    from segment_lift_ros.paths import config_dir as shipped
+    directory = Path(config_dir) if config_dir is not None else shipped()
+    path = directory / 'tuned' / f'{result.method}.yaml'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = (f'# Tuned gains of method {result.method!r}, written by `segment-lift tune`.\n'
+              '# Procedure (same for every method): see procedure below and the docstring of\n'
+              '# segment_lift_ros/tools/tune.py. Read by scenario.method_overlay().\n')
+    path.write_text(header + yaml.safe_dump(_plain(tuned_document(result)), sort_keys=False))
+    return path
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _format_gains(gains: dict[str, float]) -> str:
+    return ' '.join(f'{k}={v:.4g}' for k, v in gains.items())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='segment-lift tune', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--method', required=True, choices=METHODS)
+    p.add_argument('--budget', type=int, default=80, help='evaluations (default %(default)s)')
+    p.add_argument('--scenario', default='bench_loaded', help='nominal scenario (name or YAML)')
+    p.add_argument('--seed', type=int, default=1, help='Sobol and first plant seed')
+    p.add_argument('--eval-seeds', type=int, default=2,
+                   help='plant seeds per evaluation: seed, seed+1, ... (default %(default)s)')
+    p.add_argument('--jobs', type=int, default=2, help='worker processes (default %(default)s)')
+    p.add_argument('--short', type=float, default=None, metavar='F',
+                   help='shorten the scenario x F (tests only; 0 < F <= 1)')
+    p.add_argument('--write', action='store_true',
+                   help='store <config-dir>/tuned/<method>.yaml')
+    p.add_argument('--config-dir', type=Path, default=None,
+                   help='config directory for --write (default: the shipped config/)')
+    p.add_argument('--json', type=Path, default=None, metavar='FILE',
+                   help='write every evaluation as JSON')
+    p.add_argument('--quiet', action='store_true', help='no line per evaluation')
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from segment_lift_ros.tools.batch import shorten
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.short:
+            scenario = shorten(scenario, args.short)
+    except (FileNotFoundError, ValueError) as err:
+        print(f'segment-lift tune: error: {err}', file=sys.stderr)
+        return 1
+
+    def log(ev: Evaluation, best: float) -> None:
+        if not args.quiet:
+            print(f'{ev.index:4d} {ev.stage:<12} J={ev.cost:10.4f} best={best:10.4f}  '
+                  f'{_format_gains(ev.gains)}', flush=True)
+
+    try:
+        result = tune(args.method, args.budget, scenario, args.seed, args.eval_seeds, args.jobs,
+                      log=log)
+    except ValueError as err:
+        print(f'segment-lift tune: error: {err}', file=sys.stderr)
+        return 1
+    best = result.best
+    print(f'\n{args.method} on {result.scenario}: {len(result.evaluations)} evaluations x '
+          f'{len(result.seeds)} seed(s) in {result.wall_time:.1f} s wall '
+          f'({result.sim_time:.0f} s simulated = {result.sim_time / result.wall_time:.1f} '
+          f'sim s per wall s)')
+    print(f'start (defaults) J = {result.start.cost:.4f}; best J = {best.cost:.4f} '
+          f'(evaluation {best.index}, {best.stage})')
+    print(f'best gains: {_format_gains(best.gains)}')
+    for run in best.runs:
+        print(f'  seed {run["seed"]}: {run["metrics"]}')
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        doc = {**_plain(tuned_document(result)),
+               'history': [{'index': e.index, 'stage': e.stage, 'cost': e.cost, 'gains': e.gains,
+                            'runs': e.runs} for e in result.evaluations]}
+        args.json.write_text(json.dumps(_plain(doc), indent=2) + '\n')
+        print(f'history written to {args.json}')
+    if args.write:
+        path = write_tuned(result, args.config_dir)
+        print(f'tuned gains written to {path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
