@@ -26,6 +26,54 @@ import numpy as np
 INITS = ('uniform', 'zero', 'random')
 
 
+def _admm_py(spectrum, nu, omega, alpha, tau, tol, max_iter, dc, T):
+    """The ADMM iterations on the one-sided spectra (bins × channels); ω updated in place.
+    One fused pass over the bins per mode: no temporaries of the spectrum's size."""
+    bins, channels = spectrum.shape
+    K = omega.shape[0]
+    u = np.zeros((K, bins, channels), dtype=np.complex128)
+    dual = np.zeros((bins, channels), dtype=np.complex128)
+    total = np.zeros((bins, channels), dtype=np.complex128)   # Σ_k û_k, kept up to date
+    eps = np.finfo(np.float64).eps
+    for _ in range(max_iter - 1):
+        diff = 0.0
+        for k in range(K):
+            weighted = 0.0
+            power_sum = 0.0
+            wk = omega[k]
+            for i in range(bins):
+                d = nu[i] - wk
+                gain = 1.0 / (1.0 + alpha * d * d)
+                power = 0.0
+                for c in range(channels):
+                    old = u[k, i, c]
+                    others = total[i, c] - old
+                    new = (spectrum[i, c] - others - 0.5 * dual[i, c]) * gain
+                    change = new - old
+                    diff += change.real * change.real + change.imag * change.imag
+                    total[i, c] = others + new
+                    u[k, i, c] = new
+                    power += new.real * new.real + new.imag * new.imag
+                weighted += nu[i] * power
+                power_sum += power
+            if not (dc and k == 0) and power_sum > 0.0:
+                omega[k] = weighted / power_sum
+        if tau != 0.0:
+            for i in range(bins):
+                for c in range(channels):
+                    dual[i, c] += tau * (total[i, c] - spectrum[i, c])
+        if diff / T + eps <= tol:
+            break
+    return u
+
+
+try:  # numba when available (a dependency); the same code runs as Python otherwise
+    import numba as _numba
+    _admm = _numba.njit(cache=True, nogil=True)(_admm_py)
+except ImportError:  # pragma: no cover
+    _admm = _admm_py
+
+
 def mvmd(signal: np.ndarray, K: int, alpha: float = 2000.0, tau: float = 0.0,
          tol: float = 1e-7, max_iter: int = 500, init: str = 'uniform', dc: bool = False,
          seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -71,31 +119,11 @@ def mvmd(signal: np.ndarray, K: int, alpha: float = 2000.0, tau: float = 0.0,
     if dc:
         omega[0] = 0.0
 
-    C = X.shape[1]
-    u = np.zeros((K, T // 2, C), dtype=complex)
-    dual = np.zeros((T // 2, C), dtype=complex)
-    total = np.zeros((T // 2, C), dtype=complex)   # Σ_k û_k (kept up to date)
-    for _ in range(max_iter - 1):
-        diff = 0.0
-        for k in range(K):
-            others = total - u[k]
-            new = (spectrum - others - dual / 2) / (1.0 + alpha * (nu - omega[k]) ** 2)[:, None]
-            change = new - u[k]
-            diff += float(np.sum(change.real ** 2 + change.imag ** 2)) / T
-            total = others + new
-            u[k] = new
-            if not (dc and k == 0):
-                power = new.real ** 2 + new.imag ** 2
-                weight = power.sum()
-                if weight > 0:
-                    omega[k] = float(nu @ power.sum(axis=1)) / weight
-        if tau:
-            dual = dual + tau * (total - spectrum)
-        if diff + np.spacing(1) <= tol:
-            break
+    u = _admm(np.ascontiguousarray(spectrum), nu, omega, float(alpha), float(tau),
+              float(tol), int(max_iter), bool(dc), float(T))
 
     # Back to time: Hermitian spectrum (as the references assemble it), drop the mirror.
-    full = np.zeros((K, T, C), dtype=complex)
+    full = np.zeros((K, T, X.shape[1]), dtype=complex)
     full[:, T // 2:] = u
     full[:, np.arange(T // 2, 0, -1)] = np.conj(u)
     full[:, 0] = np.conj(full[:, -1])

@@ -112,32 +112,61 @@ def kalman_smooth(x: np.ndarray, fs: float, bandwidth: float | None = None,
     r = measurement_std ** 2
     omega = 2 * np.pi * (bandwidth if bandwidth is not None else fs / 5.0)
     q = r * omega ** 4                          # bandwidth ≈ (q/r)^(1/4) for this model
-    F = np.array([[1.0, dt], [0.0, 1.0]])
-    Q = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    p0 = (np.std(np.diff(x)) * fs) ** 2 + 1e-300
+    g = np.inf if gate is None else float(gate)
+    return _kalman_rts(x, dt, q, r, p0, g)
+
+
+def _kalman_rts_py(x, dt, q, r, p_velocity, gate):
+    """Scalar-unrolled 2-state CV Kalman filter (gated) + RTS smoother; position out."""
     n = x.size
+    q11, q12, q22 = q * dt ** 3 / 3.0, q * dt ** 2 / 2.0, q * dt
     xf = np.zeros((n, 2))
-    Pf = np.zeros((n, 2, 2))
-    xp_all = np.zeros((n, 2))
-    Pp_all = np.zeros((n, 2, 2))
-    state = np.array([x[0], 0.0])
-    P = np.diag([r, (np.std(np.diff(x)) * fs) ** 2 + 1e-300])
+    pf = np.zeros((n, 3))                     # filtered P: p11, p12, p22
+    xp = np.zeros((n, 2))
+    pp = np.zeros((n, 3))                     # predicted P
+    s0, s1 = x[0], 0.0
+    p11, p12, p22 = r, 0.0, p_velocity
     for k in range(n):
         if k > 0:
-            state = F @ state
-            P = F @ P @ F.T + Q
-        xp_all[k], Pp_all[k] = state, P
-        S = P[0, 0] + r
-        innovation = x[k] - state[0]
-        if gate is None or innovation * innovation <= gate * gate * S:
-            K = P[:, 0] / S
-            state = state + K * innovation
-            P = P - np.outer(K, P[0, :])
-        xf[k], Pf[k] = state, P
-    xs = xf.copy()
+            s0, s1 = s0 + dt * s1, s1
+            p11, p12, p22 = (p11 + 2 * dt * p12 + dt * dt * p22 + q11,
+                             p12 + dt * p22 + q12, p22 + q22)
+        xp[k, 0], xp[k, 1] = s0, s1
+        pp[k, 0], pp[k, 1], pp[k, 2] = p11, p12, p22
+        S = p11 + r
+        innovation = x[k] - s0
+        if innovation * innovation <= gate * gate * S:
+            k0, k1 = p11 / S, p12 / S
+            s0, s1 = s0 + k0 * innovation, s1 + k1 * innovation
+            p11, p12, p22 = p11 - k0 * p11, p12 - k0 * p12, p22 - k1 * p12
+        xf[k, 0], xf[k, 1] = s0, s1
+        pf[k, 0], pf[k, 1], pf[k, 2] = p11, p12, p22
+    out = np.empty(n)
+    m0, m1 = xf[n - 1, 0], xf[n - 1, 1]
+    out[n - 1] = m0
     for k in range(n - 2, -1, -1):
-        C = Pf[k] @ F.T @ np.linalg.inv(Pp_all[k + 1])
-        xs[k] = xf[k] + C @ (xs[k + 1] - xp_all[k + 1])
-    return xs[:, 0]
+        a11, a12, a22 = pf[k, 0], pf[k, 1], pf[k, 2]
+        b11, b12, b22 = pp[k + 1, 0], pp[k + 1, 1], pp[k + 1, 2]
+        # C = Pf Fᵀ Pp⁻¹ with F = [[1, dt], [0, 1]]
+        c11, c12 = a11 + dt * a12, a12
+        c21, c22 = a12 + dt * a22, a22
+        det = b11 * b22 - b12 * b12
+        i11, i12, i22 = b22 / det, -b12 / det, b11 / det
+        g11, g12 = c11 * i11 + c12 * i12, c11 * i12 + c12 * i22
+        g21, g22 = c21 * i11 + c22 * i12, c21 * i12 + c22 * i22
+        d0, d1 = m0 - xp[k + 1, 0], m1 - xp[k + 1, 1]
+        m0 = xf[k, 0] + g11 * d0 + g12 * d1
+        m1 = xf[k, 1] + g21 * d0 + g22 * d1
+        out[k] = m0
+    return out
+
+
+try:
+    import numba as _numba
+    _kalman_rts = _numba.njit(cache=True, nogil=True)(_kalman_rts_py)
+except ImportError:  # pragma: no cover - numba is a dependency
+    _kalman_rts = _kalman_rts_py
 
 
 @dataclass(frozen=True)
