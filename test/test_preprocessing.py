@@ -14,7 +14,7 @@ from segment_lift_ros.core import preprocessing as pp
 from segment_lift_ros.core.mvmd import mvmd
 from segment_lift_ros.core.tvfemd import bspline_local_mean, find_extrema, tvf_emd
 
-N = 1000
+N = 2000          # shorter records leave too few periods of the slow tones for either
 T = np.arange(N)
 SHARED_TVF_CASES = {
     # two tones (0.1 and 0.013 cycles/sample) on a ramp
