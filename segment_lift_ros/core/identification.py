@@ -31,7 +31,8 @@ Three estimators, one class each, all with the same ``update(phi, y)`` interface
 * :class:`ImprovedBCRLSFF` — the paper's "mean" improvement (eqs. 14–15). **Correction 3.**
   Eq. 14 read literally, ``θ̂(k) = θ̂(k−1) + K(k)·mean(ε)`` with the gain of the current raw
   regressor, pairs each gain with innovations of other samples and does not converge
-  (measured: 670 % parameter error on the test system of ``test_identification.py``). The
+  (measured in development on the ARX system of ``test_identification.py``: parameter
+  errors of several hundred per cent). The
   intended, consistent form: the moving-window mean (length W) of the innovation evaluated
   at the current estimate is, by linearity, ``mean(y) − mean(φ)ᵀθ̂(k−1)``, so the recursion
   runs on the window-mean equation ``ȳ(k) = φ̄(k)ᵀθ + w̄(k)`` with the gain built from φ̄.
@@ -58,17 +59,18 @@ Numerical safeguards (all estimators, over hours of data):
   in which the output lags are pure noise, and a forgetting estimator forgets the model.
 * Optional outlier guard in the streaming path :meth:`RLSFF.step` (``outlier_threshold`` c,
   off by default so the three methods stay the paper's): a sample whose a-priori innovation
-  exceeds c times the running innovation RMS is winsorised — replaced by the prediction
-  plus ``±c·rms`` — *before* it enters the update and the regressor history. (Down-weighting
-  the update alone is not enough for errors-in-variables models: the spike would still sit
-  in the next na regressors and corrupt the bias compensation.)
+  exceeds c times the running innovation RMS is replaced by the one-step prediction *before*
+  it enters the update and the regressor history. (Down-weighting the update alone is not
+  enough for errors-in-variables models: the spike would still sit in the next na
+  regressors and corrupt the bias compensation.) The running RMS still grows by the clipped
+  value, so a real plant change stops looking like an outlier within tens of samples.
 * The bias compensation starts after ``warmup`` samples (before that P holds the prior, not
   the data) and is skipped when its denominator or result is not usable.
 """
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -688,11 +690,6 @@ def simulation_fit(theta: np.ndarray, u: np.ndarray, y: np.ndarray,
     if spread == 0:
         return float('-inf')
     return float(1.0 - np.linalg.norm(y - sim) / spread)
-
-
-def with_structure(config: EstimatorConfig, **structure_changes) -> EstimatorConfig:
-    """Copy of ``config`` with fields of its structure replaced."""
-    return replace(config, structure=replace(config.structure, **structure_changes))
 
 
 # --- excitation for identification experiments ---------------------------------------------

@@ -14,9 +14,10 @@ mirror-padded by half its length on each side for every sift.
 
 This is an independent implementation, vectorised for speed:
 
-* the B-spline least-squares fit solves the banded normal equations (Cholesky) with two
-  steps of iterative refinement — equal to ``scipy.interpolate.make_lsq_spline`` to ~1e-12
-  and ~20× faster for order 26;
+* the B-spline least-squares fit solves the banded normal equations (Cholesky, numba) with
+  two steps of iterative refinement — equal to ``scipy.interpolate.make_lsq_spline`` to
+  ~1e-9 of the signal and ≈ 15× faster for order 26 on 12,000 samples; the reference
+  uses a periodic spline base, this one is clamped at the (mirror-padded) ends;
 * span statistics (means, minima, maxima between extrema) use ``ufunc.reduceat``;
 * the two sub-signal frequencies f1, f2 of the reference (a 2×2 solve per sample) are not
   needed for the decomposition and are not computed.
