@@ -49,15 +49,17 @@ def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers
     single = results[True]['motions'][0]
     a, b = runs[False], runs[True]
     common, ia, ib = np.intersect1d(a.stamp_ns, b.stamp_ns, return_indices=True)
-    differs = np.flatnonzero(np.any(a.y_true[ia] != b.y_true[ib], axis=1))
-    assert differs.size == 0, f'runs differ from t = {common[differs[0]] * 1e-9:.2f} s on'
     assert a.stamp_ns[0] == b.stamp_ns[0] == 0
+    assert common.size >= 3195                      # 32 s at 100 Hz, recorded from t = 0
+    for name in ('y_true', 'u', 'r', 'y_filtered'):
+        x, y = getattr(a, name)[ia], getattr(b, name)[ib]
+        both = np.all(np.isfinite(x) & np.isfinite(y), axis=1)
+        assert both.sum() >= 3190, name             # a first/last message may race start/stop
+        differs = np.flatnonzero(np.any(x[both] != y[both], axis=1))
+        assert differs.size == 0, f'{name} differs from t = {common[both][differs[0]] * 1e-9:.2f} s'
     for key in ('steady_state_error', 'sync_max', 'final_error', 'settling_time'):
         assert np.allclose(np.asarray(single[key], float), np.asarray(motion[key], float),
                            atol=1e-12, equal_nan=True), key
-    assert common.size > 3000
-    assert np.array_equal(a.y_true[ia], b.y_true[ib])
-    assert np.array_equal(a.u[ia], b.u[ib])
 
 
 BAD_COMMANDS = {
