@@ -149,3 +149,16 @@ def test_proposed_without_dead_zone_compensation_is_worse_than_with_it():
     without, _ = _lift({'method': 'proposed'}, plant)
     peak = lambda d: np.max(np.abs((d['r'] - d['y_true'])[d['t'] > 1.0]))  # noqa: E731
     assert peak(with_dz) < 0.5 * peak(without)
+
+
+def test_dead_zone_hysteresis_keeps_the_overlap_side_for_dithering_demands():
+    smooth = DeadZoneCompensator(np.array([0.0032]), smoothing=2e-6)
+    sticky = DeadZoneCompensator(np.array([0.0032]), hysteresis=2e-5)
+    dither = np.array([3e-5, -5e-6, 8e-6, -1e-5, 4e-6, -2e-6])
+    smooth_sides = np.sign([smooth.compensate(np.array([u]))[0] for u in dither])
+    sticky_sides = np.sign([sticky.compensate(np.array([u]))[0] for u in dither])
+    assert np.count_nonzero(np.diff(smooth_sides)) >= 4      # the tanh inverse flips each time
+    assert np.count_nonzero(np.diff(sticky_sides)) == 0      # the remembered side does not
+    assert sticky.compensate(np.array([-5e-5]))[0] < -0.0032  # a real reversal crosses over
+    sticky.reset()
+    assert sticky.compensate(np.array([1e-6]))[0] == pytest.approx(1e-6 * 0.92)

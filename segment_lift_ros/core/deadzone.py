@@ -10,8 +10,17 @@ above it the flow grows with the remaining opening. In current terms the valve d
 
     i = C(u) = u · (1 − w / I_r) + w · tanh(u / δ),
 
-which equals D⁻¹ for |u| ≫ δ and passes smoothly through zero (δ, A, avoids chattering of
-the spool across the overlap when the demand sits at zero). The paper could not handle the
+which equals D⁻¹ for |u| ≫ δ and passes smoothly through zero (δ, A).
+
+With ``hysteresis`` h > 0 the side of the overlap is remembered instead:
+
+    i = u · (1 − w / I_r) + w · σ,   σ ← +1 when u > h,  σ ← −1 when u < −h,  else unchanged
+
+A holding cylinder's demand dithers around zero; the smooth inverse then throws the command
+from +w to −w every period (a ±3 mA square wave on the coil at 8 % dead zone). With the
+remembered side the command stays at the edge the load needs and only crosses the overlap for
+a real reversal; the price is that a reversal smaller than h is not delivered (h = 20 µA is
+0.05 % of the rated current). The paper could not handle the
 dead zone; here it is identified (``identify_dead_zone``) and compensated.
 """
 from __future__ import annotations
@@ -36,15 +45,26 @@ class DeadZoneCompensator:
     width: np.ndarray          # A
     rated: float = 0.040       # A
     smoothing: float = 2.0e-6  # δ, A
+    hysteresis: float = 0.0    # h, A (> 0: remembered overlap side instead of tanh)
 
     def __post_init__(self) -> None:
         self.width = np.asarray(self.width, dtype=float).reshape(-1)
         if np.any(self.width < 0) or np.any(self.width >= self.rated):
             raise ValueError(f'dead-zone width must lie in [0, rated), got {self.width}')
+        if self.hysteresis < 0 or self.smoothing <= 0:
+            raise ValueError('hysteresis must be >= 0 and smoothing > 0')
+        self.reset()
+
+    def reset(self) -> None:
+        self._side = np.zeros_like(self.width)
 
     def compensate(self, effective: np.ndarray) -> np.ndarray:
         """C(u): valve current (A) to command so the valve delivers ``effective`` (A)."""
         u = np.asarray(effective, dtype=float)
+        if self.hysteresis > 0:
+            self._side = np.where(u > self.hysteresis, 1.0,
+                                  np.where(u < -self.hysteresis, -1.0, self._side))
+            return u * (1.0 - self.width / self.rated) + self.width * self._side
         return u * (1.0 - self.width / self.rated) + self.width * np.tanh(u / self.smoothing)
 
     def effective(self, command: np.ndarray) -> np.ndarray:

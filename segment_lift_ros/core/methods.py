@@ -48,6 +48,7 @@ DEFAULTS: dict[str, Any] = {
     'sync_eta_d': 0.0, 'sync_limit': 0.008,
     # dead zone (identified width, A) and compensation smoothing
     'dead_zone_left': 0.0032, 'dead_zone_right': 0.0032, 'dead_zone_smoothing': 2.0e-6,
+    'dead_zone_hysteresis': 0.0,
 }
 
 
@@ -121,7 +122,8 @@ def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
     if method == 'proposed_dz':
         compensator = DeadZoneCompensator(
             np.array([float(_get(p, 'dead_zone', 'left')), float(_get(p, 'dead_zone', 'right'))]),
-            rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']))
+            rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']),
+            hysteresis=float(p['dead_zone_hysteresis']))
     return ValveMixer(coupling, compensator, rated=float(p['rated_current']))
 
 
@@ -157,6 +159,8 @@ PARAMETER_DOC: dict[str, tuple[str, float | None, float | None]] = {
     'dead_zone_left': ('identified dead-zone width of the left valve (A)', 0.0, 1.0),
     'dead_zone_right': ('identified dead-zone width of the right valve (A)', 0.0, 1.0),
     'dead_zone_smoothing': ('dead-zone compensation smoothing δ (A)', 1e-9, 1.0),
+    'dead_zone_hysteresis': ('dead-zone compensation: remembered overlap side, switched beyond '
+                             '±h (A); 0 = smooth tanh inverse', 0.0, 1.0),
 }
 
 

@@ -116,6 +116,8 @@ class ValveMixer:
     def reset(self) -> None:
         if self.coupling is not None:
             self.coupling.reset()
+        if self.compensator is not None:
+            self.compensator.reset()
 
     def mix(self, demand: np.ndarray, tracking_error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return (valve currents, synchronising part) for demands (A) and errors e = r − y (m)."""
