@@ -381,3 +381,12 @@ def test_excitation_signals_for_identification_runs():
         excitation_signal('sine', 1.0, 0.01, 0.001)
     with pytest.raises(ValueError):
         excitation_signal('chirp', 1.0, 0.01, 0.001, f1=80.0)
+
+
+def test_effective_current_removes_the_dead_zone():
+    from segment_lift_ros.core.identification import effective_current
+    u = np.array([[-0.01, 0.002], [0.003, -0.0035], [0.0, 0.04]])
+    out = effective_current(u, np.array([0.0032, 0.0032]))
+    assert np.allclose(out, [[-0.0068, 0.0], [0.0, -0.0003], [0.0, 0.0368]])
+    with pytest.raises(ValueError):
+        effective_current(u, -0.001)

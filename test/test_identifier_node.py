@@ -28,12 +28,14 @@ B_LEFT, B_RIGHT = 2.0, -2.0
 
 
 @pytest.fixture
-def suite(ros_env):
+def suite(ros_env, request):
+    extra = getattr(request, 'param', {})
     rclpy.init()
     nodes = []
     try:
         node = IdentifierNode(namespace=NAMESPACE, parameter_overrides=[
-            Parameter('min_samples', value=300), Parameter('publish_period', value=0.5)])
+            Parameter('min_samples', value=300), Parameter('publish_period', value=0.5)]
+            + [Parameter(k, value=v) for k, v in extra.items()])
         probe = rclpy.create_node('identifier_probe', namespace=NAMESPACE)
         nodes += [node, probe]
         models = {side: [] for side in contract.SIDES}
@@ -71,12 +73,13 @@ def suite(ros_env):
         rclpy.try_shutdown()
 
 
-def plant_data(n: int, seed: int = 1):
-    """PRBS valve currents (±10 mA, held 5 samples) through the two ARX systems, output
-    offset 0.3 m and 0.1 mm white measurement noise."""
+def plant_data(n: int, seed: int = 1, dead_zone: float = 0.0):
+    """PRBS valve currents (±10 mA, held 5 samples) through the two ARX systems (behind a
+    valve dead zone, A), output offset 0.3 m and 0.1 mm white measurement noise."""
     rng = np.random.default_rng(seed)
     u = np.repeat(rng.choice([-0.01, 0.01], size=(n // 5 + 1, 2)), 5, axis=0)[:n]
-    y = np.column_stack([lfilter([0.0, b], np.r_[1.0, A_TRUE], u[:, i])
+    effective = np.sign(u) * np.maximum(np.abs(u) - dead_zone, 0.0)
+    y = np.column_stack([lfilter([0.0, b], np.r_[1.0, A_TRUE], effective[:, i])
                          for i, b in enumerate((B_LEFT, B_RIGHT))])
     return u, 0.3 + y + 1e-4 * rng.standard_normal((n, 2))
 
@@ -157,3 +160,14 @@ def test_malformed_messages_and_gaps_do_not_crash_the_node(suite):
     feed(suite, u[50:], y[50:], start=80)         # 0.3 s gap
     assert node.counts['gaps'] == 1
     assert node.counts['learnt'] == 100
+
+
+@pytest.mark.parametrize('suite', [{'dead_zone_left': 0.004, 'dead_zone_right': 0.004}],
+                         indirect=True)
+def test_dead_zone_is_removed_so_b1_is_per_effective_ampere(suite):
+    u, y = plant_data(1_200, seed=4, dead_zone=0.004)
+    feed(suite, u, y)
+    assert suite['spin_until'](lambda: len(suite['models']['left']) > 0)
+    model = contract.read_model(suite['models']['left'][-1])
+    # Identified on the raw ±10 mA command, b1 would come out 0.6x (6 of 10 mA act).
+    assert model[3] == pytest.approx(B_LEFT, rel=0.05)

@@ -102,5 +102,10 @@ def test_model_validity_check():
     valid, reason = model_is_valid(double_integrator, DT)
     assert not valid and 'integrating' in reason
     assert model_is_valid(double_integrator, DT, limits=ValidityLimits(max_integrators=2))[0]
+    light = continuous_to_discrete(cylinder_model(2 * np.pi * 5, zeta=0.05), DT)
+    assert model_is_valid(light, DT)[0]
+    valid, reason = model_is_valid(light, DT, limits=ValidityLimits(min_damping=0.2))
+    assert not valid and 'damping' in reason
+    assert model_is_valid(good, DT, limits=ValidityLimits(min_damping=0.2))[0]   # ζ = 0.8
     assert not model_is_valid([np.nan, 0, 0, 0.1, 0], DT)[0]
     assert not model_is_valid([0.1, 0.2], DT)[0]

@@ -692,6 +692,20 @@ def simulation_fit(theta: np.ndarray, u: np.ndarray, y: np.ndarray,
     return float(1.0 - np.linalg.norm(y - sim) / spread)
 
 
+def effective_current(u: np.ndarray, dead_zone: float | np.ndarray) -> np.ndarray:
+    """The valve current beyond the dead zone, ``sign(u)·max(|u| − dz, 0)`` (A).
+
+    Identify on it when the valve command carries dead-zone compensation (method
+    proposed_dz): the model then has the gain per *effective* ampere that the SMC's
+    nominal model uses. ``dead_zone`` (A) per column or scalar.
+    """
+    u = np.asarray(u, dtype=float)
+    dz = np.asarray(dead_zone, dtype=float)
+    if np.any(dz < 0) or not np.all(np.isfinite(dz)):
+        raise ValueError(f'dead zone must be finite and >= 0, got {dead_zone}')
+    return np.sign(u) * np.maximum(np.abs(u) - dz, 0.0)
+
+
 # --- excitation for identification experiments ---------------------------------------------
 
 EXCITATIONS = ('prbs', 'chirp')

@@ -171,6 +171,8 @@ class ValidityLimits:
     max_integrators: integrating poles allowed (the cylinder has one).
     min_b1: smallest b1 (m/A per sample); b1 must be positive (positive current lifts).
     min_fit: smallest free-run simulation fit (1 = perfect) when a fit is given.
+    min_damping: smallest damping ratio ζ = −Re(s)/|s| of a complex continuous pole pair
+        (0 = no limit); lightly damped identified pairs make a poor nominal model.
     """
 
     max_pole_radius: float = 0.999
@@ -178,6 +180,7 @@ class ValidityLimits:
     max_integrators: int = 1
     min_b1: float = 0.0
     min_fit: float = 0.5
+    min_damping: float = 0.0
 
 
 def model_is_valid(theta: Sequence[float], dt: float, fit: float | None = None,
@@ -186,7 +189,8 @@ def model_is_valid(theta: Sequence[float], dt: float, fit: float | None = None,
 
     Checks: five finite values; poles inside the unit circle (radius ≤ max_pole_radius)
     except at most ``max_integrators`` integrators; convertible to model (16) (no
-    negative-real pole); b1 > min_b1; and, when ``fit`` is given, fit ≥ min_fit.
+    negative-real pole); complex pairs damped at least ``min_damping``; b1 > min_b1; and,
+    when ``fit`` is given, fit ≥ min_fit.
     """
     try:
         theta = _check_theta(theta)
@@ -206,6 +210,11 @@ def model_is_valid(theta: Sequence[float], dt: float, fit: float | None = None,
         worst = z[~integrator][np.argmax(radius)]
         return False, (f'pole z = {worst:.4g} (|z| = {radius.max():.4f}) outside the stable '
                        f'radius {limits.max_pole_radius}')
+    complex_poles = s[np.abs(s.imag) > 1e-9 * np.maximum(np.abs(s), 1e-12)]
+    if complex_poles.size and limits.min_damping > 0:
+        zeta = float(np.min(-complex_poles.real / np.abs(complex_poles)))
+        if zeta < limits.min_damping:
+            return False, f'pole pair damping ζ = {zeta:.3f} below {limits.min_damping}'
     if not theta[3] > limits.min_b1:
         return False, f'b1 = {theta[3]:.4g} must be > {limits.min_b1} (positive current lifts)'
     if fit is not None:

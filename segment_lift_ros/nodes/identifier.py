@@ -33,7 +33,8 @@ from std_msgs.msg import Float64MultiArray
 
 from segment_lift_ros import contract
 from segment_lift_ros.core.identification import (METHODS, ArxStructure, EstimatorConfig,
-                                                  make_estimator, simulation_fit)
+                                                  effective_current, make_estimator,
+                                                  simulation_fit)
 from segment_lift_ros.core.model_conversion import ValidityLimits, model_is_valid
 from segment_lift_ros.nodes import _runtime
 
@@ -58,6 +59,10 @@ ESTIMATOR_PARAMETERS = (
     ('min_input_std', 1e-4, 'learning pauses while the valve current standard deviation '
      'over excitation_window is below this (A); 0 = always learn', 0.0, 0.04),
     ('excitation_window', 100, 'samples over which the input excitation is measured', 1, 100000),
+    ('dead_zone_left', 0.0, 'valve dead zone removed from the left command before '
+     'identification (A): sign(u)·max(|u|-dz, 0), so b1 is per effective ampere as the SMC '
+     'nominal model; 0 = identify on the command itself', 0.0, 0.04),
+    ('dead_zone_right', 0.0, 'the same for the right valve (A)', 0.0, 0.04),
 )
 # Publishing and validity, changeable live: name, default, description, low, high.
 PUBLISH_PARAMETERS = (
@@ -74,6 +79,8 @@ PUBLISH_PARAMETERS = (
      0.0, 100.0),
     ('min_b1', 0.0, 'smallest b1 to publish (m/A per sample); positive current lifts',
      0.0, 1e6),
+    ('min_damping', 0.0, 'smallest damping ratio of a complex pole pair of the continuous '
+     'model to publish (-); 0 = no limit', 0.0, 1.0),
 )
 _PUBLISH_NAMES = frozenset(spec[0] for spec in PUBLISH_PARAMETERS)
 
@@ -110,6 +117,7 @@ class IdentifierNode(Node):
             min_input_std=est['min_input_std'] or None,
             excitation_window=est['excitation_window'])
         self.method = est['method']
+        self.dead_zone = np.array([est['dead_zone_left'], est['dead_zone_right']])
         self._sides = {side: self._new_side() for side in contract.SIDES}
         self._commands: deque[tuple[int, np.ndarray]] = deque(maxlen=256)
         self._pending: deque[tuple[int, np.ndarray]] = deque()
@@ -146,7 +154,7 @@ class IdentifierNode(Node):
         v = self._values
         return ValidityLimits(max_pole_radius=v['max_pole_radius'],
                               integrator_tol=v['integrator_tol'], min_b1=v['min_b1'],
-                              min_fit=v['min_fit'])
+                              min_fit=v['min_fit'], min_damping=v['min_damping'])
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         for p in parameters:
@@ -249,7 +257,9 @@ class IdentifierNode(Node):
                     side.estimator.restart()
                     side.recent.clear()
             else:
-                u_prev = self._command_at(previous)
+                command = self._command_at(previous)
+                if command is not None:
+                    u_prev = effective_current(command, self.dead_zone)
         for i, side in enumerate(self._sides.values()):
             u = None if u_prev is None else float(u_prev[i])
             try:

@@ -33,8 +33,8 @@ from typing import Sequence
 import numpy as np
 
 from segment_lift_ros.core.identification import (METHODS, ArxStructure, EstimatorConfig,
-                                                  predict_one_step, rmse, run_estimator,
-                                                  simulate, simulation_fit)
+                                                  effective_current, predict_one_step, rmse,
+                                                  run_estimator, simulate, simulation_fit)
 from segment_lift_ros.core.model_conversion import (ValidityLimits, discrete_to_continuous,
                                                     model_is_valid)
 
@@ -399,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--u-scale', type=float, default=0.04, help='input scaling (A)')
     p.add_argument('--outlier-threshold', type=float, default=None,
                    help='reject samples beyond this many innovation RMS (default off)')
+    p.add_argument('--dead-zone', type=float, nargs=2, default=None, metavar=('LEFT', 'RIGHT'),
+                   help='valve dead zones (A) removed from the commands before identification '
+                        '(sign(u)·max(|u|-dz, 0)): b1 per effective ampere, as the SMC uses')
     p.add_argument('--holdout', type=float, default=0.3, help='fraction held back for scoring')
     p.add_argument('--min-fit', type=float, default=ValidityLimits().min_fit,
                    help='free-run fit a model needs to be valid')
@@ -426,6 +429,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.dt is not None and not args.dt > 0:
             raise IdentifyError(f'--dt must be > 0, got {args.dt}')
         data = load(args.input, args.dt, args.namespace)
+        if args.dead_zone is not None:
+            data.u = effective_current(data.u, np.asarray(args.dead_zone))
+            data.notes.append(f'dead zones {args.dead_zone} A removed from the commands')
         data = preprocess(data, args.preprocess, args.cutoff)
         limits = ValidityLimits(min_fit=args.min_fit)
         results = identify(data, methods, config, args.holdout, limits)
