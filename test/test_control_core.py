@@ -162,3 +162,24 @@ def test_dead_zone_hysteresis_keeps_the_overlap_side_for_dithering_demands():
     assert sticky.compensate(np.array([-5e-5]))[0] < -0.0032  # a real reversal crosses over
     sticky.reset()
     assert sticky.compensate(np.array([1e-6]))[0] == pytest.approx(1e-6 * 0.92)
+
+
+def test_prbs_excitation_is_deterministic_bounded_and_windowed():
+    from segment_lift_ros.core.excitation import PRBS
+    a, b = PRBS(0.001, 0.05, 1.0, 3.0, seed=4), PRBS(0.001, 0.05, 1.0, 3.0, seed=4)
+    t = np.arange(0.0, 4.0, 0.01)
+    va, vb = np.array([a.value(x) for x in t]), np.array([b.value(x) for x in t])
+    assert np.array_equal(va, vb)
+    assert set(np.unique(va[(t >= 1.0) & (t < 3.0)])) == {-0.001, 0.001}
+    assert np.all(va[(t < 1.0) | (t >= 3.0)] == 0.0)
+    other = PRBS(0.001, 0.05, 1.0, 3.0, seed=4, channel=1)
+    assert not np.array_equal(va, [other.value(x) for x in t])   # valves excited independently
+
+
+def test_identified_model_guard_rejects_non_integrating_or_wrong_gain_models():
+    from segment_lift_ros.core.smc import NominalModel, plausible_model
+    nominal = NominalModel.valve_cylinder(8.8, 60.0, 0.8)
+    assert plausible_model(NominalModel.valve_cylinder(6.0, 40.0, 0.5), nominal)[0]
+    assert not plausible_model(NominalModel(322.0, 186.0, 44.6, 382.0), nominal)[0]
+    assert not plausible_model(NominalModel.valve_cylinder(40.0, 60.0, 0.8), nominal)[0]
+    assert not plausible_model(NominalModel(0.0, -5.0, 10.0, 100.0), nominal)[0]

@@ -94,7 +94,7 @@ class ClosedLoop:
             demand = np.array([c.update(position[i], velocity[i], r[i], dr[i], ddr[i],
                                         self.applied[i])
                                for i, c in enumerate(self.controllers)])
-            current, sync = self.mixer.mix(demand, r - position)
+            current, sync = self.mixer.mix(demand, r - position, t)
             # Each observer is told its own demand only: the synchronising part, the dead-zone
             # remainder and saturation are disturbances for it (telling it the total made the
             # SMC cancel the coupling and the two loops oscillate against each other).

@@ -19,6 +19,7 @@ import numpy as np
 
 from .baselines import PIDController
 from .deadzone import DeadZoneCompensator
+from .excitation import PRBS
 from .observers import AdaptiveFeedforward
 from .smc import ClassicSMC, NominalModel, SlidingModeController, SMCGains
 from .synchronisation import DeviationCoupling, SingleNeuronPID, ValveMixer
@@ -49,6 +50,9 @@ DEFAULTS: dict[str, Any] = {
     # dead zone (identified width, A) and compensation smoothing
     'dead_zone_left': 0.0032, 'dead_zone_right': 0.0032, 'dead_zone_smoothing': 2.0e-6,
     'dead_zone_hysteresis': 0.0,
+    # identification excitation added to the valve demand (synchroniser; 0 A = off)
+    'excitation_amplitude': 0.0, 'excitation_bit_period': 0.05, 'excitation_start': 0.0,
+    'excitation_stop': 0.0, 'excitation_seed': 0,
 }
 
 
@@ -124,7 +128,13 @@ def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
             np.array([float(_get(p, 'dead_zone', 'left')), float(_get(p, 'dead_zone', 'right'))]),
             rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']),
             hysteresis=float(p['dead_zone_hysteresis']))
-    return ValveMixer(coupling, compensator, rated=float(p['rated_current']))
+    excitation = ()
+    if float(p['excitation_amplitude']) > 0:
+        excitation = tuple(PRBS(float(p['excitation_amplitude']), float(p['excitation_bit_period']),
+                                float(p['excitation_start']), float(p['excitation_stop']),
+                                int(p['excitation_seed']), channel) for channel in (0, 1))
+    return ValveMixer(coupling, compensator, rated=float(p['rated_current']),
+                      excitation=excitation)
 
 
 # Description (with unit) and range of every key above, for ROS parameter descriptors.
@@ -159,6 +169,12 @@ PARAMETER_DOC: dict[str, tuple[str, float | None, float | None]] = {
     'dead_zone_left': ('identified dead-zone width of the left valve (A)', 0.0, 1.0),
     'dead_zone_right': ('identified dead-zone width of the right valve (A)', 0.0, 1.0),
     'dead_zone_smoothing': ('dead-zone compensation smoothing δ (A)', 1e-9, 1.0),
+    'excitation_amplitude': ('PRBS identification excitation added to each valve demand (A); '
+                             '0 = off', 0.0, 0.04),
+    'excitation_bit_period': ('PRBS bit period (s)', 1e-3, 10.0),
+    'excitation_start': ('PRBS window start, stamp time (s)', 0.0, 1e9),
+    'excitation_stop': ('PRBS window end, stamp time (s)', 0.0, 1e9),
+    'excitation_seed': ('PRBS seed', 0, 2**31 - 1),
     'dead_zone_hysteresis': ('dead-zone compensation: remembered overlap side, switched beyond '
                              '±h (A); 0 = smooth tanh inverse', 0.0, 1.0),
 }

@@ -58,6 +58,30 @@ class NominalModel:
         return cls(0.0, bandwidth ** 2, 2.0 * damping * bandwidth, velocity_gain * bandwidth ** 2)
 
 
+def plausible_model(model: NominalModel, nominal: NominalModel,
+                    tolerance: float = 3.0) -> tuple[bool, str]:
+    """Is an identified model safe to switch to? (the controller's own guard)
+
+    The valve-controlled cylinder integrates flow into position, so its low-frequency
+    behaviour is ẏ ≈ K_v u with K_v = bb0/aa1 when aa0 ≈ 0. An identified model is accepted
+    only if it is integrating (aa0 ≤ 0.05·aa1 per second, i.e. no spurious position
+    stiffness), stable (aa1, aa2 > 0) and its velocity gain lies within ``tolerance`` × of the
+    nominal one; otherwise the controller keeps its current model.
+    """
+    values = (model.aa0, model.aa1, model.aa2, model.bb0)
+    if not all(math.isfinite(v) for v in values):
+        return False, 'non-finite coefficients'
+    if model.aa1 <= 0 or model.aa2 <= 0 or model.bb0 <= 0:
+        return False, f'not a stable positive-gain model (aa1={model.aa1:.3g}, aa2={model.aa2:.3g}, bb0={model.bb0:.3g})'
+    if abs(model.aa0) > 0.05 * model.aa1:
+        return False, f'not integrating: aa0 = {model.aa0:.3g} vs aa1 = {model.aa1:.3g}'
+    gain, reference = model.bb0 / model.aa1, nominal.bb0 / nominal.aa1
+    if not reference / tolerance <= gain <= reference * tolerance:
+        return False, (f'velocity gain {gain:.3g} m/(s·A) more than {tolerance:g}× away from '
+                       f'the nominal {reference:.3g}')
+    return True, 'ok'
+
+
 def improved_reaching_law(s: float, k0: float, k1: float, phi: float) -> float:
     """−ṡ of the corrected law: k0 tanh(s/φ) + k1 |s|^{tanh|s|} sgn(s) (same units as s)."""
     a = abs(s)

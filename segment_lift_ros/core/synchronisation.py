@@ -112,6 +112,7 @@ class ValveMixer:
     coupling: DeviationCoupling | None
     compensator: 'DeadZoneCompensator | None'
     rated: float = 0.040
+    excitation: tuple = ()        # per valve: core.excitation.PRBS (identification runs)
 
     def reset(self) -> None:
         if self.coupling is not None:
@@ -119,11 +120,15 @@ class ValveMixer:
         if self.compensator is not None:
             self.compensator.reset()
 
-    def mix(self, demand: np.ndarray, tracking_error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (valve currents, synchronising part) for demands (A) and errors e = r − y (m)."""
+    def mix(self, demand: np.ndarray, tracking_error: np.ndarray,
+            t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Return (valve currents, synchronising part) for demands (A) and errors e = r − y (m);
+        ``t`` (s, the stamp time) drives the identification excitation when configured."""
         sync = (self.coupling.update(tracking_error) if self.coupling is not None
                 else np.zeros(2))
         effective = np.asarray(demand, dtype=float) + sync
+        if self.excitation and t is not None:
+            effective = effective + np.array([prbs.value(t) for prbs in self.excitation])
         current = (self.compensator.compensate(effective) if self.compensator is not None
                    else effective)
         return np.clip(current, -self.rated, self.rated), sync

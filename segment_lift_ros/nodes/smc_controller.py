@@ -30,6 +30,11 @@ class SMCControllerNode(Node):
         self.params = methods.declare_all(lambda *a: declare(self, *a))
         self.adaptive = declare(self, 'adaptive', False,
                                 'follow the identifier\'s <side>/model (discrete eq. 7 -> eq. 16)')
+        self.model_tolerance = declare(self, 'model_tolerance', 3.0,
+                                       'adaptive: accept an identified model only if its '
+                                       'velocity gain is within this factor of the nominal '
+                                       'one and it integrates (-)', 1.0, 100.0)
+        self.nominal = methods.nominal_model(self.params, self.side)
         self.controller = methods.build_controller(self.params, self.side)
         self.period = float(self.params['period'])
         self.last_demand = 0.0
@@ -82,14 +87,14 @@ class SMCControllerNode(Node):
             model = discrete_to_continuous(theta, self.period)
             if not hasattr(self.controller, 'set_model'):
                 return
-            from ..core.smc import NominalModel
-            nominal = NominalModel(float(model.aa0), float(model.aa1), float(model.aa2),
-                                   float(model.bb0))
-            if not (np.isfinite([nominal.aa0, nominal.aa1, nominal.aa2, nominal.bb0]).all()
-                    and nominal.bb0 > 0):
-                raise ValueError(f'converted model unusable: {nominal}')
-            self.controller.set_model(nominal)
-            self.get_logger().info(f'switched to identified model {nominal}')
+            from ..core.smc import NominalModel, plausible_model
+            identified = NominalModel(float(model.aa0), float(model.aa1), float(model.aa2),
+                                      float(model.bb0))
+            ok, reason = plausible_model(identified, self.nominal, self.model_tolerance)
+            if not ok:
+                raise ValueError(f'identified model kept out: {reason}')
+            self.controller.set_model(identified)
+            self.get_logger().info(f'switched to identified model {identified}')
         except (contract.ContractError, ValueError, ImportError) as err:
             self._log_once('model', f'model ignored: {err}')
 

@@ -78,7 +78,8 @@ class SynchroniserNode(Node):
         else:
             self.max_sync_error = max(self.max_sync_error, abs(self.last_sync_error))
             demand = np.array([inputs['left'], inputs['right']])
-            current, _ = self.mixer.mix(demand, reference.position - sample.position)
+            current, _ = self.mixer.mix(demand, reference.position - sample.position,
+                                        stamp * 1e-9)
         return contract.make_joint_state(stamp, effort=current)
 
     def _publish_status(self) -> None:

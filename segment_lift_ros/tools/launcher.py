@@ -116,7 +116,7 @@ class Suite:
     def start(self) -> None:
         sim = self.config.mode == 'lockstep'
         nodes = list(LOOP_NODES)
-        if self.config.with_identifier:
+        if self.config.with_identifier or self.config.scenario.extra.get('identifier'):
             nodes.append(('identifier', 'identifier', []))
         if self.config.record:
             self._start_recorder(sim)
