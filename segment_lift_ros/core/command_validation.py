@@ -37,7 +37,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .trajectory import (KinematicLimits, MotionState, PlanningError, ReferenceTrajectory,
+from .trajectory import (KinematicLimits, PlanningError, ReferenceTrajectory,
                          TrajectoryPlanner, Waypoint)
 
 # Same as contract.JOINT_NAMES (contract imports rclpy; the core must not).

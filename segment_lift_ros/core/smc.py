@@ -72,7 +72,8 @@ def plausible_model(model: NominalModel, nominal: NominalModel,
     if not all(math.isfinite(v) for v in values):
         return False, 'non-finite coefficients'
     if model.aa1 <= 0 or model.aa2 <= 0 or model.bb0 <= 0:
-        return False, f'not a stable positive-gain model (aa1={model.aa1:.3g}, aa2={model.aa2:.3g}, bb0={model.bb0:.3g})'
+        return False, (f'not a stable positive-gain model (aa1={model.aa1:.3g}, '
+                       f'aa2={model.aa2:.3g}, bb0={model.bb0:.3g})')
     if abs(model.aa0) > 0.05 * model.aa1:
         return False, f'not integrating: aa0 = {model.aa0:.3g} vs aa1 = {model.aa1:.3g}'
     gain, reference = model.bb0 / model.aa1, nominal.bb0 / nominal.aa1

@@ -8,7 +8,6 @@ with ``adaptive: true`` the nominal model follows the identifier's ``<side>/mode
 """
 from __future__ import annotations
 
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
