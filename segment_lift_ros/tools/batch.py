@@ -79,11 +79,12 @@ def node_params_of(scenario: Scenario, overrides: dict | None = None) -> dict[st
 def shorten(scenario: Scenario | str, factor: float) -> Scenario:
     """A copy of ``scenario`` with time and travel scaled by ``factor`` (0 < factor ≤ 1).
 
-    Every script time and the duration are multiplied by ``factor``; each move's target is
-    pulled toward the plant's initial position by the same factor (at the configured speed a
-    move then takes ``factor`` of its time, so the hold after it shrinks alike). Explicit
-    ``time_from_start`` values scale too. Plant, disturbance and controller parameters are
-    unchanged, and so are the metric definitions. ``path`` is None (it no longer is the file).
+    The lead-in up to the first move (time ``t0``) is kept as it is; every later script time
+    and the duration become ``t0 + factor·(t − t0)``; each move's target is pulled toward the
+    plant's initial position by the same factor (at the configured speed a move then takes
+    ``factor`` of its time, so the hold after it shrinks alike). Explicit ``time_from_start``
+    values scale too. Plant, disturbance and controller parameters are unchanged, and so are
+    the metric definitions. ``path`` is None (it no longer is the file).
     """
     base = _scenario(scenario)
     if not (0.0 < factor <= 1.0):
@@ -96,10 +97,16 @@ def shorten(scenario: Scenario | str, factor: float) -> Scenario:
     def target(positions):
         return [float(s + factor * (float(p) - s)) for s, p in zip(start, positions)]
 
+    moves = [float(step['at']) for step in base.script if step.get('action') == 'move']
+    t0 = min(moves) if moves else 0.0
+
+    def when(t: float) -> float:
+        return round(t if t <= t0 else t0 + factor * (t - t0), 6)
+
     script = []
     for step in base.script:
         step = copy.deepcopy(step)
-        step['at'] = round(float(step['at']) * factor, 6)
+        step['at'] = when(float(step['at']))
         if step.get('action') == 'move':
             if 'positions' in step:
                 step['positions'] = target(step['positions'])
@@ -111,7 +118,7 @@ def shorten(scenario: Scenario | str, factor: float) -> Scenario:
                     point['time_from_start'] = float(point['time_from_start']) * factor
         script.append(step)
     return Scenario(name=base.name, description=f'{base.description} (shortened x{factor:g})',
-                    duration=round(base.duration * factor, 6), params=copy.deepcopy(base.params),
+                    duration=when(base.duration), params=copy.deepcopy(base.params),
                     script=script, path=None, extra={**base.extra, 'shortened': factor})
 
 

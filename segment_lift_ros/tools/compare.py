@@ -120,6 +120,14 @@ def _run_batch(pairs, short, seed, config_dir, jobs, log) -> dict[tuple, dict]:
     return out
 
 
+def _write_scenario(sc, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = {'name': sc.name, 'description': sc.description, 'duration': sc.duration,
+            'params': sc.params, 'script': sc.script}
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
 def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process: bool,
                   log) -> dict[tuple, dict]:
     from segment_lift_ros.tools.analyze import analyze_bags
@@ -129,6 +137,8 @@ def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process:
     done: dict[tuple, dict] = {}
     for name, method in pairs:
         sc = _scenario(name, short)
+        if sc.path is None:     # shortened: the run's scenario file, recorded with the bag
+            sc.path = _write_scenario(sc, out_dir / 'scenarios' / f'{name}.yaml')
         bag = out_dir / 'bags' / f'{name}_{method}'
         if bag.exists():
             shutil.rmtree(bag)
