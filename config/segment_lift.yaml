@@ -51,7 +51,11 @@
     dead_zone_left: 0.0032
     dead_zone_right: 0.0032
 /**/identifier:
-  ros__parameters: {}
+  ros__parameters:
+    method: improved
+    dead_zone_left: 0.0032    # A: identify the linear part behind the (compensated) dead zone
+    dead_zone_right: 0.0032
+    min_damping: 0.3          # keep lightly damped (poorly determined) pole pairs out
 /**/recorder:
   ros__parameters:
     compression: zstd

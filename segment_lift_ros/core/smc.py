@@ -83,6 +83,18 @@ def plausible_model(model: NominalModel, nominal: NominalModel,
     return True, 'ok'
 
 
+def adapt_velocity_gain(nominal: NominalModel, identified: NominalModel) -> NominalModel:
+    """The nominal model with the identified low-frequency velocity gain bb0/aa1.
+
+    At a 10 ms sample period the valve/hydraulic pole pair (≈ 60 rad/s, ≈ 30 Hz) is poorly
+    determined by a third-order ARX fit (ω came out 12–80 rad/s, ζ 0.03–0.2 on the same
+    plant), while the integrating gain — how fast the cylinder moves per ampere — is well
+    determined and is what changes with the valve, oil and load. This keeps ω, ζ.
+    """
+    gain = identified.bb0 / identified.aa1
+    return NominalModel(nominal.aa0, nominal.aa1, nominal.aa2, gain * nominal.aa1)
+
+
 def improved_reaching_law(s: float, k0: float, k1: float, phi: float) -> float:
     """−ṡ of the corrected law: k0 tanh(s/φ) + k1 |s|^{tanh|s|} sgn(s) (same units as s)."""
     a = abs(s)

@@ -33,10 +33,18 @@ class SMCControllerNode(Node):
                                        'adaptive: accept an identified model only if its '
                                        'velocity gain is within this factor of the nominal '
                                        'one and it integrates (-)', 1.0, 100.0)
+        self.adapt_mode = declare(self, 'adapt_mode', 'gain',
+                                  "adaptive: 'gain' takes the identified velocity gain "
+                                  "bb0/aa1 and keeps the nominal bandwidth and damping (the "
+                                  "hydraulic pole pair is poorly determined at 10 ms "
+                                  "sampling); 'full' takes all of aa0, aa1, aa2, bb0")
+        if self.adapt_mode not in ('gain', 'full'):
+            raise ValueError(f"adapt_mode must be 'gain' or 'full', got {self.adapt_mode!r}")
         self.nominal = methods.nominal_model(self.params, self.side)
         self.controller = methods.build_controller(self.params, self.side)
         self.period = float(self.params['period'])
         self.last_demand = 0.0
+        self._switches = 0
         self._logged: set[str] = set()
         self.pub = self.create_publisher(JointState, contract.effort_topic(self.side),
                                          contract.LOOP_QOS)
@@ -86,14 +94,22 @@ class SMCControllerNode(Node):
             model = discrete_to_continuous(theta, self.period)
             if not hasattr(self.controller, 'set_model'):
                 return
-            from ..core.smc import NominalModel, plausible_model
+            from ..core.smc import NominalModel, adapt_velocity_gain, plausible_model
             identified = NominalModel(float(model.aa0), float(model.aa1), float(model.aa2),
                                       float(model.bb0))
             ok, reason = plausible_model(identified, self.nominal, self.model_tolerance)
             if not ok:
                 raise ValueError(f'identified model kept out: {reason}')
+            if self.adapt_mode == 'gain':
+                identified = adapt_velocity_gain(self.nominal, identified)
+            previous = self.controller.model
             self.controller.set_model(identified)
-            self.get_logger().info(f'switched to identified model {identified}')
+            change = abs(identified.bb0 / previous.bb0 - 1.0)
+            if self._switches == 0 or change > 0.05:
+                self.get_logger().info(
+                    f'switched to identified model {identified} (velocity gain '
+                    f'{identified.bb0 / identified.aa1:.3g} m/(s·A))')
+            self._switches += 1
         except (contract.ContractError, ValueError, ImportError) as err:
             self._log_once('model', f'model ignored: {err}')
 
