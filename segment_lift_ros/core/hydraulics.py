@@ -57,6 +57,23 @@ def _pair(value: float) -> list[float]:
     return [float(value), float(value)]
 
 
+def _fill(instance, values: dict[str, Any], what: str):
+    """Set dataclass fields from a (partial) dict: unknown keys raise, scalars widen to pairs."""
+    known = {f.name for f in fields(instance)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f'unknown {what} parameters: {unknown}')
+    for name, value in values.items():
+        if isinstance(getattr(instance, name), list):
+            value = _pair(value) if np.isscalar(value) else [float(v) for v in value]
+            if len(value) != 2:
+                raise ValueError(f'{name} needs [left, right], got {value}')
+        else:
+            value = float(value)
+        setattr(instance, name, value)
+    return instance
+
+
 @dataclass
 class PlantParams:
     """Physical parameters; per-cylinder values are [left, right]. Defaults: paper Table 1."""
@@ -116,20 +133,7 @@ class PlantParams:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> 'PlantParams':
         """Build from a (partial) dict; unknown keys raise ValueError; scalars widen to pairs."""
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ValueError(f'unknown plant parameters: {unknown}')
-        params = cls()
-        for name, value in values.items():
-            default = getattr(params, name)
-            if isinstance(default, list):
-                value = _pair(value) if np.isscalar(value) else [float(v) for v in value]
-                if len(value) != 2:
-                    raise ValueError(f'{name} needs [left, right], got {value}')
-            else:
-                value = float(value)
-            setattr(params, name, value)
+        params = _fill(cls(), values, 'plant')
         params.validate()
         return params
 
@@ -192,19 +196,7 @@ class Disturbances:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> 'Disturbances':
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f'unknown disturbance parameters: {unknown}')
-        dist = cls()
-        for name, value in values.items():
-            default = getattr(dist, name)
-            if isinstance(default, list):
-                value = _pair(value) if np.isscalar(value) else [float(v) for v in value]
-            else:
-                value = float(value)
-            setattr(dist, name, value)
-        return dist
+        return _fill(cls(), values, 'disturbance')
 
     def translating(self, t: float) -> bool:
         return (self.translate_duration > 0

@@ -163,7 +163,7 @@ class SlidingModeController:
     def update(self, y: float, dy: float, r: float, dr: float, ddr: float,
                u_applied: float) -> float:
         """One control period: measured (filtered) y (m), ẏ (m/s), reference r, ṙ, r̈, and the
-        effective valve current applied over the last period (A). Returns the demand (A)."""
+        valve-current demand applied over the last period (A). Returns the demand (A)."""
         if not self.started:
             self.observer.reset(y, dy)
             self.started = True
@@ -177,13 +177,17 @@ class SlidingModeController:
         s = g.c1 * e1 + g.c2 * e2 + e3
         self.surface = s
         jerk = self.jerk.update(ddr)
-        reach = improved_reaching_law(s * g.law_scale, g.k0, g.k1, g.phi) / g.law_scale
         d_hat = z[3] if self.use_disturbance else 0.0
         u = (jerk + m.aa0 * z[0] + m.aa1 * z[1] + m.aa2 * z[2] - d_hat
-             + g.c1 * e2 + g.c2 * e3 + reach) / m.bb0
+             + g.c1 * e2 + g.c2 * e3 + self.reaching(s)) / m.bb0
         if self.afc is not None:
             u += self.afc.update(e1)
         return float(np.clip(u, -self.output_limit, self.output_limit))
+
+    def reaching(self, s: float) -> float:
+        """−ṡ demanded by the corrected improved reaching law, in m/s³."""
+        g = self.gains
+        return improved_reaching_law(s * g.law_scale, g.k0, g.k1, g.phi) / g.law_scale
 
 
 @dataclass
@@ -198,19 +202,7 @@ class ClassicSMC(SlidingModeController):
         self.afc = None
         super().__post_init__()
 
-    def update(self, y, dy, r, dr, ddr, u_applied):  # noqa: D401 - same contract as the parent
-        if not self.started:
-            self.observer.reset(y, dy)
-            self.started = True
-        else:
-            self.observer.update(y, u_applied)
-        z = self.observer.z
-        m, g = self.model, self.gains
-        e1, e2, e3 = r - y, dr - z[1], ddr - z[2]
-        s = g.c1 * e1 + g.c2 * e2 + e3
-        self.surface = s
-        jerk = self.jerk.update(ddr)
-        reach = (self.epsilon * math.tanh(s * g.law_scale / g.phi) / g.law_scale + self.rate * s)
-        u = (jerk + m.aa0 * z[0] + m.aa1 * z[1] + m.aa2 * z[2]
-             + g.c1 * e2 + g.c2 * e3 + reach) / m.bb0
-        return float(np.clip(u, -self.output_limit, self.output_limit))
+    def reaching(self, s: float) -> float:
+        """−ṡ of the exponential law ε tanh(s/φ) + k s, in m/s³."""
+        g = self.gains
+        return self.epsilon * math.tanh(s * g.law_scale / g.phi) / g.law_scale + self.rate * s

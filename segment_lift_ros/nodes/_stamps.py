@@ -49,3 +49,44 @@ class StampJoiner:
         self._pending.clear()
         self._done.clear()
         self.last_stamp = None
+
+
+class LoopInputs:
+    """Subscribes a loop node to ``filtered/displacement`` and ``reference`` for a joiner.
+
+    Both controllers and the synchroniser need the same two inputs of step k; malformed
+    messages are logged once per topic and dropped (the plant's resend fills the gap).
+    """
+
+    def __init__(self, node, joiner: StampJoiner, require: tuple[str, ...] = ('position',)):
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        from .. import contract
+        self._contract, self._node, self._joiner, self._require = contract, node, joiner, require
+        self._logged: set[str] = set()
+        node.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, self._on_filtered,
+                                 contract.LOOP_QOS)
+        node.create_subscription(JointTrajectory, contract.REFERENCE, self._on_reference,
+                                 contract.LOOP_QOS)
+
+    def log_once(self, key: str, text: str) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            self._node.get_logger().warning(text)
+
+    def _on_filtered(self, msg) -> None:
+        try:
+            sample = self._contract.read_joint_state(msg, require=self._require)
+        except self._contract.ContractError as err:
+            self.log_once('filtered', f'filtered/displacement ignored: {err}')
+            return
+        self._joiner.add('filtered', sample.stamp_ns, sample)
+
+    def _on_reference(self, msg) -> None:
+        try:
+            reference = self._contract.read_reference(msg)
+        except self._contract.ContractError as err:
+            self.log_once('reference', f'reference ignored: {err}')
+            return
+        self._joiner.add('reference', self._contract.stamp_to_ns(msg.header.stamp), reference)

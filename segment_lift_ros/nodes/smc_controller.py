@@ -11,12 +11,11 @@ from __future__ import annotations
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..core import methods
 from ._runtime import declare, run_node
-from ._stamps import StampJoiner
+from ._stamps import LoopInputs, StampJoiner
 
 
 class SMCControllerNode(Node):
@@ -45,33 +44,13 @@ class SMCControllerNode(Node):
         self.period = float(self.params['period'])
         self.last_demand = 0.0
         self._switches = 0
-        self._logged: set[str] = set()
         self.pub = self.create_publisher(JointState, contract.effort_topic(self.side),
                                          contract.LOOP_QOS)
         self.joiner = StampJoiner(('filtered', 'reference'), self._compute, self.pub.publish)
-        self.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, self._on_filtered,
-                                 contract.LOOP_QOS)
-        self.create_subscription(JointTrajectory, contract.REFERENCE, self._on_reference,
-                                 contract.LOOP_QOS)
+        self.inputs = LoopInputs(self, self.joiner, require=('position', 'velocity'))
         self.create_subscription(Float64MultiArray, contract.model_topic(self.side),
                                  self._on_model, contract.LATCHED_QOS)
         self.get_logger().info(f'{self.side} controller ready (method {self.params["method"]})')
-
-    def _on_filtered(self, msg: JointState) -> None:
-        try:
-            sample = contract.read_joint_state(msg, require=('position', 'velocity'))
-        except contract.ContractError as err:
-            self._log_once('filtered', f'filtered/displacement ignored: {err}')
-            return
-        self.joiner.add('filtered', sample.stamp_ns, sample)
-
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        try:
-            reference = contract.read_reference(msg)
-        except contract.ContractError as err:
-            self._log_once('reference', f'reference ignored: {err}')
-            return
-        self.joiner.add('reference', contract.stamp_to_ns(msg.header.stamp), reference)
 
     def _compute(self, stamp: int, inputs: dict) -> JointState:
         sample, reference = inputs['filtered'], inputs['reference']
@@ -111,12 +90,7 @@ class SMCControllerNode(Node):
                     f'{identified.bb0 / identified.aa1:.3g} m/(s·A))')
             self._switches += 1
         except (contract.ContractError, ValueError, ImportError) as err:
-            self._log_once('model', f'model ignored: {err}')
-
-    def _log_once(self, key: str, text: str) -> None:
-        if key not in self._logged:
-            self._logged.add(key)
-            self.get_logger().warning(text)
+            self.inputs.log_once('model', f'model ignored: {err}')
 
 
 def main(args=None) -> int:

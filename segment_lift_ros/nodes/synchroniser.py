@@ -13,13 +13,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..core import methods
 from ..core.synchronisation import synchronisation_error
 from ._runtime import declare, run_node
-from ._stamps import StampJoiner
+from ._stamps import LoopInputs, StampJoiner
 
 
 class SynchroniserNode(Node):
@@ -29,43 +28,23 @@ class SynchroniserNode(Node):
         self.mixer = methods.build_mixer(self.params)
         self.max_sync_error = 0.0
         self.last_sync_error = 0.0
-        self._logged: set[str] = set()
         self.pub = self.create_publisher(JointState, contract.VALVE_COMMAND, contract.LOOP_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'synchroniser/status',
                                                 contract.LATCHED_QOS)
         self.joiner = StampJoiner(('filtered', 'reference', 'left', 'right'), self._compute,
                                   self.pub.publish)
-        self.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, self._on_filtered,
-                                 contract.LOOP_QOS)
-        self.create_subscription(JointTrajectory, contract.REFERENCE, self._on_reference,
-                                 contract.LOOP_QOS)
+        self.inputs = LoopInputs(self, self.joiner)
         for side in contract.SIDES:
             self.create_subscription(JointState, contract.effort_topic(side),
                                      lambda msg, s=side: self._on_effort(msg, s), contract.LOOP_QOS)
         self.create_timer(1.0, self._publish_status)
         self.get_logger().info(f'synchroniser ready (method {self.params["method"]})')
 
-    def _on_filtered(self, msg: JointState) -> None:
-        try:
-            sample = contract.read_joint_state(msg)
-        except contract.ContractError as err:
-            self._log_once('filtered', f'filtered/displacement ignored: {err}')
-            return
-        self.joiner.add('filtered', sample.stamp_ns, sample)
-
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        try:
-            reference = contract.read_reference(msg)
-        except contract.ContractError as err:
-            self._log_once('reference', f'reference ignored: {err}')
-            return
-        self.joiner.add('reference', contract.stamp_to_ns(msg.header.stamp), reference)
-
     def _on_effort(self, msg: JointState, side: str) -> None:
         try:
             stamp, current = contract.read_effort(msg, side)
         except contract.ContractError as err:
-            self._log_once(side, f'{side} control effort ignored: {err}')
+            self.inputs.log_once(side, f'{side} control effort ignored: {err}')
             return
         self.joiner.add(side, stamp, current)
 
@@ -91,11 +70,6 @@ class SynchroniserNode(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.pub_status.publish(array)
-
-    def _log_once(self, key: str, text: str) -> None:
-        if key not in self._logged:
-            self._logged.add(key)
-            self.get_logger().warning(text)
 
 
 def main(args=None) -> int:
