@@ -95,3 +95,18 @@ def test_tiny_sweep_gives_percentiles_of_its_draws_and_repeats_for_a_seed(tmp_pa
     assert [r['metrics'] for r in again['rows']] == [r['metrics'] for r in doc['rows']]
     # different loads give different runs
     assert len({round(r['metrics']['sync_max_mm'], 9) for r in doc['rows']}) == 4
+
+
+@pytest.mark.slow
+def test_parallel_sweep_works_after_rclpy_ran_in_this_process(ros_env):
+    """Workers never fork a process holding DDS threads (that child crashed, the map hung)."""
+    import rclpy
+    rclpy.init(args=['test'])
+    node = rclpy.create_node('sweep_pool_probe')
+    try:
+        doc = sweep.run_sweep(2, 'proposed_dz', seed=1, short=0.1, jobs=2, log=lambda *_: None)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    assert doc['draws'] == 2
+    assert all(math.isfinite(r['metrics']['sync_max_mm']) for r in doc['rows'])

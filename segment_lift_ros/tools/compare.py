@@ -2,7 +2,7 @@
 
     segment-lift compare [--scenarios S ...] [--methods M ...] [--out reports/compare]
                          [--short [F]] [--batch] [--seed N] [--single-process]
-                         [--config-dir DIR] [--jobs 2]
+                         [--config-dir DIR] [--jobs 2] [--reanalyse]
 
 Default (lockstep): each scenario × method runs through ``launcher.run`` (every node its own
 process, or ``--single-process``) with ``scenario.method_overlay(method)`` (the tuned gains
@@ -30,7 +30,6 @@ import argparse
 import datetime as dt
 import json
 import math
-import multiprocessing as mp
 import shutil
 import sys
 import time
@@ -80,6 +79,8 @@ TARGETS: dict[str, dict[str, float]] = {
     'slow_sensor': {'e_ss': 1.0e-3, 'sync': 1.0e-3, 'final': 0.3e-3, 'settling': 5.0},
 }
 TARGET_METHOD = 'proposed_dz'
+DIVERGED_ERROR = 0.030      # m: |e| beyond this (or sync beyond DIVERGED_SYNC) faults the lift
+DIVERGED_SYNC = 0.010       # m
 
 
 # --- running ------------------------------------------------------------------------------
@@ -103,11 +104,9 @@ def _run_batch(pairs, short, seed, config_dir, jobs, log) -> dict[tuple, dict]:
     jobs_args = [(s, m, short, seed, None if config_dir is None else str(config_dir))
                  for s, m in pairs]
     if jobs > 1 and len(jobs_args) > 1:
-        from segment_lift_ros.tools.tune import _warm_numba
-        _warm_numba()
-        ctx = mp.get_context('fork' if 'fork' in mp.get_all_start_methods() else 'spawn')
-        with ctx.Pool(min(jobs, len(jobs_args)), initializer=_warm_numba) as pool:
-            outputs = pool.map(_batch_job, jobs_args, chunksize=1)
+        from segment_lift_ros.tools.tune import worker_pool
+        with worker_pool(min(jobs, len(jobs_args))) as pool:
+            outputs = list(pool.map(_batch_job, jobs_args))
     else:
         outputs = [_batch_job(a) for a in jobs_args]
     out = {}
@@ -129,7 +128,7 @@ def _write_scenario(sc, path: Path) -> Path:
 
 
 def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process: bool,
-                  log) -> dict[tuple, dict]:
+                  log, reanalyse: bool = False) -> dict[tuple, dict]:
     from segment_lift_ros.tools.analyze import analyze_bags
     from segment_lift_ros.tools.bagdata import load_run
     from segment_lift_ros.tools.batch import method_overlay_from
@@ -140,6 +139,13 @@ def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process:
         if sc.path is None:     # shortened: the run's scenario file, recorded with the bag
             sc.path = _write_scenario(sc, out_dir / 'scenarios' / f'{name}.yaml')
         bag = out_dir / 'bags' / f'{name}_{method}'
+        if reanalyse:
+            if not (bag / 'metadata.yaml').is_file():
+                raise FileNotFoundError(f'--reanalyse: no bag {bag}')
+            done[(name, method)] = {'bag': bag, 'info': {
+                'scenario': name, 'method': method, 'sim_time': sc.duration, 'wall_time': None,
+                'sim_per_wall': None, 'refusals': [], 'mode': 'lockstep'}}
+            continue
         if bag.exists():
             shutil.rmtree(bag)
         config = RunConfig(scenario=sc, bag_dir=bag, seed=seed, single_process=single_process,
@@ -176,9 +182,25 @@ def _mm(value) -> float | None:
     return None if value is None or not math.isfinite(value) else 1e3 * float(value)
 
 
+def fault_time(run) -> float | None:
+    """Time (s) the reference was disabled after having been enabled (lift manager FAULT or
+    disable during the run), or None. Batch runs have no interlocks, so never fault."""
+    import numpy as np
+    enabled = np.asarray(run.enabled, dtype=bool)
+    on = np.flatnonzero(enabled)
+    if on.size == 0:
+        return None
+    off = np.flatnonzero(~enabled[on[0]:])
+    return float(run.t[on[0] + off[0]]) if off.size else None
+
+
 def _row(result: dict) -> dict[str, Any]:
     s = result['summary']
-    return {'e_ss': [_mm(v) for v in s['steady_state_error']],
+    peak = [v for v in s['peak_error'] if v is not None and math.isfinite(v)]
+    diverged = bool((peak and max(peak) > DIVERGED_ERROR)
+                    or not math.isfinite(s['sync_max']) or s['sync_max'] > DIVERGED_SYNC)
+    return {'fault_at': result.get('fault_at'), 'diverged': diverged,
+            'e_ss': [_mm(v) for v in s['steady_state_error']],
             'sync_max': _mm(s['sync_max']), 'sync_rms': _mm(s['sync_rms']),
             'final': [_mm(v) for v in s['final_error']],
             'settling': [None if not math.isfinite(v) else float(v) for v in s['settling_time']],
@@ -198,8 +220,13 @@ def check_targets(row: dict, target: dict[str, float]) -> dict[str, dict[str, An
         'final': (worst(row['final']), 1e3 * target['final']),
         'settling': (worst(row['settling']), target['settling']),
     }
-    return {k: {'reached': v, 'limit': limit, 'met': v is not None and v <= limit}
-            for k, (v, limit) in checks.items()}
+    out = {k: {'reached': v, 'limit': limit, 'met': v is not None and v <= limit}
+           for k, (v, limit) in checks.items()}
+    # the motion must complete: no lift-manager FAULT (lockstep), no divergence (batch)
+    fault = row.get('fault_at')
+    out['completed'] = {'reached': fault, 'limit': None,
+                        'met': fault is None and not row.get('diverged', False)}
+    return out
 
 
 def _ratio(a, b) -> float | None:
@@ -282,6 +309,22 @@ def _pair(values, digits=3) -> str:
     return ' / '.join(_f(v, digits) for v in values)
 
 
+def _missed(name: str, check: dict, row: dict) -> str:
+    if name == 'completed':
+        return f'motion not completed: {_completed(row)}'
+    if check['reached'] is None:
+        return f'{name} not reached (undefined: never settled or no hold)'
+    return f'{name} {_f(check["reached"])} > {check["limit"]:g}'
+
+
+def _completed(row: dict) -> str:
+    if row.get('fault_at') is not None:
+        return f'FAULT at {row["fault_at"]:.2f} s (reference disabled)'
+    if row.get('diverged'):
+        return 'diverged (|e| > 30 mm or sync > 10 mm)'
+    return 'yes'
+
+
 def render_markdown(doc: dict[str, Any]) -> str:
     """The Markdown report of a document from :func:`build_report`."""
     lines = [f'# segment-lift compare — {doc["mode"]}', '']
@@ -309,11 +352,15 @@ def render_markdown(doc: dict[str, Any]) -> str:
               'max |y_L − y_R| over the motion; final = mean |e| over the last 0.5 s of the '
               'hold; settling = first time from the motion start after which |e| ≤ 2 mm. By '
               'these definitions e_ss cannot exceed 2 mm; the paper reads its figures off '
-              'its plots, so its settling times are not the same measure.', '']
+              'its plots, so its settling times are not the same measure. A lockstep run whose '
+              'lift manager FAULTs (|e| > 30 mm or sync > 10 mm interlocks) ends its motion '
+              'there: its metrics cover the motion up to the fault only ("completed" column). '
+              'Batch runs have no interlocks; such runs show as diverged.', '']
 
     lines += [f'## Targets of {doc["target_method"]}', '',
-              '| scenario | e_ss L mm | e_ss R mm | sync mm | final mm | settling s | all met |',
-              '|---|---|---|---|---|---|---|']
+              '| scenario | e_ss L mm | e_ss R mm | sync mm | final mm | settling s | completed '
+              '| all met |',
+              '|---|---|---|---|---|---|---|---|']
     for name, sc in doc['per_scenario'].items():
         t = sc['targets']
         if t is None:
@@ -325,6 +372,7 @@ def render_markdown(doc: dict[str, Any]) -> str:
 
         lines.append(f'| {name} | {cell(t["e_ss_left"])} | {cell(t["e_ss_right"])} | '
                      f'{cell(t["sync_max"])} | {cell(t["final"])} | {cell(t["settling"], 2)} | '
+                     f'{_completed(sc["rows"][doc["target_method"]])} | '
                      f'{"yes" if sc["targets_met"] else "**no**"} |')
     lines.append('')
 
@@ -332,8 +380,9 @@ def render_markdown(doc: dict[str, Any]) -> str:
         paper = sc['paper']
         lines += [f'## {name}' + (f' — {paper["source"]}' if paper else ' — no paper figure'), '']
         lines += ['| method | e_ss L / R mm | sync max mm | sync RMS mm | final L / R mm | '
-                  'settling L / R s | paper e_ss L / R mm | paper sync mm | paper settling s |',
-                  '|---|---|---|---|---|---|---|---|---|']
+                  'settling L / R s | completed | paper e_ss L / R mm | paper sync mm | '
+                  'paper settling s |',
+                  '|---|---|---|---|---|---|---|---|---|---|']
         for method, row in sc['rows'].items():
             pm = (paper or {}).get('methods', {}).get(PAPER_METHOD[method]) if paper else None
             p_ess = _pair(pm['e_ss'], 2) if pm else '—'
@@ -341,10 +390,15 @@ def render_markdown(doc: dict[str, Any]) -> str:
             p_set = _f(pm.get('settling'), 0) if pm else '—'
             lines.append(f'| {method} | {_pair(row["e_ss"])} | {_f(row["sync_max"])} | '
                          f'{_f(row["sync_rms"])} | {_pair(row["final"])} | '
-                         f'{_pair(row["settling"], 2)} | {p_ess} | {p_sync} | {p_set} |')
+                         f'{_pair(row["settling"], 2)} | {_completed(row)} | {p_ess} | {p_sync} | '
+                         f'{p_set} |')
         lines.append('')
         if sc['sync_ratios']:
-            parts = [f'{k} = {_f(v, 2)}' for k, v in sc['sync_ratios'].items()]
+            def flag(key):
+                incomplete = [m for m in key.split('/') if _completed(sc['rows'][m]) != 'yes']
+                return f' (* {", ".join(incomplete)} did not complete)' if incomplete else ''
+
+            parts = [f'{k} = {_f(v, 2)}{flag(k)}' for k, v in sc['sync_ratios'].items()]
             lines.append('Synchronisation error ratio baseline / proposed (sync max): '
                          + ', '.join(parts) + '.')
             if sc['paper_sync_ratios']:
@@ -353,8 +407,7 @@ def render_markdown(doc: dict[str, Any]) -> str:
                              + '.')
             lines.append('')
         if sc['targets'] is not None:
-            missed = [f'{k} {_f(c["reached"])} > {c["limit"]:g}' if c['reached'] is not None
-                      else f'{k} not reached (undefined: never settled)'
+            missed = [_missed(k, c, sc['rows'][doc['target_method']])
                       for k, c in sc['targets'].items() if not c['met']]
             lines.append(f'Targets of {doc["target_method"]}: '
                          + ('all met.' if not missed else 'not met — ' + '; '.join(missed) + '.'))
@@ -367,10 +420,14 @@ def render_markdown(doc: dict[str, Any]) -> str:
             lines.append(f'![{name} {rel}](plots/{rel})')
         lines.append('')
     total_sim = sum((r.get('sim_time') or 0) for r in doc['runs'])
-    total_wall = sum((r.get('wall_time') or 0) for r in doc['runs'])
-    lines += ['## Runs', '',
-              f'{len(doc["runs"])} runs, {total_sim:.0f} s simulated, {total_wall:.0f} s wall '
-              'summed over runs.', '']
+    walls = [r.get('wall_time') for r in doc['runs']]
+    lines += ['## Runs', '']
+    if any(w is None for w in walls):
+        lines += [f'{len(doc["runs"])} runs, {total_sim:.0f} s simulated; re-analysed from '
+                  'existing bags (wall time not measured).', '']
+    else:
+        lines += [f'{len(doc["runs"])} runs, {total_sim:.0f} s simulated, {sum(walls):.0f} s '
+                  'wall summed over runs.', '']
     return '\n'.join(lines) + '\n'
 
 
@@ -378,7 +435,7 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
                 out: str | Path = 'reports/compare', *, short: float | None = None,
                 batch: bool = False, seed: int | None = None, single_process: bool = False,
                 config_dir: str | Path | None = None, jobs: int = 2,
-                log=print) -> dict[str, Any]:
+                reanalyse: bool = False, log=print) -> dict[str, Any]:
     """Run scenario × method, write OUT/report.md, report.json and plots; return the document."""
     from segment_lift_ros.tools import plots as P
     from segment_lift_ros.tools.analyze import _jsonable
@@ -394,7 +451,8 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
     if batch:
         runs = _run_batch(pairs, short, seed, config_dir, jobs, log)
     else:
-        runs = _run_lockstep(pairs, short, seed, config_dir, out, single_process, log)
+        runs = _run_lockstep(pairs, short, seed, config_dir, out, single_process, log,
+                             reanalyse)
     plots: dict[str, list[str]] = {}
     for name in scenarios:
         data = [runs[(name, m)]['run'] for m in methods if (name, m) in runs]
@@ -402,6 +460,8 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
             run.label = f'{name} / {m}'
             run.scenario, run.method = name, m
         plots[name] = [str(p) for p in P.plot_overlay(data, out / 'plots', stem=P.slug(name))]
+    for value in runs.values():
+        value['result']['fault_at'] = fault_time(value['run'])
     results = {k: v['result'] for k, v in runs.items()}
     doc = build_report(results, mode='batch' if batch else 'lockstep', short=short, seed=seed,
                        methods=methods, scenarios=scenarios, plots=plots, config_dir=config_dir)
@@ -426,6 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--config-dir', type=Path, default=None,
                    help='directory holding tuned/<method>.yaml (default: the shipped config)')
     p.add_argument('--jobs', type=int, default=2, help='batch: worker processes')
+    p.add_argument('--reanalyse', action='store_true',
+                   help='lockstep: do not run; analyse the bags already in OUT/bags')
     return p
 
 
@@ -434,7 +496,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         doc = run_compare(args.scenarios, args.methods, args.out, short=args.short,
                           batch=args.batch, seed=args.seed, single_process=args.single_process,
-                          config_dir=args.config_dir, jobs=args.jobs)
+                          config_dir=args.config_dir, jobs=args.jobs,
+                          reanalyse=args.reanalyse)
     except (FileNotFoundError, ValueError) as err:
         print(f'segment-lift compare: error: {err}', file=sys.stderr)
         return 1

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
@@ -201,12 +200,10 @@ def run_sweep(draws: int = 200, method: str = 'proposed_dz', seed: int = 0,
     jobs_args = [(sc, method, d, base, cfg) for d in plan]
     started = time.perf_counter()
     if jobs > 1 and len(jobs_args) > 1:
-        from segment_lift_ros.tools.tune import _warm_numba
-        _warm_numba()
-        ctx = mp.get_context('fork' if 'fork' in mp.get_all_start_methods() else 'spawn')
-        with ctx.Pool(min(jobs, len(jobs_args)), initializer=_warm_numba) as pool:
+        from segment_lift_ros.tools.tune import worker_pool
+        with worker_pool(min(jobs, len(jobs_args))) as pool:
             rows = []
-            for row in pool.imap(_job, jobs_args, chunksize=1):
+            for row in pool.map(_job, jobs_args):
                 rows.append(row)
                 if len(rows) % 20 == 0:
                     log(f'  {len(rows)}/{len(plan)} draws')

@@ -219,7 +219,7 @@ def evaluate_gains(method: str, gains: dict[str, float], scenario: Scenario | st
     """Cost of one candidate: mean J over ``seeds`` (and the per-seed results)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
     jobs = [(sc, method, dict(gains), int(s)) for s in seeds]
-    runs = pool.map(_job, jobs) if pool is not None else [_job(j) for j in jobs]
+    runs = list(pool.map(_job, jobs)) if pool is not None else [_job(j) for j in jobs]
     return {'cost': float(np.mean([r['cost'] for r in runs])), 'runs': runs}
 
 
@@ -287,7 +287,7 @@ class _Evaluator:
                 todo_stages.append(name)
         todo = todo[:max(0, self.budget - len(self.result.evaluations))]
         jobs = [(self.scenario, self.method, self.gains(u), s) for u in todo for s in self.seeds]
-        runs = (self.pool.map(_job, jobs, chunksize=1) if self.pool is not None
+        runs = (list(self.pool.map(_job, jobs)) if self.pool is not None
                 else [_job(j) for j in jobs])
         n = len(self.seeds)
         for i, u in enumerate(todo):
@@ -310,13 +310,24 @@ class _Evaluator:
         return self.batch([u], 'nelder-mead')[0]
 
 
-def _pool(jobs: int):
+def worker_pool(jobs: int):
+    """``jobs`` worker processes for batch runs (None for ``jobs <= 1``).
+
+    A ``concurrent.futures.ProcessPoolExecutor`` (a worker that dies raises BrokenProcessPool
+    instead of hanging the map) on the ``forkserver`` start method: workers fork from a clean
+    server process, never from a parent that may hold rclpy/DDS threads (forking those
+    crashes the child). The tool modules are preloaded in the server and each worker loads
+    the numba kernels before its first run.
+    """
     if jobs <= 1:
         return None
-    _warm_numba()            # forked workers inherit the compiled kernels
-    methods = mp.get_all_start_methods()
-    ctx = mp.get_context('fork' if 'fork' in methods else 'spawn')
-    return ctx.Pool(jobs, initializer=_warm_numba)
+    from concurrent.futures import ProcessPoolExecutor
+    if 'forkserver' in mp.get_all_start_methods():
+        ctx = mp.get_context('forkserver')
+        ctx.set_forkserver_preload(['segment_lift_ros.tools.batch', 'segment_lift_ros.tools.tune'])
+    else:
+        ctx = mp.get_context('spawn')
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_numba)
 
 
 def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded', seed: int = 1,
@@ -336,7 +347,7 @@ def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded
     result = TuneResult(method, sc.name, int(seed), seeds, int(budget), space)
     log = log or (lambda ev, best: None)
     started = time.perf_counter()
-    pool = _pool(jobs)
+    pool = worker_pool(jobs)
     try:
         evaluator = _Evaluator(method, sc, seeds, space, budget, pool, result, log)
         dim = len(space)
@@ -367,8 +378,7 @@ def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded
                 pass
     finally:
         if pool is not None:
-            pool.close()
-            pool.join()
+            pool.shutdown(wait=True)
     result.wall_time = time.perf_counter() - started
     return result
 
