@@ -316,7 +316,7 @@ def worker_pool(jobs: int):
     A ``concurrent.futures.ProcessPoolExecutor`` (a worker that dies raises BrokenProcessPool
     instead of hanging the map) on the ``forkserver`` start method: workers fork from a clean
     server process, never from a parent that may hold rclpy/DDS threads (forking those
-    crashes the child). The tool modules are preloaded in the server and each worker loads
+    crashes the child). tools.batch is preloaded in the server and each worker loads
     the numba kernels before its first run.
     """
     if jobs <= 1:
@@ -324,7 +324,7 @@ def worker_pool(jobs: int):
     from concurrent.futures import ProcessPoolExecutor
     if 'forkserver' in mp.get_all_start_methods():
         ctx = mp.get_context('forkserver')
-        ctx.set_forkserver_preload(['segment_lift_ros.tools.batch', 'segment_lift_ros.tools.tune'])
+        ctx.set_forkserver_preload(['segment_lift_ros.tools.batch'])
     else:
         ctx = mp.get_context('spawn')
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_numba)
