@@ -173,6 +173,9 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
     assert set(doc['procedure']['search_space']) == {'pid_kp', 'pid_ki', 'pid_kd'}
     gains = doc['params']['smc_left']
     assert doc['params']['smc_right'] == gains == doc['params']['synchroniser']
+    # the other methods' searched gains are pinned at the core defaults, not inherited
+    assert gains['c1'] == DEFAULTS['c1'] and gains['phi'] == DEFAULTS['phi']
+    assert set(gains) == {d.name for space in tune.SEARCH_SPACES.values() for d in space}
 
     # scenario.method_overlay reads the file from the config directory...
     from segment_lift_ros import paths
@@ -188,6 +191,15 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
     params = node_params_of(load_scenario(str(scenario_file)),
                             method_overlay_from('pid', tmp_path))
     assert params['smc_right']['pid_ki'] == gains['pid_ki']
+
+
+def test_held_gains_pin_what_a_method_does_not_search_at_the_core_defaults():
+    assert tune.held_gains('smc')['phi'] == DEFAULTS['phi']
+    assert 'c1' not in tune.held_gains('smc') and 'pid_kp' in tune.held_gains('smc')
+    assert set(tune.held_gains('proposed_dz')) == {'smc_epsilon', 'smc_rate', 'pid_kp',
+                                                   'pid_ki', 'pid_kd'}
+    overlay = tune.gains_overlay('smc', {'c1': 5.0})
+    assert overlay['smc_left']['c1'] == 5.0 and overlay['synchroniser']['phi'] == DEFAULTS['phi']
 
 
 def test_method_overlay_from_without_a_tuned_file_only_switches_the_method(tmp_path):
@@ -212,8 +224,12 @@ def test_batch_report_puts_project_figures_next_to_the_papers(tmp_path):
         ratio = sc['sync_ratios']['pid/proposed_dz']
         assert ratio == pytest.approx(sc['rows']['pid']['sync_max']
                                       / sc['rows']['proposed_dz']['sync_max'])
-        assert set(sc['targets']) == {'e_ss_left', 'e_ss_right', 'sync_max', 'final', 'settling'}
-        for check in sc['targets'].values():
+        assert set(sc['targets']) == {'e_ss_left', 'e_ss_right', 'sync_max', 'final', 'settling',
+                                      'completed'}
+        for key, check in sc['targets'].items():
+            if key == 'completed':      # batch: no interlock, so only divergence counts
+                assert check['met'] == (not sc['rows']['proposed_dz']['diverged'])
+                continue
             assert check['met'] == (check['reached'] is not None
                                     and check['reached'] <= check['limit'])
         assert sc['targets_met'] == all(c['met'] for c in sc['targets'].values())
@@ -241,6 +257,21 @@ def test_target_check_reports_the_figure_reached():
     assert checks['settling'] == {'reached': 4.0, 'limit': 3.0, 'met': False}
     slow = compare.check_targets(row, compare.TARGETS['slow_sensor'])
     assert slow['sync_max']['met'] and slow['settling']['met']
+    assert checks['completed']['met']
+    # a run the lift manager faulted (or that diverged) did not complete its motion
+    assert not compare.check_targets({**row, 'fault_at': 12.5},
+                                     compare.TARGETS['slow_sensor'])['completed']['met']
+    assert not compare.check_targets({**row, 'diverged': True},
+                                     compare.TARGETS['slow_sensor'])['completed']['met']
+
+
+def test_fault_time_is_when_the_reference_is_disabled_after_being_enabled():
+    from types import SimpleNamespace
+    t = np.arange(10) * 0.01
+    enabled = np.array([0, 0, 1, 1, 1, 1, 0, 0, 0, 0], bool)
+    assert compare.fault_time(SimpleNamespace(t=t, enabled=enabled)) == pytest.approx(0.06)
+    assert compare.fault_time(SimpleNamespace(t=t, enabled=np.r_[False, [True] * 9])) is None
+    assert compare.fault_time(SimpleNamespace(t=t, enabled=np.zeros(10, bool))) is None
 
 
 @pytest.mark.slow

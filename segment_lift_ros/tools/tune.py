@@ -27,7 +27,10 @@ honestly, same procedure and budget on the nominal scenario):
 * **Search space** (:data:`SEARCH_SPACES`): a fixed box per method; a log-uniform
   coordinate where a gain spans decades (all of them here). Lower bounds that stand for
   "off" (``pid_kd`` 1e-5 A·s/m, ``afc_step`` 1e-3 A/m per sample) are negligibly small.
-  Gains outside the space keep ``core.methods.DEFAULTS``.
+  The searched gains of the *other* methods that this method's space lacks (e.g. ``phi``
+  for ``smc``) are held at ``core.methods.DEFAULTS`` in every candidate and in the tuned
+  file (:func:`held_gains`), so no method inherits another's tuned values from the shipped
+  params file.
 * **Budget** ``B`` (default 80): evaluation 1 is the defaults (``core.methods.DEFAULTS``
   clipped into the box), evaluations 2 … ⌊B/2⌋ a scrambled Sobol sequence
   (``scipy.stats.qmc.Sobol``, seed ``seed``) over the box; the remaining ``B − ⌊B/2⌋`` go to
@@ -166,9 +169,17 @@ def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
     return float(j_value), parts
 
 
+def held_gains(method: str) -> dict[str, float]:
+    """Searched gains of any method outside ``method``'s space, at ``core.methods.DEFAULTS``."""
+    own = {d.name for d in SEARCH_SPACES[method]}
+    every = {d.name for space in SEARCH_SPACES.values() for d in space}
+    return {name: float(DEFAULTS[name]) for name in sorted(every - own)}
+
+
 def gains_overlay(method: str, gains: dict[str, float]) -> dict[str, dict[str, Any]]:
-    """The overlay a candidate runs with, and the ``params`` a tuned file stores."""
-    values = {k: float(v) for k, v in gains.items()}
+    """The overlay a candidate runs with, and the ``params`` a tuned file stores: the gains
+    plus :func:`held_gains`, the same on smc_left, smc_right and the synchroniser."""
+    values = {**held_gains(method), **{k: float(v) for k, v in gains.items()}}
     return {node: dict(values) for node in ('smc_left', 'smc_right', 'synchroniser')}
 
 
@@ -399,6 +410,7 @@ def tuned_document(result: TuneResult) -> dict[str, Any]:
             'budget': result.budget,
             'cost': COST_DEFINITION,
             'search_space': {d.name: d.describe() for d in result.space},
+            'held_at_defaults': held_gains(result.method),
             'design': ('evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled '
                        f'Sobol (seed {result.seed}) up to budget//2; then Nelder-Mead (scipy, '
                        'adaptive, bounded, maxfev = the rest) from the best; best of all kept'),
