@@ -29,25 +29,49 @@
     max_acceleration: 0.05    # m/s²
     max_jerk: 0.5             # m/s³
     control_period: 0.01
+# Controllers: the proposed method with dead-zone compensation, gains from
+# `segment-lift tune --method proposed_dz --budget 240` on bench_loaded (config/tuned/
+# proposed_dz.yaml says how). The paper's own gains (c1 = c2 = 30, k0 = k1 = 2.4 left and 2.9
+# right, kp = ki = 0.01) are the core defaults: config/paper_gains.yaml restores them.
 /**/smc_left:
   ros__parameters:
     side: left
     method: proposed_dz
-    k0: 2.4
-    k1: 2.4
+    c1: 93.27
+    c2: 199.6
+    k0: 0.1432
+    k1: 18.87
+    phi: 1.668
+    observer_bandwidth: 21.79
+    sync_gain: 5.6e-05
+    afc_step: 0.001
     dead_zone_left: 0.0032    # A, identified (8 % of 40 mA)
     dead_zone_right: 0.0032
 /**/smc_right:
   ros__parameters:
     side: right
     method: proposed_dz
-    k0: 2.9
-    k1: 2.9
+    c1: 93.27
+    c2: 199.6
+    k0: 0.1432
+    k1: 18.87
+    phi: 1.668
+    observer_bandwidth: 21.79
+    sync_gain: 5.6e-05
+    afc_step: 0.001
     dead_zone_left: 0.0032
     dead_zone_right: 0.0032
 /**/synchroniser:
   ros__parameters:
     method: proposed_dz
+    c1: 93.27
+    c2: 199.6
+    k0: 0.1432
+    k1: 18.87
+    phi: 1.668
+    observer_bandwidth: 21.79
+    sync_gain: 5.6e-05
+    afc_step: 0.001
     dead_zone_left: 0.0032
     dead_zone_right: 0.0032
 /**/identifier:

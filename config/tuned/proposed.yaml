@@ -9,7 +9,7 @@ procedure:
   evaluation_seeds:
   - 1
   - 2
-  budget: 80
+  budget: 240
   cost: 'J = max(e_ss_L, e_ss_R) + sync_max + 2*max(final_L, final_R) + 0.2*max(0,
     settling - 3 s) + 1000*[diverged] (mm, s; worst case over motions; mean over the
     evaluation seeds). Unsettled cylinder: e_ss := peak error, settling := motion
@@ -59,13 +59,13 @@ procedure:
   design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
     Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
     = the rest) from the best; best of all kept
-  date: '2026-12-13T21:46:47+00:00'
+  date: '2026-12-13T22:27:30+00:00'
   best_cost: 2.255889
-  best_evaluation: 76
+  best_evaluation: 156
   start_cost: 13.213454
-  evaluations: 80
-  simulated_s: 5120.0
-  wall_s: 99.9
+  evaluations: 240
+  simulated_s: 15360.0
+  wall_s: 254.6
 metrics:
   cost_parts:
     1:

@@ -9,7 +9,7 @@ procedure:
   evaluation_seeds:
   - 1
   - 2
-  budget: 80
+  budget: 240
   cost: 'J = max(e_ss_L, e_ss_R) + sync_max + 2*max(final_L, final_R) + 0.2*max(0,
     settling - 3 s) + 1000*[diverged] (mm, s; worst case over motions; mean over the
     evaluation seeds). Unsettled cylinder: e_ss := peak error, settling := motion
@@ -59,75 +59,75 @@ procedure:
   design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
     Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
     = the rest) from the best; best of all kept
-  date: '2026-12-13T21:49:29+00:00'
-  best_cost: 1.757863
-  best_evaluation: 57
+  date: '2026-12-13T22:23:14+00:00'
+  best_cost: 0.627983
+  best_evaluation: 240
   start_cost: 3.860498
-  evaluations: 80
-  simulated_s: 5120.0
-  wall_s: 160.8
+  evaluations: 240
+  simulated_s: 15360.0
+  wall_s: 265.3
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 1.193759046959916
-      sync_max_mm: 0.743880041086803
-      final_mm: 0.022041261500745226
+      e_ss_mm: 0.3428797995600032
+      sync_max_mm: 0.28468116144555544
+      final_mm: 0.026341893206194726
       settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 1.163336277710734
-      sync_max_mm: 0.3145460366409766
-      final_mm: 0.028060574001771182
+      e_ss_mm: 0.3379738422295553
+      sync_max_mm: 0.21366706380877798
+      final_mm: 0.012039863827001939
       settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 1.081
-      e_ss_right_mm: 1.1938
-      sync_max_mm: 0.7439
-      sync_rms_mm: 0.178
-      final_left_mm: 0.0162
-      final_right_mm: 0.022
+      e_ss_left_mm: 0.3366
+      e_ss_right_mm: 0.3429
+      sync_max_mm: 0.2847
+      sync_rms_mm: 0.0569
+      final_left_mm: 0.0263
+      final_right_mm: 0.0018
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 1.081
-      peak_right_mm: 1.1938
+      peak_left_mm: 0.519
+      peak_right_mm: 0.5258
     2:
-      e_ss_left_mm: 1.0518
-      e_ss_right_mm: 1.1633
-      sync_max_mm: 0.3145
-      sync_rms_mm: 0.0923
-      final_left_mm: 0.009
-      final_right_mm: 0.0281
+      e_ss_left_mm: 0.338
+      e_ss_right_mm: 0.3309
+      sync_max_mm: 0.2137
+      sync_rms_mm: 0.06
+      final_left_mm: 0.0042
+      final_right_mm: 0.012
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 1.0518
-      peak_right_mm: 1.1633
+      peak_left_mm: 0.512
+      peak_right_mm: 0.5267
 params:
   smc_left:
-    c1: 43.25499970197515
-    c2: 38.93437969559385
-    k0: 4.512628298976822
-    k1: 4.512628298976827
-    phi: 1.523393905774717
-    observer_bandwidth: 32.25139637977819
-    sync_gain: 0.00014537030143661132
+    c1: 93.26794623059682
+    c2: 199.6235051774666
+    k0: 0.14318390107845602
+    k1: 18.8727726912511
+    phi: 1.668311608096101
+    observer_bandwidth: 21.787776024874056
+    sync_gain: 5.599938133664694e-05
     afc_step: 0.0010000000000000002
   smc_right:
-    c1: 43.25499970197515
-    c2: 38.93437969559385
-    k0: 4.512628298976822
-    k1: 4.512628298976827
-    phi: 1.523393905774717
-    observer_bandwidth: 32.25139637977819
-    sync_gain: 0.00014537030143661132
+    c1: 93.26794623059682
+    c2: 199.6235051774666
+    k0: 0.14318390107845602
+    k1: 18.8727726912511
+    phi: 1.668311608096101
+    observer_bandwidth: 21.787776024874056
+    sync_gain: 5.599938133664694e-05
     afc_step: 0.0010000000000000002
   synchroniser:
-    c1: 43.25499970197515
-    c2: 38.93437969559385
-    k0: 4.512628298976822
-    k1: 4.512628298976827
-    phi: 1.523393905774717
-    observer_bandwidth: 32.25139637977819
-    sync_gain: 0.00014537030143661132
+    c1: 93.26794623059682
+    c2: 199.6235051774666
+    k0: 0.14318390107845602
+    k1: 18.8727726912511
+    phi: 1.668311608096101
+    observer_bandwidth: 21.787776024874056
+    sync_gain: 5.599938133664694e-05
     afc_step: 0.0010000000000000002
