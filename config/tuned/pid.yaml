@@ -9,7 +9,7 @@ procedure:
   evaluation_seeds:
   - 1
   - 2
-  budget: 80
+  budget: 240
   cost: 'J = max(e_ss_L, e_ss_R) + sync_max + 2*max(final_L, final_R) + 0.2*max(0,
     settling - 3 s) + 1000*[diverged] (mm, s; worst case over motions; mean over the
     evaluation seeds). Unsettled cylinder: e_ss := peak error, settling := motion
@@ -34,60 +34,60 @@ procedure:
   design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
     Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
     = the rest) from the best; best of all kept
-  date: '2026-12-13T21:43:56+00:00'
-  best_cost: 2.300019
-  best_evaluation: 69
+  date: '2026-12-13T22:31:08+00:00'
+  best_cost: 2.278532
+  best_evaluation: 223
   start_cost: 4.733884
-  evaluations: 80
-  simulated_s: 5120.0
-  wall_s: 72.9
+  evaluations: 240
+  simulated_s: 15360.0
+  wall_s: 216.3
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 1.9964695873838914
-      sync_max_mm: 0.2367747475647275
-      final_mm: 0.024972693799612002
+      e_ss_mm: 1.95354705999221
+      sync_max_mm: 0.23544229589251253
+      final_mm: 0.027684239156500746
       settling_s: 1.4200000000000002
       diverged: false
     2:
-      e_ss_mm: 1.9457353783110263
-      sync_max_mm: 0.27457289380056227
-      final_mm: 0.048270204743679566
+      e_ss_mm: 1.9449836267658562
+      sync_max_mm: 0.2742350722435308
+      final_mm: 0.04674419652981691
       settling_s: 1.4400000000000002
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 1.9965
-      e_ss_right_mm: 1.9463
-      sync_max_mm: 0.2368
-      sync_rms_mm: 0.0693
-      final_left_mm: 0.025
-      final_right_mm: 0.0008
-      settling_left_s: 1.39
+      e_ss_left_mm: 1.9535
+      e_ss_right_mm: 1.9475
+      sync_max_mm: 0.2354
+      sync_rms_mm: 0.069
+      final_left_mm: 0.0277
+      final_right_mm: 0.0011
+      settling_left_s: 1.41
       settling_right_s: 1.42
-      peak_left_mm: 2.3795
-      peak_right_mm: 2.4246
+      peak_left_mm: 2.3815
+      peak_right_mm: 2.426
     2:
-      e_ss_left_mm: 1.8987
-      e_ss_right_mm: 1.9457
-      sync_max_mm: 0.2746
-      sync_rms_mm: 0.0728
-      final_left_mm: 0.0212
-      final_right_mm: 0.0483
+      e_ss_left_mm: 1.9028
+      e_ss_right_mm: 1.945
+      sync_max_mm: 0.2742
+      sync_rms_mm: 0.0738
+      final_left_mm: 0.0346
+      final_right_mm: 0.0467
       settling_left_s: 1.41
       settling_right_s: 1.44
-      peak_left_mm: 2.3867
-      peak_right_mm: 2.4163
+      peak_left_mm: 2.381
+      peak_right_mm: 2.4171
 params:
   smc_left:
-    pid_kp: 2.131835916202388
-    pid_ki: 0.19648049183003638
-    pid_kd: 0.0011524994864077645
+    pid_kp: 2.1324007027777974
+    pid_ki: 0.19533015906828086
+    pid_kd: 0.0011345671104592823
   smc_right:
-    pid_kp: 2.131835916202388
-    pid_ki: 0.19648049183003638
-    pid_kd: 0.0011524994864077645
+    pid_kp: 2.1324007027777974
+    pid_ki: 0.19533015906828086
+    pid_kd: 0.0011345671104592823
   synchroniser:
-    pid_kp: 2.131835916202388
-    pid_ki: 0.19648049183003638
-    pid_kd: 0.0011524994864077645
+    pid_kp: 2.1324007027777974
+    pid_ki: 0.19533015906828086
+    pid_kd: 0.0011345671104592823
