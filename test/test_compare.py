@@ -235,7 +235,8 @@ def test_batch_report_puts_project_figures_next_to_the_papers(tmp_path):
         assert sc['targets_met'] == all(c['met'] for c in sc['targets'].values())
         for path in sc['plots']:
             assert open(path, 'rb').read(8) == PNG_MAGIC
-        assert {f'{name}_tracking.png', f'{name}_sync.png'} <= {p.split('/')[-1] for p in sc['plots']}
+        names = {p.split('/')[-1] for p in sc['plots']}
+        assert {f'{name}_tracking.png', f'{name}_sync.png'} <= names
     # the paper's figures (DESIGN §6) beside the project's, and the paper's ratios
     assert 'paper e_ss L / R mm' in md
     assert '38.70 / 32.20' in md and '6.46' in md           # paper simulation, PID

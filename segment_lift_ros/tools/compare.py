@@ -332,8 +332,8 @@ def render_markdown(doc: dict[str, Any]) -> str:
            if doc['mode'] == 'lockstep' else
            'batch runs (core.batch, no ROS; bit-identical to lockstep for the same seed), '
            'analysed with the analysis tool\'s code')
-    lines += [f'Generated {doc["generated"]}: {how}; seed {doc["seed"] if doc["seed"] is not None else "of the params file"}.',
-              '']
+    seed = doc['seed'] if doc['seed'] is not None else 'of the params file'
+    lines += [f'Generated {doc["generated"]}: {how}; seed {seed}.', '']
     if doc['short']:
         lines += [f'**Shortened runs** (times and travel × {doc["short"]:g}): the numbers are for '
                   'machinery checks, not for the targets, which are stated for the full '
@@ -343,7 +343,8 @@ def render_markdown(doc: dict[str, Any]) -> str:
     for method, info in doc['tuned'].items():
         if info.get('file'):
             lines.append(f'- {method}: best cost J = {_f(info.get("best_cost"), 3)} '
-                         f'(budget {info.get("budget")}, {info.get("scenario")}, {info.get("date")})')
+                         f'(budget {info.get("budget")}, {info.get("scenario")}, '
+                         f'{info.get("date")})')
         else:
             lines.append(f'- {method}: no tuned file — params-file defaults')
     lines += ['', 'Metrics (core/metrics.py, analysis of the ground-truth displacement): e_ss = '
@@ -378,7 +379,8 @@ def render_markdown(doc: dict[str, Any]) -> str:
 
     for name, sc in doc['per_scenario'].items():
         paper = sc['paper']
-        lines += [f'## {name}' + (f' — {paper["source"]}' if paper else ' — no paper figure'), '']
+        source = paper['source'] if paper else 'no paper figure'
+        lines += [f'## {name} — {source}', '']
         lines += ['| method | e_ss L / R mm | sync max mm | sync RMS mm | final L / R mm | '
                   'settling L / R s | completed | paper e_ss L / R mm | paper sync mm | '
                   'paper settling s |',

@@ -60,7 +60,8 @@ RANGES: dict[str, dict[str, Any]] = {
                                  'law': 'uniform, per valve'},
     'noise_factor': {'low': 0.5, 'high': 3.0, 'unit': 'x nominal noise_std',
                      'law': 'log-uniform'},
-    'leakage_factor': {'low': 1.0, 'high': 5.0, 'unit': 'x nominal', 'law': 'uniform, per cylinder'},
+    'leakage_factor': {'low': 1.0, 'high': 5.0, 'unit': 'x nominal',
+                       'law': 'uniform, per cylinder'},
     'friction_factor': {'low': 0.7, 'high': 1.3, 'unit': 'x nominal Coulomb and static',
                         'law': 'uniform, per cylinder'},
 }
@@ -121,7 +122,8 @@ def make_draws(n: int, seed: int = 0) -> list[dict[str, Any]]:
 def draw_overrides(draw: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
     """The params overlay of one draw, given the :func:`nominal` values ``base``."""
     rated = base['rated_current']
-    identified = [dz * rated * f for dz, f in zip(draw['dead_zone'], draw['dead_zone_identification'])]
+    identified = [dz * rated * f
+                  for dz, f in zip(draw['dead_zone'], draw['dead_zone_identification'])]
     return {
         'plant': {
             'seed': int(draw['seed']),
@@ -219,8 +221,8 @@ def run_sweep(draws: int = 200, method: str = 'proposed_dz', seed: int = 0,
         'ranges': RANGES, 'nominal': base,
         'percentiles': stats, 'targets': targets,
         'unsettled_draws': int(sum(r['metrics']['unsettled'] for r in rows)),
-        'diverged_draws': int(sum(r['metrics']['peak_mm'] > 30.0 or r['metrics']['sync_max_mm'] > 10.0
-                                  for r in rows)),
+        'diverged_draws': int(sum(r['metrics']['peak_mm'] > 30.0
+                                  or r['metrics']['sync_max_mm'] > 10.0 for r in rows)),
         'sim_time': sim, 'wall_time': wall, 'sim_per_wall': sim / wall if wall > 0 else math.inf,
         'jobs': jobs,
         'rows': rows,
@@ -276,7 +278,8 @@ def write_outputs(doc: dict[str, Any], out: Path) -> list[Path]:
         for name, style in (('p50', ':'), ('p95', '--')):
             ax.axvline(st[name], color='k', ls=style, lw=1.0, label=f'{name} {st[name]:.3g}')
         if key in TARGETS:
-            ax.axvline(TARGETS[key], color='tab:red', lw=1.2, label=f'target p95 ≤ {TARGETS[key]:g}')
+            ax.axvline(TARGETS[key], color='tab:red', lw=1.2,
+                       label=f'target p95 ≤ {TARGETS[key]:g}')
         ax.set_xlabel(key)
         ax.set_ylabel('draws')
         ax.legend(fontsize=8)

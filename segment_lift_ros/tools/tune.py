@@ -98,14 +98,16 @@ class Dim:
         """Unit coordinate ``u`` ∈ [0, 1] -> gain."""
         u = min(max(float(u), 0.0), 1.0)
         if self.log:
-            return float(math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low))))
+            lo, hi = math.log(self.low), math.log(self.high)
+            return float(math.exp(lo + u * (hi - lo)))
         return float(self.low + u * (self.high - self.low))
 
     def coordinate(self, value: float) -> float:
         """Gain -> unit coordinate (clipped into the box)."""
         value = min(max(float(value), self.low), self.high)
         if self.log:
-            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
+            lo, hi = math.log(self.low), math.log(self.high)
+            return (math.log(value) - lo) / (hi - lo)
         return (value - self.low) / (self.high - self.low)
 
     def describe(self) -> dict[str, Any]:
