@@ -134,11 +134,11 @@ class Suite:
     def _start_recorder(self, sim: bool) -> None:
         bag = Path(self.config.bag_dir)
         bag.parent.mkdir(parents=True, exist_ok=True)
-        scenario_path = self.config.scenario.path or ''
         extra = ['-p', f'output_dir:={bag.resolve()}', '-p', f'scenario:={self.config.scenario.name}',
-                 '-p', f'scenario_file:={scenario_path}',
                  '-p', f"params_files:=['{self.params_path}']",
                  '-p', f"custom_data:=['method={self.method}','mode={self.config.mode}']"]
+        if self.config.scenario.path:      # an in-memory scenario has no file to embed
+            extra += ['-p', f'scenario_file:={self.config.scenario.path}']
         self._spawn('recorder', [sys.executable, '-m', 'segment_lift_ros.nodes.recorder']
                     + self._ros_args(extra, sim))
 
