@@ -210,8 +210,8 @@ def test_method_overlay_from_without_a_tuned_file_only_switches_the_method(tmp_p
 
 def test_batch_report_puts_project_figures_next_to_the_papers(tmp_path):
     out = tmp_path / 'cmp'
-    doc = compare.run_compare(['paper_sim', 'bench_loaded'], ['pid', 'smc', 'proposed_dz'], out,
-                              short=0.15, batch=True, jobs=2, log=lambda *_: None)
+    compare.run_compare(['paper_sim', 'bench_loaded'], ['pid', 'smc', 'proposed_dz'], out,
+                        short=0.15, batch=True, jobs=2, log=lambda *_: None)
     md = (out / 'report.md').read_text()
     data = json.loads((out / 'report.json').read_text())
     assert data['mode'] == 'batch' and data['short'] == 0.15

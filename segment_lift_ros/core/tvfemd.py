@@ -168,7 +168,6 @@ def anti_mode_mixing(y: np.ndarray, cutoff: np.ndarray, centre: slice) -> np.nda
     """The intermittence guard on the local cut-off (module docstring); ``centre`` is the
     unpadded record inside the mirror-padded ``y``. Returns the cut-off, clipped to
     [0, 0.45] cycles/sample."""
-    n = len(cutoff)
     _, imax = find_extrema(y)
     guarded = cutoff.copy()
     flag = False

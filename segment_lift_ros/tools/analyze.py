@@ -66,7 +66,8 @@ def analyze_bags(paths: Sequence[str | Path], *, labels: Sequence[str] | None = 
     """Analyse bags; return one dict per bag (in order), SI units, NaN = undefined.
 
     Each dict: ``bag, label, scenario, method, namespace, signal, join, samples, duration,
-    t0_ns, topics, custom_data (entries up to 200 characters), warnings``; ``motions`` (list of dicts: ``index, t_start,
+    t0_ns, topics, custom_data (entries up to 200 characters), warnings``; ``motions``
+    (list of dicts: ``index, t_start,
     t_stop, t_end, samples, r_start, r_end, settling_time, steady_state_error, peak_error,
     rms_error, final_error, valve_saturation_time`` ([left, right]) and ``sync_max,
     sync_rms, sync_rel_max, sync_rel_rms``); ``summary`` (worst case over motions,

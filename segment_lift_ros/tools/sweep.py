@@ -233,7 +233,7 @@ def run_sweep(draws: int = 200, method: str = 'proposed_dz', seed: int = 0,
 
 
 def format_table(doc: dict[str, Any]) -> str:
-    lines = [f'| metric | p50 | p95 | max |', '|---|---|---|---|']
+    lines = ['| metric | p50 | p95 | max |', '|---|---|---|---|']
     for key, st in doc['percentiles'].items():
         lines.append(f'| {key} | {st["p50"]:.3f} | {st["p95"]:.3f} | {st["max"]:.3f} |')
     return '\n'.join(lines)
