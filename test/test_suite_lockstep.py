@@ -57,9 +57,11 @@ def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers
         assert both.sum() >= 3190, name             # a first/last message may race start/stop
         differs = np.flatnonzero(np.any(x[both] != y[both], axis=1))
         assert differs.size == 0, f'{name} differs from t = {common[both][differs[0]] * 1e-9:.2f} s'
-    for key in ('steady_state_error', 'sync_max', 'final_error', 'settling_time'):
+    for key in ('steady_state_error', 'sync_max', 'settling_time'):
         assert np.allclose(np.asarray(single[key], float), np.asarray(motion[key], float),
                            atol=1e-12, equal_nan=True), key
+    # a mean over the last 0.5 s: a bag may miss its very last sample to the shutdown
+    assert np.allclose(single['final_error'], motion['final_error'], atol=1e-6)
 
 
 BAD_COMMANDS = {

@@ -198,23 +198,24 @@ class Suite:
         return '\n'.join(out)
 
     def stop(self, timeout: float = 10.0) -> None:
-        """SIGINT every process (recorder last, so it sees everything), then SIGKILL stragglers."""
-        order = sorted(self.processes, key=lambda item: item[0] == 'recorder')
-        for name, proc in order:
-            if proc.poll() is None:
-                try:
-                    os.killpg(proc.pid, signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-            if name != 'recorder':
-                continue
+        """Stop the loop processes first and the recorder only once they have exited, so the
+        last messages in flight still reach the bag; SIGKILL whatever does not stop in time."""
+        loop = [(n, p) for n, p in self.processes if n != 'recorder']
+        recorder = [(n, p) for n, p in self.processes if n == 'recorder']
         deadline = time.monotonic() + timeout
-        for name, proc in order:
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+        for group in (loop, recorder):
+            for _, proc in group:
+                if proc.poll() is None:
+                    try:
+                        os.killpg(proc.pid, signal.SIGINT)
+                    except ProcessLookupError:
+                        pass
+            for _, proc in group:
+                try:
+                    proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
 
 
 def _parser(prog: str) -> argparse.ArgumentParser:
