@@ -300,6 +300,21 @@ def _label(path: Path, custom: dict[str, str]) -> str:
 
 # --- entry point ------------------------------------------------------------------------
 
+def collect_messages(reader, by_topic: dict[str, str], records: dict[str, list],
+                     skips: '_Skips') -> None:
+    """Append ``(log time ns, message)`` of every topic in ``by_topic`` (topic -> key) to
+    ``records[key]`` from an open rosbags AnyReader; a message that does not deserialize is
+    counted in ``skips`` and skipped (one corrupt message never stops an analysis)."""
+    conns = [c for c in reader.connections if c.topic in by_topic]
+    for conn, log_ns, raw in reader.messages(connections=conns):
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception as err:  # noqa: BLE001 - one corrupt message, keep going
+            skips.add(conn.topic, f'cannot deserialize: {err}')
+            continue
+        records[by_topic[conn.topic]].append((int(log_ns), msg))
+
+
 def load_run(path: str | Path, *, signal: str | None = None, namespace: str | None = None,
              label: str | None = None, join: str = 'auto') -> RunData:
     """Read one bag directory into a :class:`RunData`.
@@ -332,15 +347,7 @@ def load_run(path: str | Path, *, signal: str | None = None, namespace: str | No
                 counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
             ns = (normalize_namespace(namespace) if namespace is not None
                   else detect_namespace(list(counts)))
-            by_topic = {topic_name(ns, k): k for k in wanted}
-            conns = [c for c in reader.connections if c.topic in by_topic]
-            for conn, log_ns, raw in reader.messages(connections=conns):
-                try:
-                    msg = reader.deserialize(raw, conn.msgtype)
-                except Exception as err:  # noqa: BLE001 - one corrupt message, keep going
-                    skips.add(conn.topic, f'cannot deserialize: {err}')
-                    continue
-                records[by_topic[conn.topic]].append((int(log_ns), msg))
+            collect_messages(reader, {topic_name(ns, k): k for k in wanted}, records, skips)
     except BagDataError:
         raise
     except Exception as err:  # rosbags raises its own errors for broken bags

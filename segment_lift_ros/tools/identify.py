@@ -144,15 +144,8 @@ def load_bag(path: Path, dt: float, namespace: str | None = None) -> Identificat
                                         'pick one with --namespace')
                 namespace = found[0]
             ns = bagdata.normalize_namespace(namespace)
-            wanted = {f'{ns}/{TOPIC_Y}': TOPIC_Y, f'{ns}/{TOPIC_U}': TOPIC_U}
-            conns = [c for c in reader.connections if c.topic in wanted]
-            for conn, log_ns, raw in reader.messages(connections=conns):
-                try:
-                    msg = reader.deserialize(raw, conn.msgtype)
-                except Exception as exc:  # noqa: BLE001 - one corrupt message, keep going
-                    skips.add(conn.topic, f'cannot deserialize: {exc}')
-                    continue
-                records[wanted[conn.topic]].append((int(log_ns), msg))
+            bagdata.collect_messages(reader, {f'{ns}/{TOPIC_Y}': TOPIC_Y,
+                                              f'{ns}/{TOPIC_U}': TOPIC_U}, records, skips)
     except IdentifyError:
         raise
     except Exception as exc:  # rosbags raises its own errors for broken bags
