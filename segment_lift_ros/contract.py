@@ -17,7 +17,6 @@ Contract details beyond DESIGN §3 (documented in the README):
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -271,7 +270,3 @@ def make_effort(stamp_ns: int, side: str, current: float) -> JointState:
 def read_effort(msg: JointState, side: str) -> tuple[int, float]:
     sample = read_joint_state(msg, names=[JOINT_NAMES[side_index(side)]], require=('effort',))
     return sample.stamp_ns, float(sample.effort[0])
-
-
-def is_finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)

@@ -67,10 +67,6 @@ class DeadZoneCompensator:
             return u * (1.0 - self.width / self.rated) + self.width * self._side
         return u * (1.0 - self.width / self.rated) + self.width * np.tanh(u / self.smoothing)
 
-    def effective(self, command: np.ndarray) -> np.ndarray:
-        """D(i) with the compensator's widths: what the valve delivers for ``command``."""
-        return dead_zone_output(command, self.width, self.rated)
-
 
 def identify_dead_zone(current: np.ndarray, velocity: np.ndarray, threshold: float = 5e-4,
                        rated: float = 0.040) -> tuple[float, float]:

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .deadzone import DeadZoneCompensator
+
 
 @dataclass
 class SingleNeuronPID:
@@ -104,13 +106,13 @@ class ValveMixer:
 
     u_eff = u_ctrl + u_sync (deviation coupling, optional); i = C(u_eff) if dead-zone
     compensation is on (``deadzone.DeadZoneCompensator``); i saturated to ±rated.
-    ``effective(i)`` is what the valve delivers for i as far as the controllers' observers
-    know: D(i) with the identified dead zone when compensating, otherwise i itself (then the
-    dead zone is part of the disturbance the ESO must absorb, as in the paper).
+    Each controller's observer is told its own demand only (closed_loop.py explains why), so
+    without compensation the dead zone is part of the disturbance the ESO absorbs (as in the
+    paper).
     """
 
     coupling: DeviationCoupling | None
-    compensator: 'DeadZoneCompensator | None'
+    compensator: DeadZoneCompensator | None
     rated: float = 0.040
     excitation: tuple = ()        # per valve: core.excitation.PRBS (identification runs)
 
@@ -132,10 +134,3 @@ class ValveMixer:
         current = (self.compensator.compensate(effective) if self.compensator is not None
                    else effective)
         return np.clip(current, -self.rated, self.rated), sync
-
-    def effective(self, current: np.ndarray) -> np.ndarray:
-        current = np.clip(np.asarray(current, dtype=float), -self.rated, self.rated)
-        return self.compensator.effective(current) if self.compensator is not None else current
-
-
-from .deadzone import DeadZoneCompensator  # noqa: E402  (type used above in a string)

@@ -51,7 +51,6 @@ class Orchestrator(Node):
                         ((contract.SRV_ENABLE, SetBool), (contract.SRV_STOP, Trigger),
                          (contract.SRV_ESTOP, Trigger), (contract.SRV_RESET, Trigger))}
         self.start_client = self.create_client(Trigger, 'plant/start') if sim_time else None
-        self._calls: list = []
 
     def ready(self) -> bool:
         return (self.pub_command.get_subscription_count() > 0
@@ -61,7 +60,7 @@ class Orchestrator(Node):
     def release(self) -> None:
         """Lockstep: let a plant that starts paused take step 0 (no-op when it runs)."""
         if self.start_client is not None:
-            self._calls.append(self.start_client.call_async(Trigger.Request()))
+            self.start_client.call_async(Trigger.Request())
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -87,10 +86,10 @@ class Orchestrator(Node):
         if action == 'end':
             self.done = True
         elif action in ('enable', 'disable'):
-            self._calls.append(self.services_[contract.SRV_ENABLE].call_async(
-                SetBool.Request(data=action == 'enable')))
+            self.services_[contract.SRV_ENABLE].call_async(
+                SetBool.Request(data=action == 'enable'))
         elif action in ('stop', 'estop', 'reset'):
-            self._calls.append(self.services_[action].call_async(Trigger.Request()))
+            self.services_[action].call_async(Trigger.Request())
         elif action == 'move':
             self.pub_command.publish(self.goal(step, at))
 
