@@ -83,7 +83,8 @@ class PlantNode(Node):
         self.pace_topic = declare(self, 'pace_topic', '',
                                   'lockstep: std_msgs/Header stamps of an observer (the '
                                   'recorder\'s recorder/progress); step k waits until it has '
-                                  'acknowledged step k - pace_lag (\'\' = off)')
+                                  'acknowledged step k - pace_lag, step 0 its first '
+                                  '(latched) message (\'\' = off)')
         self.pace_lag = declare(self, 'pace_lag', 20, 'lockstep: steps an observer may lag',
                                 1, 10000)
         self.command_timeout = declare(self, 'command_timeout', 0.1,
@@ -120,7 +121,8 @@ class PlantNode(Node):
             self._held_step = False
             if self.pace_topic:
                 from std_msgs.msg import Header
-                self.create_subscription(Header, self.pace_topic, self._on_progress, 100)
+                self.create_subscription(Header, self.pace_topic, self._on_progress,
+                                         contract.LATCHED_QOS)
             self.create_service(Trigger, 'plant/start', self._on_start)
             self.create_timer(0.05, self._lockstep_watchdog, clock=self._wall)
         else:
@@ -165,7 +167,8 @@ class PlantNode(Node):
 
     def _lockstep_watchdog(self) -> None:
         if not self._started:
-            if (self._released
+            observer_ready = not self.pace_topic or self._acknowledged >= 0
+            if (self._released and observer_ready
                     and self.pub_meas.get_subscription_count() >= self.start_subscribers
                     and self.pub_true.get_subscription_count() >= self.start_subscribers - 1
                     and self.sub_cmd.get_publisher_count() > 0):

@@ -49,7 +49,7 @@ from segment_lift_ros.bagio import msgdefs
 from segment_lift_ros.bagio.metadata import (RUN_CONFIG_RECORD, dump_qos_profiles,
                                              ns_to_qos_time, run_config_data)
 from segment_lift_ros.bagio.writer import COMPRESSIONS, BagWriter
-from segment_lift_ros.contract import DEFAULT_NAMESPACE
+from segment_lift_ros.contract import DEFAULT_NAMESPACE, LATCHED_QOS
 from segment_lift_ros.nodes import _runtime
 
 DEFAULT_EXTRA_TOPICS = ['/clock', '/rosout', '/parameter_events']
@@ -174,7 +174,9 @@ class RecorderNode(Node):
         self._progress_source = ''
         if p['progress_topic']:
             from std_msgs.msg import Header
-            self._progress_pub = self.create_publisher(Header, p['progress_topic'], 10)
+            # latched: a plant that matches late still gets the last acknowledgement
+            self._progress_pub = self.create_publisher(Header, p['progress_topic'], LATCHED_QOS)
+            self._ready_sent = False
             self._progress_source = (self._namespace.rstrip('/') + '/'
                                      + p['progress_source'].lstrip('/'))
             self._progress_msg = Header
@@ -209,6 +211,7 @@ class RecorderNode(Node):
     def _discover(self) -> None:
         if self._closed:
             return
+        self._announce_ready()
         try:
             topics = self.get_topic_names_and_types()
         except Exception as exc:  # noqa: BLE001 - context shutting down
@@ -224,6 +227,21 @@ class RecorderNode(Node):
             except Exception as exc:  # noqa: BLE001 - one bad topic never stops recording
                 self._ignored.add(name)
                 self.get_logger().error(f'not recording {name}: {exc}')
+
+    def _announce_ready(self) -> None:
+        """Once every recording subscription has matched its publishers, publish a first
+        (latched) progress message, stamp 0: a lockstep plant pacing on this topic takes its
+        step 0 only then, so the bag starts at the first step of every topic."""
+        if self._progress_pub is None or self._ready_sent:
+            return
+        subs = self._subscriptions_by_topic
+        if self._progress_source not in subs or any(
+                s.get_publisher_count() < 1 for s in subs.values()):
+            return
+        msg = self._progress_msg()
+        msg.frame_id = 'ready'
+        self._progress_pub.publish(msg)
+        self._ready_sent = True
 
     def _subscribe(self, name: str, types: list[str]) -> None:
         if len(types) != 1:
