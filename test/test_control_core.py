@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from segment_lift_ros.core import methods
 from segment_lift_ros.core.closed_loop import ClosedLoop
 from segment_lift_ros.core.deadzone import (DeadZoneCompensator, dead_zone_output,
                                             identify_dead_zone)
@@ -54,9 +55,26 @@ def test_eso_recovers_a_constant_disturbance_of_the_model():
     assert eso.z[1] == pytest.approx(x[1], rel=0.01)     # velocity estimate
 
 
+@pytest.mark.parametrize('bandwidth', [21.8, 40.0])
+def test_eso_tracks_a_constant_speed_lift_without_bias(bandwidth):
+    # A ramp y = v t with constant u and d is an exact trajectory of the model (ẏ = v, ÿ = 0,
+    # d = aa1 v − bb0 u). The sampled measurement must not bias ÿ̂: the old zero-order-hold
+    # discretisation of y gave ÿ̂ = −10.6 mm/s² at 20 mm/s (ω_o = 21.8 rad/s), which the
+    # sliding surface turned into a 0.75 mm steady lead of the cylinders.
+    aa, bb0, period, speed, u = (0.0, 3600.0, 96.0), 2.72 * 3600.0, 0.01, 0.020, 0.004
+    eso = ExtendedStateObserver(aa, bb0, bandwidth=bandwidth, period=period)
+    eso.reset(0.0, 0.0)
+    for k in range(1, 1500):
+        eso.update(speed * k * period, u)
+    assert abs(eso.z[0] - speed * 1499 * period) < 1e-9          # m
+    assert eso.z[1] == pytest.approx(speed, abs=1e-9)             # m/s
+    assert abs(eso.z[2]) < 1e-6                                    # m/s² (old: 1.06e-2)
+    assert eso.disturbance == pytest.approx(aa[1] * speed - bb0 * u, abs=1e-6)
+
+
 def test_eso_poles_are_at_minus_bandwidth():
     eso = ExtendedStateObserver((0.0, 3600.0, 96.0), 31680.0, bandwidth=30.0, period=0.01)
-    poles = np.log(np.linalg.eigvals(eso._ad).astype(complex)) / 0.01
+    poles = np.log(np.linalg.eigvals(eso.error_dynamics).astype(complex)) / 0.01
     assert np.allclose(poles.real, -30.0, atol=0.5)
 
 
@@ -120,6 +138,27 @@ def test_dead_zone_identified_from_a_current_sweep_on_the_plant():
         velocities.append(state.velocity[0])
     up, down = identify_dead_zone(np.array(currents), np.array(velocities), threshold=5e-4)
     assert up == pytest.approx(0.004, abs=0.0006)        # 10 % of 40 mA (+ friction, spool lag)
+
+
+@pytest.mark.parametrize('method', ['proposed', 'proposed_dz'])
+def test_controller_model_gain_matches_the_plant_per_ampere_of_demand(method):
+    # velocity_gain is per ampere beyond the dead zone; with compensation the controller's
+    # demand u reaches the valve as u(1 − w/I_r) beyond the dead zone, so its model gain must
+    # be scaled by 0.92 at 8 % dead zone (unscaled it was 9 % too high for proposed_dz).
+    params = {'method': method}
+    model = methods.controller_model(params, 'left')
+    mixer = methods.build_mixer(params)
+    plant = DualCylinderPlant(PlantParams(segment_mass=0.0, com_offset=0.0))
+    plant.reset((0.3, 0.3))
+    demand = 0.010 if method == 'proposed_dz' else 0.010 + 0.0032   # A
+    for _ in range(300):
+        current, _ = mixer.mix(np.array([demand, demand]), np.zeros(2))
+        state = plant.step(current, 0.01)
+    speed_per_demand = state.velocity[0] / (0.010 if method == 'proposed_dz' else 0.010)
+    expected = model.bb0 / model.aa1 if method == 'proposed_dz' else methods.DEFAULTS['velocity_gain']
+    assert speed_per_demand == pytest.approx(expected, rel=0.03)
+    assert methods.demand_gain_factor(params, 'left') == pytest.approx(
+        0.92 if method == 'proposed_dz' else 1.0)
 
 
 # --- closed loop on the core plant ------------------------------------------------------

@@ -13,6 +13,7 @@ and the ROS-free batch loop, so a batch run and a node run compute the same numb
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -33,7 +34,8 @@ DEFAULTS: dict[str, Any] = {
     'method': 'proposed_dz',
     'period': 0.01,
     'rated_current': 0.040,
-    # nominal model (eq. 16 via eq. 6): velocity gain per effective ampere, bandwidth, damping
+    # nominal model (eq. 16 via eq. 6): velocity gain per ampere of valve current beyond the
+    # dead zone, bandwidth, damping
     'velocity_gain': 8.8, 'model_bandwidth': 60.0, 'model_damping': 0.8,
     'observer_bandwidth': 40.0,
     # improved reaching law (paper gains)
@@ -80,6 +82,29 @@ def nominal_model(params: dict[str, Any], side: str) -> NominalModel:
                                        float(_get(params, 'model_damping', side)))
 
 
+def demand_gain_factor(params: dict[str, Any], side: str) -> float:
+    """Cylinder speed per ampere of controller demand over speed per ampere beyond the dead zone.
+
+    ``velocity_gain`` is the valve-cylinder's own figure: m/s per ampere of valve current beyond
+    the dead zone (what the identifier measures, ``identification.effective_current``). With
+    dead-zone compensation (``proposed_dz``) the controller's demand u reaches the valve as
+    C(u) = u·(1 − w/I_r) + w·sgn(u) (``deadzone.py``), so per ampere of *demand* the cylinder moves
+    ``velocity_gain·(1 − w/I_r)``; without compensation the demand is the valve current and the
+    factor is 1 (the dead zone is then a disturbance for the ESO, as in the paper).
+    """
+    p = merged(params)
+    if p['method'] != 'proposed_dz':
+        return 1.0
+    return 1.0 - float(_get(p, 'dead_zone', side)) / float(p['rated_current'])
+
+
+def controller_model(params: dict[str, Any], side: str) -> NominalModel:
+    """The nominal model as the controller's demand sees it: bb0 scaled by
+    :func:`demand_gain_factor`."""
+    model = nominal_model(params, side)
+    return replace(model, bb0=model.bb0 * demand_gain_factor(params, side))
+
+
 def build_controller(params: dict[str, Any] | None, side: str):
     """One cylinder's controller for ``params['method']``; ``update(y, ẏ, r, ṙ, r̈, u_eff)``."""
     p = merged(params)
@@ -92,7 +117,7 @@ def build_controller(params: dict[str, Any] | None, side: str):
     gains = SMCGains(c1=float(_get(p, 'c1', side)), c2=float(_get(p, 'c2', side)),
                      k0=float(_get(p, 'k0', side)), k1=float(_get(p, 'k1', side)),
                      phi=float(_get(p, 'phi', side)))
-    model = nominal_model(p, side)
+    model = controller_model(p, side)
     if method == 'smc':
         return ClassicSMC(model=model, gains=gains, period=period,
                           observer_bandwidth=float(_get(p, 'observer_bandwidth', side)),
@@ -142,7 +167,8 @@ PARAMETER_DOC: dict[str, tuple[str, float | None, float | None]] = {
     'method': ('control method: pid | smc | proposed | proposed_dz', None, None),
     'period': ('control period (s)', 1e-4, 1.0),
     'rated_current': ('valve rated current (A)', 1e-4, 1.0),
-    'velocity_gain': ('nominal model: cylinder speed per effective valve current (m/(s·A))', 0.0, 1e4),
+    'velocity_gain': ('nominal model: cylinder speed per ampere of valve current beyond the dead '
+                      'zone (m/(s·A))', 0.0, 1e4),
     'model_bandwidth': ('nominal model: valve/hydraulic bandwidth ω (rad/s)', 0.1, 1e4),
     'model_damping': ('nominal model: damping ratio ζ (-)', 0.0, 10.0),
     'observer_bandwidth': ('ESO bandwidth ω_o (rad/s)', 0.1, 1e4),

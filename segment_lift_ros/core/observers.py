@@ -5,14 +5,30 @@ ESO (DESIGN §5.4). For the third-order model of paper eq. 16/18,
     y''' = −aa0 y − aa1 y' − aa2 y'' + bb0 u + d,
 
 the observer estimates z = [y, y', y'', d] with d the lumped ("total") disturbance, modelled as
-constant (ḋ = 0):
+constant (ḋ = 0). The continuous observer of the paper is
 
     ż = A z + B bb0 u + L (y_meas − z1),   L = [4ω_o, 6ω_o², 4ω_o³, ω_o⁴]
 
-which puts all four observer poles at −ω_o (bandwidth parametrisation). It is discretised
-exactly (zero-order hold over the control period) with the matrix exponential, so it stays
-stable for any ω_o·T. The model terms −aa0 y − aa1 y' − aa2 y'' are kept in A, so d only has to
-carry what the model misses (load, friction, leakage, dead-zone remainder, model error).
+with all four poles at −ω_o (bandwidth parametrisation). The model terms −aa0 y − aa1 y' −
+aa2 y'' are kept in A, so d only has to carry what the model misses (load, friction, leakage,
+dead-zone remainder, model error).
+
+**Discretisation.** The measurement is a *sample*: between two samples the plant's position
+moves, it is not held. The observer is therefore discretised exactly with the input u held
+over the period (zero-order hold, what the valve sees) and the measurement interpolated
+linearly between y(k−1) and y(k) (first-order hold):
+
+    z(k) = Φ z(k−1) + Γ_u u(k−1) + Γ_0 y(k−1) + Γ_1 (y(k) − y(k−1))/T
+
+with Φ = e^{(A−LC)T}, Γ_u = ∫₀ᵀ e^{(A−LC)τ} dτ B bb0, Γ_0 = ∫₀ᵀ e^{(A−LC)τ} dτ L and
+Γ_1 = ∫₀ᵀ e^{(A−LC)(T−τ)} L τ dτ, all from one matrix exponential. It keeps the poles at
+e^{−ω_o T} (stable for any ω_o·T), and a constant-velocity lift with constant d — a ramp, which
+the first-order hold reproduces exactly — is a fixed point with zero estimation error. An
+earlier version held y(k) over the whole period (zero-order hold of both inputs); on a ramp that
+biased ÿ̂ by −0.53 mm/s² per mm/s of lift speed (−10.6 mm/s² at 20 mm/s, ω_o = 21.8 rad/s),
+which the sliding surface turned into a steady tracking error growing with the speed (0.75 mm
+at 20 mm/s with the tuned gains). The first-order hold also passes less sensor noise into ÿ̂
+(22.8 against 26.0 mm/s² rms for 0.05 mm white noise at ω_o = 21.8 rad/s).
 
 AFC (paper eq. 29): a periodic disturbance at ω_d is cancelled by
 
@@ -61,32 +77,38 @@ class ExtendedStateObserver:
     z: np.ndarray = field(default_factory=lambda: np.zeros(4))
 
     def __post_init__(self) -> None:
+        self._last_y = float(self.z[0])
         self._discretise()
 
     def _discretise(self) -> None:
         aa0, aa1, aa2 = self.aa
-        w = self.bandwidth
         a = np.array([[0.0, 1.0, 0.0, 0.0],
                       [0.0, 0.0, 1.0, 0.0],
                       [-aa0, -aa1, -aa2, 1.0],
                       [0.0, 0.0, 0.0, 0.0]])
         n = 4 if self.estimate_disturbance else 3
         a = a[:n, :n]
-        gain = observer_gain(a, w)
+        gain = observer_gain(a, self.bandwidth)
         c = np.zeros(n)
         c[0] = 1.0
-        closed = a - np.outer(gain, c)
-        b = np.zeros(n)
-        b[2] = self.bb0
-        inputs = np.column_stack([b, gain])
-        block = np.zeros((n + 2, n + 2))
-        block[:n, :n] = closed
-        block[:n, n:] = inputs
-        phi = expm(block * self.period)
-        self._ad = np.zeros((4, 4))
-        self._bd = np.zeros((4, 2))
-        self._ad[:n, :n] = phi[:n, :n]
-        self._bd[:n, :] = phi[:n, n:]
+        # augmented state [z, u, y, ẏ]: u and the slope ẏ held, y ramps (first-order hold)
+        block = np.zeros((n + 3, n + 3))
+        block[:n, :n] = a - np.outer(gain, c)
+        block[2, n] = self.bb0
+        block[:n, n + 1] = gain
+        block[n + 1, n + 2] = 1.0
+        transition = expm(block * self.period)
+        self._phi = np.zeros((4, 4))
+        self._phi[:n, :n] = transition[:n, :n]
+        self._inputs = np.zeros((4, 3))           # columns: u(k−1), y(k−1), (y(k) − y(k−1))/T
+        self._inputs[:n, :] = transition[:n, n:]
+        self._inputs[:, 2] /= self.period
+        self._error_dynamics = transition[:n, :n]
+
+    @property
+    def error_dynamics(self) -> np.ndarray:
+        """e^{(A−LC)T}: the estimation error's transition matrix (eigenvalues e^{−ω_o T})."""
+        return self._error_dynamics
 
     def set_model(self, aa: tuple[float, float, float], bb0: float) -> None:
         """Switch to a new nominal model (e.g. from the identifier); the estimate is kept."""
@@ -96,10 +118,14 @@ class ExtendedStateObserver:
 
     def reset(self, y: float = 0.0, dy: float = 0.0) -> None:
         self.z = np.array([y, dy, 0.0, 0.0])
+        self._last_y = float(y)
 
     def update(self, y_meas: float, u: float) -> np.ndarray:
-        """Advance one period with the input ``u`` (A) applied over it and the new ``y_meas``."""
-        self.z = self._ad @ self.z + self._bd @ np.array([u, y_meas])
+        """Advance one period with the input ``u`` (A) applied over it and the new sample
+        ``y_meas`` (m) taken at its end (the previous sample is remembered)."""
+        self.z = self._phi @ self.z + self._inputs @ np.array(
+            [u, self._last_y, (y_meas - self._last_y)])
+        self._last_y = float(y_meas)
         return self.z
 
     @property

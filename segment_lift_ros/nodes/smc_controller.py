@@ -40,6 +40,7 @@ class SMCControllerNode(Node):
         if self.adapt_mode not in ('gain', 'full'):
             raise ValueError(f"adapt_mode must be 'gain' or 'full', got {self.adapt_mode!r}")
         self.nominal = methods.nominal_model(self.params, self.side)
+        self.demand_factor = methods.demand_gain_factor(self.params, self.side)
         self.controller = methods.build_controller(self.params, self.side)
         self.period = float(self.params['period'])
         self.last_demand = 0.0
@@ -81,13 +82,17 @@ class SMCControllerNode(Node):
                 raise ValueError(f'identified model kept out: {reason}')
             if self.adapt_mode == 'gain':
                 identified = adapt_velocity_gain(self.nominal, identified)
+            # identified per ampere beyond the dead zone, as velocity_gain; the controller's
+            # model is per ampere of its own demand (methods.demand_gain_factor)
+            identified = NominalModel(identified.aa0, identified.aa1, identified.aa2,
+                                      identified.bb0 * self.demand_factor)
             previous = self.controller.model
             self.controller.set_model(identified)
             change = abs(identified.bb0 / previous.bb0 - 1.0)
             if self._switches == 0 or change > 0.05:
                 self.get_logger().info(
                     f'switched to identified model {identified} (velocity gain '
-                    f'{identified.bb0 / identified.aa1:.3g} m/(s·A))')
+                    f'{identified.bb0 / identified.aa1 / self.demand_factor:.3g} m/(s·A))')
             self._switches += 1
         except (contract.ContractError, ValueError, ImportError) as err:
             self.inputs.log_once('model', f'model ignored: {err}')
