@@ -192,6 +192,19 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
                             method_overlay_from('pid', tmp_path))
     assert params['smc_right']['pid_ki'] == gains['pid_ki']
 
+    # a re-tuning warm-starts from the tuned file: evaluation 2 is exactly the previous best
+    rc = tune.main(['--method', 'pid', '--budget', '4', '--scenario', str(scenario_file),
+                    '--seed', '4', '--eval-seeds', '1', '--jobs', '1', '--write',
+                    '--config-dir', str(tmp_path), '--json', str(json_path), '--quiet'])
+    assert rc == 0
+    again = json.loads(json_path.read_text())
+    assert [h['stage'] for h in again['history'][:2]] == ['defaults', 'warm-start']
+    warm = again['history'][1]
+    assert warm['gains']['pid_kp'] == pytest.approx(gains['pid_kp'], rel=1e-9)
+    assert warm['cost'] == pytest.approx(best, abs=1e-6)
+    assert again['procedure']['best_cost'] <= best + 1e-6
+    assert 'warm start' in again['procedure']['design']
+
 
 def test_held_gains_pin_what_a_method_does_not_search_at_the_core_defaults():
     assert tune.held_gains('smc')['phi'] == DEFAULTS['phi']

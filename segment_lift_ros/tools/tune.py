@@ -32,7 +32,12 @@ honestly, same procedure and budget on the nominal scenario):
   file (:func:`held_gains`), so no method inherits another's tuned values from the shipped
   params file.
 * **Budget** ``B`` (default 80): evaluation 1 is the defaults (``core.methods.DEFAULTS``
-  clipped into the box), evaluations 2 … ⌊B/2⌋ a scrambled Sobol sequence
+  clipped into the box); with ``--warm-start`` (the default) evaluation 2 is the method's
+  previously tuned gains (``<config-dir>/tuned/<method>.yaml``, if there is one), so a
+  re-tuning after a change to the code continues from where the last one ended instead of
+  starting again — every method gets the same treatment, and a re-tuned method has had the
+  same total budget as every other; the rest of evaluations 2 … ⌊B/2⌋ are a scrambled Sobol
+  sequence
   (``scipy.stats.qmc.Sobol``, seed ``seed``) over the box; the remaining ``B − ⌊B/2⌋`` go to
   Nelder–Mead (``scipy.optimize.minimize``, adaptive, bounds = the box, ``maxfev``) started
   from the best point so far with an initial simplex of steps 0.15 of each (unit-scaled)
@@ -258,6 +263,7 @@ class TuneResult:
     evaluations: list[Evaluation] = field(default_factory=list)
     wall_time: float = 0.0
     sim_time: float = 0.0
+    warm_start: bool = False
 
     @property
     def best(self) -> Evaluation:
@@ -343,8 +349,20 @@ def worker_pool(jobs: int):
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_numba)
 
 
+def previous_gains(method: str, config_dir: str | Path | None = None) -> dict[str, float] | None:
+    """The searched gains of ``method``'s tuned file (``smc_left`` section), None if none."""
+    from segment_lift_ros.paths import config_dir as shipped
+    path = Path(config_dir if config_dir is not None else shipped()) / 'tuned' / f'{method}.yaml'
+    if not path.is_file():
+        return None
+    section = ((yaml.safe_load(path.read_text()) or {}).get('params') or {}).get('smc_left') or {}
+    gains = {d.name: float(section[d.name]) for d in SEARCH_SPACES[method] if d.name in section}
+    return gains if len(gains) == len(SEARCH_SPACES[method]) else None
+
+
 def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded', seed: int = 1,
-         eval_seeds: int = 2, jobs: int = 2, log=None) -> TuneResult:
+         eval_seeds: int = 2, jobs: int = 2, log=None, warm_start: bool = False,
+         config_dir: str | Path | None = None) -> TuneResult:
     """Run the procedure of the module docstring; return every evaluation and the best."""
     from scipy.optimize import minimize
     from scipy.stats import qmc
@@ -366,13 +384,19 @@ def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded
         dim = len(space)
         start = np.array([d.coordinate(DEFAULTS[d.name]) for d in space])
         n_design = max(1, budget // 2)
-        design = [start]
-        if n_design > 1:
+        design, stages = [start], ['defaults']
+        previous = previous_gains(method, config_dir) if warm_start else None
+        if previous is not None and n_design > 1:
+            design.append(np.array([d.coordinate(previous[d.name]) for d in space]))
+            stages.append('warm-start')
+            result.warm_start = True
+        if n_design > len(design):
             with warnings.catch_warnings():
                 warnings.simplefilter('ignore')      # n need not be a power of 2
-                sobol = qmc.Sobol(dim, scramble=True, seed=int(seed)).random(n_design - 1)
+                sobol = qmc.Sobol(dim, scramble=True, seed=int(seed)).random(n_design - len(design))
             design += list(sobol)
-        evaluator.batch(design, ['defaults'] + ['sobol'] * (len(design) - 1))
+            stages += ['sobol'] * len(sobol)
+        evaluator.batch(design, stages)
         remaining = budget - len(result.evaluations)
         if remaining > 0:
             best = result.best
@@ -413,9 +437,12 @@ def tuned_document(result: TuneResult) -> dict[str, Any]:
             'cost': COST_DEFINITION,
             'search_space': {d.name: d.describe() for d in result.space},
             'held_at_defaults': held_gains(result.method),
-            'design': ('evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled '
-                       f'Sobol (seed {result.seed}) up to budget//2; then Nelder-Mead (scipy, '
-                       'adaptive, bounded, maxfev = the rest) from the best; best of all kept'),
+            'design': ('evaluation 1 = core.methods.DEFAULTS clipped into the box; '
+                       + ('evaluation 2 = the previously tuned gains of this method (warm '
+                          'start); ' if result.warm_start else '')
+                       + f'then scrambled Sobol (seed {result.seed}) up to budget//2; then '
+                       'Nelder-Mead (scipy, adaptive, bounded, maxfev = the rest) from the '
+                       'best; best of all kept'),
             'date': dt.datetime.now().astimezone().isoformat(timespec='seconds'),
             'best_cost': round(best.cost, 6),
             'best_evaluation': best.index,
@@ -478,6 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='config directory for --write (default: the shipped config/)')
     p.add_argument('--json', type=Path, default=None, metavar='FILE',
                    help='write every evaluation as JSON')
+    p.add_argument('--warm-start', action=argparse.BooleanOptionalAction, default=True,
+                   help="evaluate the method's previously tuned gains (tuned/<method>.yaml in "
+                        "--config-dir) as evaluation 2 (default: on)")
     p.add_argument('--quiet', action='store_true', help='no line per evaluation')
     return p
 
@@ -500,7 +530,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         result = tune(args.method, args.budget, scenario, args.seed, args.eval_seeds, args.jobs,
-                      log=log)
+                      log=log, warm_start=args.warm_start, config_dir=args.config_dir)
     except ValueError as err:
         print(f'segment-lift tune: error: {err}', file=sys.stderr)
         return 1
