@@ -58,10 +58,13 @@ def test_spike_of_20mm_on_ramp_is_rejected_and_estimate_stays_on_truth():
     assert np.max(np.abs(ungated[settled, 0] - truth[settled])) > 0.2e-3
 
 
-@pytest.mark.parametrize('model, process_noise', [('ca', None), ('cv', 3e-8)])
+@pytest.mark.parametrize('model, process_noise, bound', [
+    ('ca', None, 1.0e-3),     # default 3e-5: worst 0.73 mm/s over 100 seeds
+    ('ca', 3e-7, 0.3e-3),     # smooth tuning: ≈ 0.09 mm/s std
+    ('cv', 3e-8, 0.3e-3)])    # ≈ 0.08 mm/s std
 @pytest.mark.parametrize('seed', range(4))
-def test_velocity_estimate_on_7mm_per_s_ramp_within_0p3mm_per_s_after_1s(model, process_noise,
-                                                                          seed):
+def test_velocity_estimate_on_7mm_per_s_ramp_within_bound_after_1s(model, process_noise, bound,
+                                                                   seed):
     t, truth, z = ramp(seed=seed)
     right_truth = 0.5 - 0.004 * t        # right cylinder lowering at 4 mm/s at the same time
     z_right = right_truth + np.random.default_rng(100 + seed).normal(0.0, SIGMA, t.size)
@@ -70,9 +73,8 @@ def test_velocity_estimate_on_7mm_per_s_ramp_within_0p3mm_per_s_after_1s(model, 
     pos, vel, accepted = filter_series(t, np.c_[z, z_right], config)
     after = t >= 1.0
     assert accepted.all()
-    # Steady-state velocity std ≈ 0.09 mm/s (ca default) / 0.08 mm/s (cv 3e-8): 0.3 is ~3.5σ.
-    assert np.max(np.abs(vel[after, 0] - SPEED)) < 0.3e-3
-    assert np.max(np.abs(vel[after, 1] + 0.004)) < 0.3e-3
+    assert np.max(np.abs(vel[after, 0] - SPEED)) < bound
+    assert np.max(np.abs(vel[after, 1] + 0.004)) < bound
     assert np.max(np.abs(pos[after, 1] - right_truth[after])) < 0.1e-3
 
 
@@ -100,7 +102,7 @@ def test_real_30mm_step_is_followed_after_max_rejections_samples():
     assert np.max(np.abs(pos[after] - truth[after])) < 0.2e-3
     # ... and the velocity was not lost: the slope of 6 samples at 0.05 mm has std ≈ 1.2 mm/s.
     assert abs(vel[k_step + n] - SPEED) < 4e-3
-    assert np.max(np.abs(vel[k_step + n + 100:] - SPEED)) < 0.3e-3
+    assert np.max(np.abs(vel[k_step + n + 100:] - SPEED)) < 1.0e-3      # default q: 0.73 mm/s
     assert kf.counts.reinitialised.tolist() == [1, 1]
 
 
@@ -225,8 +227,9 @@ def test_change_detection_follows_a_sensor_of_unknown_phase_where_clock_lags():
     after = t >= 1.0
     errors = {}
     for detection in ('clock', 'change'):
-        pos, vel, accepted = filter_series(t, z_held, KalmanConfig(
-            sensor_period=0.1, sample_detection=detection, initial_position=0.1))
+        pos, vel, accepted = filter_series(t, z_held, KalmanConfig(   # the 10 Hz tuning
+            sensor_period=0.1, sample_detection=detection, initial_position=0.1,
+            process_noise=1e-5))
         errors[detection] = np.mean(pos[after, 0] - truth[after])
         if detection == 'change':
             assert accepted[:, 0].sum() == pytest.approx(40, abs=1)
@@ -261,7 +264,8 @@ def jerk_limited_start(speed: float, duration: float = 4.0, accel: float = 0.05,
 
 
 @pytest.mark.parametrize('sensor_period, process_noise, max_lag', [
-    (0.0, None, 1.0e-3),      # default tuning at 100 Hz: ≈ 0.84 mm peak lag
+    (0.0, None, 0.25e-3),     # default tuning at 100 Hz: ≈ 0.20 mm peak lag
+    (0.0, 3e-7, 1.0e-3),      # the earlier, smoother default: ≈ 0.84 mm
     (0.1, 1e-5, 1.5e-3),      # recommended 10 Hz tuning: ≈ 1.0 mm, no false rejections
 ])
 def test_jerk_limited_20mm_per_s_start_is_followed_without_rejections(sensor_period,
@@ -278,11 +282,12 @@ def test_jerk_limited_20mm_per_s_start_is_followed_without_rejections(sensor_per
     assert np.max(np.abs(pos - truth)) < max_lag
 
 
-def test_default_tuning_at_10hz_gates_a_20mm_per_s_start_and_recovers():
+def test_slow_tuning_at_10hz_gates_a_20mm_per_s_start_and_recovers():
     """The documented failure of a too-slow filter at 10 Hz: rejections, then re-init."""
     t, truth, _ = jerk_limited_start(0.020)
     z = held(t, truth + np.random.default_rng(3).normal(0.0, SIGMA, t.size), 0.1)
-    kf = DisplacementKalman(KalmanConfig(initial_position=0.1, sensor_period=0.1))
+    kf = DisplacementKalman(KalmanConfig(initial_position=0.1, sensor_period=0.1,
+                                         process_noise=3e-7))
     pos = np.array([kf.step(t[k], [z[k], z[k]])[0][0] for k in range(t.size)])
     assert kf.counts.rejected[0] >= kf.config.max_rejections
     assert kf.counts.reinitialised[0] >= 1

@@ -56,78 +56,100 @@ procedure:
       high: 10.0
       scale: log
       unit: A/m per sample
-  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
-    Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
-    = the rest) from the best; best of all kept
-  date: '2026-12-13T22:23:14+00:00'
-  best_cost: 0.627983
+  held_at_defaults:
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; evaluation 2
+    = the previously tuned gains of this method (warm start); then scrambled Sobol
+    (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev =
+    the rest) from the best; best of all kept
+  date: '2026-12-14T00:10:51+00:00'
+  best_cost: 0.514536
   best_evaluation: 240
-  start_cost: 3.860498
+  start_cost: 3.432287
   evaluations: 240
   simulated_s: 15360.0
-  wall_s: 265.3
+  wall_s: 242.7
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 0.3428797995600032
-      sync_max_mm: 0.28468116144555544
-      final_mm: 0.026341893206194726
+      e_ss_mm: 0.3018254389591888
+      sync_max_mm: 0.22411107070219952
+      final_mm: 0.010243170931741177
       settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 0.3379738422295553
-      sync_max_mm: 0.21366706380877798
-      final_mm: 0.012039863827001939
+      e_ss_mm: 0.2854416989585976
+      sync_max_mm: 0.17692024313573215
+      final_mm: 0.010143528448277551
       settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 0.3366
-      e_ss_right_mm: 0.3429
-      sync_max_mm: 0.2847
-      sync_rms_mm: 0.0569
-      final_left_mm: 0.0263
-      final_right_mm: 0.0018
+      e_ss_left_mm: 0.2425
+      e_ss_right_mm: 0.3018
+      sync_max_mm: 0.2241
+      sync_rms_mm: 0.0568
+      final_left_mm: 0.0102
+      final_right_mm: 0.0054
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.519
-      peak_right_mm: 0.5258
+      peak_left_mm: 0.2425
+      peak_right_mm: 0.3018
     2:
-      e_ss_left_mm: 0.338
-      e_ss_right_mm: 0.3309
-      sync_max_mm: 0.2137
-      sync_rms_mm: 0.06
-      final_left_mm: 0.0042
-      final_right_mm: 0.012
+      e_ss_left_mm: 0.2826
+      e_ss_right_mm: 0.2854
+      sync_max_mm: 0.1769
+      sync_rms_mm: 0.0595
+      final_left_mm: 0.0101
+      final_right_mm: 0.0072
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.512
-      peak_right_mm: 0.5267
+      peak_left_mm: 0.2826
+      peak_right_mm: 0.2854
 params:
   smc_left:
-    c1: 93.26794623059682
-    c2: 199.6235051774666
-    k0: 0.14318390107845602
-    k1: 18.8727726912511
-    phi: 1.668311608096101
-    observer_bandwidth: 21.787776024874056
-    sync_gain: 5.599938133664694e-05
-    afc_step: 0.0010000000000000002
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    c1: 64.2682582470221
+    c2: 230.64460778230435
+    k0: 0.5499881533401174
+    k1: 11.790108296682172
+    phi: 2.930373149953816
+    observer_bandwidth: 22.5402235423492
+    sync_gain: 6.085657214621697e-05
+    afc_step: 0.0010818827078891437
   smc_right:
-    c1: 93.26794623059682
-    c2: 199.6235051774666
-    k0: 0.14318390107845602
-    k1: 18.8727726912511
-    phi: 1.668311608096101
-    observer_bandwidth: 21.787776024874056
-    sync_gain: 5.599938133664694e-05
-    afc_step: 0.0010000000000000002
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    c1: 64.2682582470221
+    c2: 230.64460778230435
+    k0: 0.5499881533401174
+    k1: 11.790108296682172
+    phi: 2.930373149953816
+    observer_bandwidth: 22.5402235423492
+    sync_gain: 6.085657214621697e-05
+    afc_step: 0.0010818827078891437
   synchroniser:
-    c1: 93.26794623059682
-    c2: 199.6235051774666
-    k0: 0.14318390107845602
-    k1: 18.8727726912511
-    phi: 1.668311608096101
-    observer_bandwidth: 21.787776024874056
-    sync_gain: 5.599938133664694e-05
-    afc_step: 0.0010000000000000002
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    c1: 64.2682582470221
+    c2: 230.64460778230435
+    k0: 0.5499881533401174
+    k1: 11.790108296682172
+    phi: 2.930373149953816
+    observer_bandwidth: 22.5402235423492
+    sync_gain: 6.085657214621697e-05
+    afc_step: 0.0010818827078891437

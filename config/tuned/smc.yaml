@@ -50,53 +50,54 @@ procedure:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
-    Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
-    = the rest) from the best; best of all kept
-  date: '2026-12-13T22:33:57+00:00'
-  best_cost: 1.230598
-  best_evaluation: 235
-  start_cost: 1853.934443
+  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; evaluation 2
+    = the previously tuned gains of this method (warm start); then scrambled Sobol
+    (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev =
+    the rest) from the best; best of all kept
+  date: '2026-12-14T00:14:16+00:00'
+  best_cost: 1.136692
+  best_evaluation: 220
+  start_cost: 1648.458278
   evaluations: 240
   simulated_s: 15360.0
-  wall_s: 166.8
+  wall_s: 202.7
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 0.8724755442825866
-      sync_max_mm: 0.2554495994042924
-      final_mm: 0.025026680705592545
+      e_ss_mm: 0.7669747123625771
+      sync_max_mm: 0.23669192216818977
+      final_mm: 0.02392092301206573
       settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 0.9013857259682914
-      sync_max_mm: 0.34453981779905185
-      final_mm: 0.01864617485594034
+      e_ss_mm: 0.8163622601251967
+      sync_max_mm: 0.3688373595868026
+      final_mm: 0.01833766655236567
       settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 0.7671
-      e_ss_right_mm: 0.8725
-      sync_max_mm: 0.2554
-      sync_rms_mm: 0.0571
-      final_left_mm: 0.0015
-      final_right_mm: 0.025
+      e_ss_left_mm: 0.7004
+      e_ss_right_mm: 0.767
+      sync_max_mm: 0.2367
+      sync_rms_mm: 0.054
+      final_left_mm: 0.0018
+      final_right_mm: 0.0239
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.7671
-      peak_right_mm: 0.8725
+      peak_left_mm: 0.7004
+      peak_right_mm: 0.767
     2:
-      e_ss_left_mm: 0.8315
-      e_ss_right_mm: 0.9014
-      sync_max_mm: 0.3445
-      sync_rms_mm: 0.0628
+      e_ss_left_mm: 0.7536
+      e_ss_right_mm: 0.8164
+      sync_max_mm: 0.3688
+      sync_rms_mm: 0.0595
       final_left_mm: 0.0093
-      final_right_mm: 0.0186
+      final_right_mm: 0.0183
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.8315
-      peak_right_mm: 0.9014
+      peak_left_mm: 0.7536
+      peak_right_mm: 0.8164
 params:
   smc_left:
     afc_step: 0.0
@@ -107,11 +108,11 @@ params:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-    c1: 2146.3082861950584
-    c2: 27.924999017581452
-    smc_epsilon: 132755.9531385726
-    smc_rate: 201.21155060799742
-    observer_bandwidth: 121.04637980581772
+    c1: 2979.672620151089
+    c2: 46.435815653495915
+    smc_epsilon: 77593.15743593201
+    smc_rate: 208.76613435138555
+    observer_bandwidth: 108.08529825350593
   smc_right:
     afc_step: 0.0
     k0: 2.4
@@ -121,11 +122,11 @@ params:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-    c1: 2146.3082861950584
-    c2: 27.924999017581452
-    smc_epsilon: 132755.9531385726
-    smc_rate: 201.21155060799742
-    observer_bandwidth: 121.04637980581772
+    c1: 2979.672620151089
+    c2: 46.435815653495915
+    smc_epsilon: 77593.15743593201
+    smc_rate: 208.76613435138555
+    observer_bandwidth: 108.08529825350593
   synchroniser:
     afc_step: 0.0
     k0: 2.4
@@ -135,8 +136,8 @@ params:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-    c1: 2146.3082861950584
-    c2: 27.924999017581452
-    smc_epsilon: 132755.9531385726
-    smc_rate: 201.21155060799742
-    observer_bandwidth: 121.04637980581772
+    c1: 2979.672620151089
+    c2: 46.435815653495915
+    smc_epsilon: 77593.15743593201
+    smc_rate: 208.76613435138555
+    observer_bandwidth: 108.08529825350593

@@ -57,17 +57,27 @@ limits). "10 Hz": sensor_period = 0.1 s, held samples, loop at 100 Hz::
 
     model q (m²/s⁵)   ramp 100 Hz   ramp 10 Hz   lag 100 Hz   lag 10 Hz
     ca    1e-7        0.20 mm/s     0.68 mm/s    1.1 mm       10 mm (gated, re-initialised)
-    ca    3e-7 (def)  0.25 mm/s     0.68 mm/s    0.84 mm      7.2 mm (gated, re-initialised)
+    ca    3e-7        0.25 mm/s     0.68 mm/s    0.84 mm      7.2 mm (gated, re-initialised)
     ca    1e-6        0.32 mm/s     0.69 mm/s    0.58 mm      1.7 mm
     ca    1e-5        0.53 mm/s     1.1 mm/s     0.31 mm      1.0 mm
+    ca    3e-5 (def)  0.73 mm/s     1.5 mm/s     0.20 mm      0.82 mm
     ca    1e-4        1.0 mm/s      2.2 mm/s     0.17 mm      0.76 mm
 
-The default suits the 100 Hz lockstep simulation. With a 10 Hz sensor use q ≥ 1e-5: a
-slow filter lags so far behind a real acceleration that the innovation exceeds the gate
-(2 mm), the samples are rejected as spikes and the filter coasts until ``max_rejections``
-re-initialises it. The same happens for any motion change faster than the gate allows:
-the estimate then coasts for max_rejections samples (0.05 s at 100 Hz, 0.5 s at 10 Hz —
-consider max_rejections = 2 there).
+**Choice of the default (q = 3e-5).** The controllers close their position loop on this
+filter's estimate, so its lag while accelerating is tracking error the controllers cannot
+see: the filter's peak position error over the lift manager's fastest start (the "lag"
+column) is the floor of the closed loop's error. The default is the smallest q in the table
+whose lag is at most half the tightest error target of the comparison (0.5 mm), i.e.
+≤ 0.25 mm, giving up the least velocity smoothness for it. The earlier default 3e-7 lagged
+0.84 mm, and a lockstep paper_sim lift (20 mm/s) showed exactly that: the filtered position
+lagged the true one by 0.85 mm at the end of the acceleration and overshot by 0.78 mm
+after it, and the cylinders' worst tracking error (0.58 mm) came from the filter, not the
+controller (0.21 mm with q = 3e-5, the same controller gains). A 10 Hz sensor needs q ≥ 1e-5
+too: a slow filter lags so far behind a real acceleration that the innovation exceeds the
+gate (2 mm), the samples are rejected as spikes and the filter coasts until
+``max_rejections`` re-initialises it. The same happens for any motion change faster than the
+gate allows: the estimate then coasts for max_rejections samples (0.05 s at 100 Hz, 0.5 s at
+10 Hz — consider max_rejections = 2 there).
 
 Before the first valid sample of a cylinder its estimate is ``initial_position`` with zero
 velocity; the first valid sample initialises the position directly (no gating).
@@ -119,10 +129,10 @@ class KalmanConfig:
     measurement_noise: standard deviation σ_m of the displacement sensor (m).
     process_noise: white-noise spectral density q of the model's driving input: acceleration
         (m²/s³) for ``model='cv'``, jerk (m²/s⁵) for ``model='ca'``. Larger = faster and
-        noisier. With σ_m = 0.05 mm at 100 Hz the default (ca, 3e-7 m²/s⁵) gives a
-        steady-state std of ≈ 0.015 mm (position) and ≈ 0.09 mm/s (velocity), bandwidth
-        ≈ (q/(σ_m² dt))^(1/6) ≈ 4.8 rad/s; the price is lag while accelerating (≈ 0.8 mm
-        peak when starting a 20 mm/s lift at 0.05 m/s²). See the module's tuning table.
+        noisier. Bandwidth ≈ (q/(σ_m² dt))^(1/6): with σ_m = 0.05 mm at 100 Hz the default
+        (ca, 3e-5 m²/s⁵) is ≈ 10 rad/s, peak lag ≈ 0.2 mm when starting a 20 mm/s lift at
+        0.05 m/s², worst velocity error ≈ 0.7 mm/s on a steady ramp. See the module's tuning
+        table and the choice of the default there.
     model: ``'cv'`` (constant velocity) or ``'ca'`` (constant acceleration).
     gate_sigma: innovation gate in standard deviations of S (-).
     gate_min_abs: innovations below this never count as spikes (m).
@@ -138,7 +148,7 @@ class KalmanConfig:
     """
 
     measurement_noise: float = 5e-5
-    process_noise: float = 3e-7
+    process_noise: float = 3e-5
     model: str = 'ca'
     gate_sigma: float = 6.0
     gate_min_abs: float = 0.002
