@@ -141,6 +141,21 @@ def test_search_spaces_cover_the_issue_gains_with_log_scales():
         assert len(boxes) == 1, name
 
 
+def test_switchable_gains_are_exactly_off_on_the_lower_face_of_the_box():
+    off = {d.name for m in METHODS for d in tune.SEARCH_SPACES[m] if d.off_at_low}
+    assert off == {'pid_kd', 'afc_step'}
+    for method in ('pid', 'proposed_dz'):
+        for dim in tune.SEARCH_SPACES[method]:
+            if dim.off_at_low:
+                assert dim.value(0.0) == 0.0 and dim.value(-0.1) == 0.0
+                assert dim.coordinate(0.0) == 0.0
+                assert dim.value(1e-9) == pytest.approx(dim.low, rel=1e-6)  # just inside: low
+                assert DEFAULTS[dim.name] == 0.0          # so the defaults' point is "off"
+                assert dim.describe()['at_low'] == 'exactly 0 (off)'
+    c1 = next(d for d in tune.SEARCH_SPACES['smc'] if d.name == 'c1')
+    assert c1.value(0.0) == c1.low and 'at_low' not in c1.describe()
+
+
 def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay_reads(
         tmp_path, monkeypatch, capsys):
     scenario_file = tmp_path / 'tiny.yaml'

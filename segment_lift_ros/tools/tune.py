@@ -25,8 +25,11 @@ honestly, same procedure and budget on the nominal scenario):
   |e| > 30 mm or sync_max > 10 mm (where the lift manager would FAULT) or a non-finite
   displacement; the penalty is added to the cost so diverged candidates still rank.
 * **Search space** (:data:`SEARCH_SPACES`): a fixed box per method; a log-uniform
-  coordinate where a gain spans decades (all of them here). Lower bounds that stand for
-  "off" (``pid_kd`` 1e-5 A·s/m, ``afc_step`` 1e-3 A/m per sample) are negligibly small.
+  coordinate where a gain spans decades (all of them here). For the gains that can be
+  switched off (``pid_kd``, ``afc_step``) the box's lower face (coordinate 0, which the
+  bounded Nelder–Mead reaches by clipping) is exactly 0 = off, and the defaults' 0 maps
+  there: an "off" lower bound of 1e-3 A/m per sample was not negligible — with the paper's
+  gains the AFC at that step size slowly destabilised the loaded lift (peak 53 mm).
   The searched gains of the *other* methods that this method's space lacks (e.g. ``phi``
   for ``smc``) are held at ``core.methods.DEFAULTS`` in every candidate and in the tuned
   file (:func:`held_gains`), so no method inherits another's tuned values from the shipped
@@ -98,10 +101,13 @@ class Dim:
     high: float
     log: bool = True
     unit: str = ''
+    off_at_low: bool = False    # coordinate 0 (the box's lower face) means exactly 0 = off
 
     def value(self, u: float) -> float:
         """Unit coordinate ``u`` ∈ [0, 1] -> gain."""
         u = min(max(float(u), 0.0), 1.0)
+        if self.off_at_low and u == 0.0:
+            return 0.0
         if self.log:
             lo, hi = math.log(self.low), math.log(self.high)
             return float(math.exp(lo + u * (hi - lo)))
@@ -109,6 +115,8 @@ class Dim:
 
     def coordinate(self, value: float) -> float:
         """Gain -> unit coordinate (clipped into the box)."""
+        if self.off_at_low and float(value) <= 0.0:
+            return 0.0
         value = min(max(float(value), self.low), self.high)
         if self.log:
             lo, hi = math.log(self.low), math.log(self.high)
@@ -116,8 +124,11 @@ class Dim:
         return (value - self.low) / (self.high - self.low)
 
     def describe(self) -> dict[str, Any]:
-        return {'low': self.low, 'high': self.high, 'scale': 'log' if self.log else 'linear',
-                'unit': self.unit}
+        doc = {'low': self.low, 'high': self.high, 'scale': 'log' if self.log else 'linear',
+               'unit': self.unit}
+        if self.off_at_low:
+            doc['at_low'] = 'exactly 0 (off)'
+        return doc
 
 
 _C1 = Dim('c1', 1.0, 3000.0, unit='1/s^2')
@@ -129,7 +140,7 @@ _K1 = Dim('k1', 0.1, 1.0e5, unit='mm/s^3')
 SEARCH_SPACES: dict[str, tuple[Dim, ...]] = {
     'pid': (Dim('pid_kp', 0.1, 100.0, unit='A/m'),
             Dim('pid_ki', 0.01, 100.0, unit='A/(m*s)'),
-            Dim('pid_kd', 1.0e-5, 1.0, unit='A*s/m')),
+            Dim('pid_kd', 1.0e-5, 1.0, unit='A*s/m', off_at_low=True)),
     'smc': (_C1, _C2,
             Dim('smc_epsilon', 0.1, 1.0e6, unit='mm/s^3'),
             Dim('smc_rate', 0.1, 1000.0, unit='1/s'),
@@ -138,7 +149,7 @@ SEARCH_SPACES: dict[str, tuple[Dim, ...]] = {
                  Dim('phi', 0.01, 100.0, unit='mm/s^2'),
                  _OBSERVER,
                  Dim('sync_gain', 1.0e-5, 4.0e-3, unit='A/mm'),
-                 Dim('afc_step', 1.0e-3, 10.0, unit='A/m per sample')),
+                 Dim('afc_step', 1.0e-3, 10.0, unit='A/m per sample', off_at_low=True)),
 }
 SEARCH_SPACES['proposed_dz'] = SEARCH_SPACES['proposed']
 
