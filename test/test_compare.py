@@ -122,8 +122,7 @@ def test_cost_adds_the_documented_terms_and_penalises_divergence():
 def test_search_spaces_cover_the_issue_gains_with_log_scales():
     wanted = {'pid': {'pid_kp', 'pid_ki', 'pid_kd'},
               'smc': {'c1', 'c2', 'smc_epsilon', 'smc_rate', 'observer_bandwidth'},
-              'proposed': {'c1', 'c2', 'k0', 'k1', 'phi', 'observer_bandwidth', 'sync_gain',
-                           'afc_step'}}
+              'proposed': {'c1', 'c2', 'k0', 'k1', 'phi', 'observer_bandwidth', 'sync_gain'}}
     wanted['proposed_dz'] = wanted['proposed']
     for method in METHODS:
         space = tune.SEARCH_SPACES[method]
@@ -143,8 +142,12 @@ def test_search_spaces_cover_the_issue_gains_with_log_scales():
 
 def test_switchable_gains_are_exactly_off_on_the_lower_face_of_the_box():
     off = {d.name for m in METHODS for d in tune.SEARCH_SPACES[m] if d.off_at_low}
-    assert off == {'pid_kd', 'afc_step'}
-    for method in ('pid', 'proposed_dz'):
+    assert off == {'pid_kd'}
+    # the AFC is held off for every method (not searched; see the tune module doc)
+    for method in METHODS:
+        assert tune.held_gains(method)['afc_step'] == 0.0
+        assert tune.gains_overlay(method, {})['smc_left']['afc_step'] == 0.0
+    for method in ('pid',):
         for dim in tune.SEARCH_SPACES[method]:
             if dim.off_at_low:
                 assert dim.value(0.0) == 0.0 and dim.value(-0.1) == 0.0
@@ -190,7 +193,7 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
     assert doc['params']['smc_right'] == gains == doc['params']['synchroniser']
     # the other methods' searched gains are pinned at the core defaults, not inherited
     assert gains['c1'] == DEFAULTS['c1'] and gains['phi'] == DEFAULTS['phi']
-    assert set(gains) == {d.name for space in tune.SEARCH_SPACES.values() for d in space}
+    assert set(gains) == {d.name for space in tune.SEARCH_SPACES.values() for d in space} | {'afc_step'}
 
     # scenario.method_overlay reads the file from the config directory...
     from segment_lift_ros import paths
@@ -225,7 +228,7 @@ def test_held_gains_pin_what_a_method_does_not_search_at_the_core_defaults():
     assert tune.held_gains('smc')['phi'] == DEFAULTS['phi']
     assert 'c1' not in tune.held_gains('smc') and 'pid_kp' in tune.held_gains('smc')
     assert set(tune.held_gains('proposed_dz')) == {'smc_epsilon', 'smc_rate', 'pid_kp',
-                                                   'pid_ki', 'pid_kd'}
+                                                   'pid_ki', 'pid_kd', 'afc_step'}
     overlay = tune.gains_overlay('smc', {'c1': 5.0})
     assert overlay['smc_left']['c1'] == 5.0 and overlay['synchroniser']['phi'] == DEFAULTS['phi']
 

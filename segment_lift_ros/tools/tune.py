@@ -25,11 +25,18 @@ honestly, same procedure and budget on the nominal scenario):
   |e| > 30 mm or sync_max > 10 mm (where the lift manager would FAULT) or a non-finite
   displacement; the penalty is added to the cost so diverged candidates still rank.
 * **Search space** (:data:`SEARCH_SPACES`): a fixed box per method; a log-uniform
-  coordinate where a gain spans decades (all of them here). For the gains that can be
-  switched off (``pid_kd``, ``afc_step``) the box's lower face (coordinate 0, which the
-  bounded Nelder–Mead reaches by clipping) is exactly 0 = off, and the defaults' 0 maps
-  there: an "off" lower bound of 1e-3 A/m per sample was not negligible — with the paper's
-  gains the AFC at that step size slowly destabilised the loaded lift (peak 53 mm).
+  coordinate where a gain spans decades (all of them here). For a gain that can be switched
+  off (``pid_kd``) the box's lower face (coordinate 0, which the bounded Nelder–Mead reaches
+  by clipping) is exactly 0 = off, and the defaults' 0 maps there.
+* **AFC off** (:data:`FIXED_GAINS`: ``afc_step`` = 0 for every method). The AFC cancels a
+  periodic disturbance at ω_d = 10 rad/s; the nominal scenario has none, so it can only
+  gain noise there, and a non-zero step size is a slow instability the 30 s nominal run
+  does not show: with the phase θ = 0 of the paper, λ = 0.00265 (what a search over
+  [1e-3, 10] chose) wound p, q up to their 4 mA bound over the 96 s heavy_full_stroke lift
+  (sync 2.2 mm against 0.20 mm with the AFC off); the canceller's phase has to match the
+  closed loop's at ω_d (measured −111° to −126°, input-to-position, proposed_dz), which
+  moves with load and motion. So the procedure keeps it off rather than tune it on a
+  scenario that cannot judge it; ``afc_step``/``afc_phase`` remain parameters.
   The searched gains of the *other* methods that this method's space lacks (e.g. ``phi``
   for ``smc``) are held at ``core.methods.DEFAULTS`` in every candidate and in the tuned
   file (:func:`held_gains`), so no method inherits another's tuned values from the shipped
@@ -148,8 +155,7 @@ SEARCH_SPACES: dict[str, tuple[Dim, ...]] = {
     'proposed': (_C1, _C2, _K0, _K1,
                  Dim('phi', 0.01, 100.0, unit='mm/s^2'),
                  _OBSERVER,
-                 Dim('sync_gain', 1.0e-5, 4.0e-3, unit='A/mm'),
-                 Dim('afc_step', 1.0e-3, 10.0, unit='A/m per sample', off_at_low=True)),
+                 Dim('sync_gain', 1.0e-5, 4.0e-3, unit='A/mm')),
 }
 SEARCH_SPACES['proposed_dz'] = SEARCH_SPACES['proposed']
 
@@ -187,11 +193,17 @@ def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
     return float(j_value), parts
 
 
+# Gains no method searches, pinned in every candidate and tuned file (see the module doc).
+FIXED_GAINS: dict[str, float] = {'afc_step': 0.0}
+
+
 def held_gains(method: str) -> dict[str, float]:
-    """Searched gains of any method outside ``method``'s space, at ``core.methods.DEFAULTS``."""
+    """Searched gains of any method outside ``method``'s space, at ``core.methods.DEFAULTS``,
+    and :data:`FIXED_GAINS`."""
     own = {d.name for d in SEARCH_SPACES[method]}
     every = {d.name for space in SEARCH_SPACES.values() for d in space}
-    return {name: float(DEFAULTS[name]) for name in sorted(every - own)}
+    held = {name: float(DEFAULTS[name]) for name in sorted(every - own)}
+    return {**held, **FIXED_GAINS}
 
 
 def gains_overlay(method: str, gains: dict[str, float]) -> dict[str, dict[str, Any]]:
