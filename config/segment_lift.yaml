@@ -37,41 +37,41 @@
   ros__parameters:
     side: left
     method: proposed_dz
-    c1: 93.27
-    c2: 199.6
-    k0: 0.1432
-    k1: 18.87
-    phi: 1.668
-    observer_bandwidth: 21.79
-    sync_gain: 5.6e-05
-    afc_step: 0.001
+    c1: 26.33
+    c2: 174.6
+    k0: 28.63
+    k1: 20.1
+    phi: 2.067
+    observer_bandwidth: 21.72
+    sync_gain: 3.925e-05
+    afc_step: 0.0
     dead_zone_left: 0.0032    # A, identified (8 % of 40 mA)
     dead_zone_right: 0.0032
 /**/smc_right:
   ros__parameters:
     side: right
     method: proposed_dz
-    c1: 93.27
-    c2: 199.6
-    k0: 0.1432
-    k1: 18.87
-    phi: 1.668
-    observer_bandwidth: 21.79
-    sync_gain: 5.6e-05
-    afc_step: 0.001
+    c1: 26.33
+    c2: 174.6
+    k0: 28.63
+    k1: 20.1
+    phi: 2.067
+    observer_bandwidth: 21.72
+    sync_gain: 3.925e-05
+    afc_step: 0.0
     dead_zone_left: 0.0032
     dead_zone_right: 0.0032
 /**/synchroniser:
   ros__parameters:
     method: proposed_dz
-    c1: 93.27
-    c2: 199.6
-    k0: 0.1432
-    k1: 18.87
-    phi: 1.668
-    observer_bandwidth: 21.79
-    sync_gain: 5.6e-05
-    afc_step: 0.001
+    c1: 26.33
+    c2: 174.6
+    k0: 28.63
+    k1: 20.1
+    phi: 2.067
+    observer_bandwidth: 21.72
+    sync_gain: 3.925e-05
+    afc_step: 0.0
     dead_zone_left: 0.0032
     dead_zone_right: 0.0032
 /**/identifier:

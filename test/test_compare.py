@@ -233,6 +233,19 @@ def test_held_gains_pin_what_a_method_does_not_search_at_the_core_defaults():
     assert overlay['smc_left']['c1'] == 5.0 and overlay['synchroniser']['phi'] == DEFAULTS['phi']
 
 
+def test_shipped_params_carry_the_tuned_proposed_dz_gains():
+    # What `ros2 run` with the shipped params gets is the tuned proposed_dz, to 4 digits.
+    from segment_lift_ros.paths import params_file
+    shipped = yaml.safe_load(params_file().read_text())
+    tuned = method_overlay('proposed_dz')
+    for node in ('smc_left', 'smc_right', 'synchroniser'):
+        section = shipped[f'/**/{node}']['ros__parameters']
+        assert section['method'] == 'proposed_dz'
+        for name in [d.name for d in tune.SEARCH_SPACES['proposed_dz']] + ['afc_step']:
+            assert section[name] == pytest.approx(tuned[node][name], rel=5e-4, abs=1e-12), \
+                (node, name)
+
+
 def test_method_overlay_from_without_a_tuned_file_only_switches_the_method(tmp_path):
     assert method_overlay_from('smc', tmp_path) == {'all_controllers': {'method': 'smc'}}
     with pytest.raises(ValueError):
