@@ -31,63 +31,106 @@ procedure:
       high: 1.0
       scale: log
       unit: A*s/m
-  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
-    Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
-    = the rest) from the best; best of all kept
-  date: '2026-12-13T22:31:08+00:00'
-  best_cost: 2.278532
-  best_evaluation: 223
-  start_cost: 4.733884
+      at_low: exactly 0 (off)
+  held_at_defaults:
+    afc_step: 0.0
+    c1: 30.0
+    c2: 30.0
+    k0: 2.4
+    k1: 2.4
+    observer_bandwidth: 40.0
+    phi: 1.0
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    sync_gain: 0.0002
+  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; evaluation 2
+    = the previously tuned gains of this method (warm start); then scrambled Sobol
+    (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev =
+    the rest) from the best; best of all kept
+  date: '2026-12-14T00:33:16+00:00'
+  best_cost: 1.88507
+  best_evaluation: 198
+  start_cost: 4.521121
   evaluations: 240
   simulated_s: 15360.0
-  wall_s: 216.3
+  wall_s: 152.9
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 1.95354705999221
-      sync_max_mm: 0.23544229589251253
-      final_mm: 0.027684239156500746
-      settling_s: 1.4200000000000002
+      e_ss_mm: 1.4915230371763646
+      sync_max_mm: 0.34692251038594135
+      final_mm: 0.008180388735631709
+      settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 1.9449836267658562
-      sync_max_mm: 0.2742350722435308
-      final_mm: 0.04674419652981691
-      settling_s: 1.4400000000000002
+      e_ss_mm: 1.5131044418355393
+      sync_max_mm: 0.38468585908549985
+      final_mm: 0.008771445706289424
+      settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 1.9535
-      e_ss_right_mm: 1.9475
-      sync_max_mm: 0.2354
-      sync_rms_mm: 0.069
-      final_left_mm: 0.0277
-      final_right_mm: 0.0011
-      settling_left_s: 1.41
-      settling_right_s: 1.42
-      peak_left_mm: 2.3815
-      peak_right_mm: 2.426
+      e_ss_left_mm: 1.4915
+      e_ss_right_mm: 1.4708
+      sync_max_mm: 0.3469
+      sync_rms_mm: 0.1075
+      final_left_mm: 0.0082
+      final_right_mm: 0.0056
+      settling_left_s: 0.0
+      settling_right_s: 0.0
+      peak_left_mm: 1.4915
+      peak_right_mm: 1.4708
     2:
-      e_ss_left_mm: 1.9028
-      e_ss_right_mm: 1.945
-      sync_max_mm: 0.2742
-      sync_rms_mm: 0.0738
-      final_left_mm: 0.0346
-      final_right_mm: 0.0467
-      settling_left_s: 1.41
-      settling_right_s: 1.44
-      peak_left_mm: 2.381
-      peak_right_mm: 2.4171
+      e_ss_left_mm: 1.4816
+      e_ss_right_mm: 1.5131
+      sync_max_mm: 0.3847
+      sync_rms_mm: 0.0862
+      final_left_mm: 0.0029
+      final_right_mm: 0.0088
+      settling_left_s: 0.0
+      settling_right_s: 0.0
+      peak_left_mm: 1.4816
+      peak_right_mm: 1.5131
 params:
   smc_left:
-    pid_kp: 2.1324007027777974
-    pid_ki: 0.19533015906828086
-    pid_kd: 0.0011345671104592823
+    afc_step: 0.0
+    c1: 30.0
+    c2: 30.0
+    k0: 2.4
+    k1: 2.4
+    observer_bandwidth: 40.0
+    phi: 1.0
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    sync_gain: 0.0002
+    pid_kp: 3.6194492619736054
+    pid_ki: 0.456435752708737
+    pid_kd: 0.0002681684256962547
   smc_right:
-    pid_kp: 2.1324007027777974
-    pid_ki: 0.19533015906828086
-    pid_kd: 0.0011345671104592823
+    afc_step: 0.0
+    c1: 30.0
+    c2: 30.0
+    k0: 2.4
+    k1: 2.4
+    observer_bandwidth: 40.0
+    phi: 1.0
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    sync_gain: 0.0002
+    pid_kp: 3.6194492619736054
+    pid_ki: 0.456435752708737
+    pid_kd: 0.0002681684256962547
   synchroniser:
-    pid_kp: 2.1324007027777974
-    pid_ki: 0.19533015906828086
-    pid_kd: 0.0011345671104592823
+    afc_step: 0.0
+    c1: 30.0
+    c2: 30.0
+    k0: 2.4
+    k1: 2.4
+    observer_bandwidth: 40.0
+    phi: 1.0
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    sync_gain: 0.0002
+    pid_kp: 3.6194492619736054
+    pid_ki: 0.456435752708737
+    pid_kd: 0.0002681684256962547

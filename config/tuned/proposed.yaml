@@ -51,83 +51,101 @@ procedure:
       high: 0.004
       scale: log
       unit: A/mm
-    afc_step:
-      low: 0.001
-      high: 10.0
-      scale: log
-      unit: A/m per sample
-  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; then scrambled
-    Sobol (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev
-    = the rest) from the best; best of all kept
-  date: '2026-12-13T22:27:30+00:00'
-  best_cost: 2.255889
-  best_evaluation: 156
-  start_cost: 13.213454
+  held_at_defaults:
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    afc_step: 0.0
+  design: evaluation 1 = core.methods.DEFAULTS clipped into the box; evaluation 2
+    = the previously tuned gains of this method (warm start); then scrambled Sobol
+    (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev =
+    the rest) from the best; best of all kept
+  date: '2026-12-14T00:50:36+00:00'
+  best_cost: 0.876967
+  best_evaluation: 217
+  start_cost: 3.229521
   evaluations: 240
   simulated_s: 15360.0
-  wall_s: 254.6
+  wall_s: 235.0
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 1.9658775369585484
-      sync_max_mm: 0.25431849148249003
-      final_mm: 0.015059356296032167
-      settling_s: 1.7300000000000002
+      e_ss_mm: 0.49657262627172744
+      sync_max_mm: 0.27265226812859045
+      final_mm: 0.030321682304000157
+      settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 1.9797273213619533
-      sync_max_mm: 0.25613556612116145
-      final_mm: 0.012799799217545788
-      settling_s: 1.74
+      e_ss_mm: 0.54576447496361
+      sync_max_mm: 0.350378592756403
+      final_mm: 0.013961511543441836
+      settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 1.9354
-      e_ss_right_mm: 1.9659
-      sync_max_mm: 0.2543
-      sync_rms_mm: 0.0912
-      final_left_mm: 0.0091
-      final_right_mm: 0.0151
-      settling_left_s: 1.72
-      settling_right_s: 1.73
-      peak_left_mm: 2.6591
-      peak_right_mm: 2.7131
+      e_ss_left_mm: 0.4957
+      e_ss_right_mm: 0.4966
+      sync_max_mm: 0.2727
+      sync_rms_mm: 0.0783
+      final_left_mm: 0.0303
+      final_right_mm: 0.0037
+      settling_left_s: 0.0
+      settling_right_s: 0.0
+      peak_left_mm: 0.4957
+      peak_right_mm: 0.4966
     2:
-      e_ss_left_mm: 1.9504
-      e_ss_right_mm: 1.9797
-      sync_max_mm: 0.2561
-      sync_rms_mm: 0.0787
-      final_left_mm: 0.0128
-      final_right_mm: 0.0109
-      settling_left_s: 1.73
-      settling_right_s: 1.74
-      peak_left_mm: 2.6818
-      peak_right_mm: 2.6867
+      e_ss_left_mm: 0.5458
+      e_ss_right_mm: 0.5066
+      sync_max_mm: 0.3504
+      sync_rms_mm: 0.0819
+      final_left_mm: 0.014
+      final_right_mm: 0.0125
+      settling_left_s: 0.0
+      settling_right_s: 0.0
+      peak_left_mm: 0.5458
+      peak_right_mm: 0.5066
 params:
   smc_left:
-    c1: 29.737842842544495
-    c2: 86.53882281439617
-    k0: 542.4848301778616
-    k1: 64.43196919203079
-    phi: 5.757635111049637
-    observer_bandwidth: 37.43971085932583
-    sync_gain: 9.999999999999997e-06
-    afc_step: 0.004649903419678416
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    afc_step: 0.0
+    c1: 22.474820030481006
+    c2: 135.5392940207035
+    k0: 470.1508089627001
+    k1: 86.94306509282664
+    phi: 1.856226071944962
+    observer_bandwidth: 190.29693422280894
+    sync_gain: 1.3945604900347601e-05
   smc_right:
-    c1: 29.737842842544495
-    c2: 86.53882281439617
-    k0: 542.4848301778616
-    k1: 64.43196919203079
-    phi: 5.757635111049637
-    observer_bandwidth: 37.43971085932583
-    sync_gain: 9.999999999999997e-06
-    afc_step: 0.004649903419678416
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    afc_step: 0.0
+    c1: 22.474820030481006
+    c2: 135.5392940207035
+    k0: 470.1508089627001
+    k1: 86.94306509282664
+    phi: 1.856226071944962
+    observer_bandwidth: 190.29693422280894
+    sync_gain: 1.3945604900347601e-05
   synchroniser:
-    c1: 29.737842842544495
-    c2: 86.53882281439617
-    k0: 542.4848301778616
-    k1: 64.43196919203079
-    phi: 5.757635111049637
-    observer_bandwidth: 37.43971085932583
-    sync_gain: 9.999999999999997e-06
-    afc_step: 0.004649903419678416
+    pid_kd: 0.0
+    pid_ki: 0.1
+    pid_kp: 0.5
+    smc_epsilon: 2.4
+    smc_rate: 5.0
+    afc_step: 0.0
+    c1: 22.474820030481006
+    c2: 135.5392940207035
+    k0: 470.1508089627001
+    k1: 86.94306509282664
+    phi: 1.856226071944962
+    observer_bandwidth: 190.29693422280894
+    sync_gain: 1.3945604900347601e-05

@@ -51,65 +51,61 @@ procedure:
       high: 0.004
       scale: log
       unit: A/mm
-    afc_step:
-      low: 0.001
-      high: 10.0
-      scale: log
-      unit: A/m per sample
   held_at_defaults:
     pid_kd: 0.0
     pid_ki: 0.1
     pid_kp: 0.5
     smc_epsilon: 2.4
     smc_rate: 5.0
+    afc_step: 0.0
   design: evaluation 1 = core.methods.DEFAULTS clipped into the box; evaluation 2
     = the previously tuned gains of this method (warm start); then scrambled Sobol
     (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev =
     the rest) from the best; best of all kept
-  date: '2026-12-14T00:10:51+00:00'
-  best_cost: 0.514536
-  best_evaluation: 240
-  start_cost: 3.432287
+  date: '2026-12-14T00:46:39+00:00'
+  best_cost: 0.401261
+  best_evaluation: 223
+  start_cost: 1.515992
   evaluations: 240
   simulated_s: 15360.0
-  wall_s: 242.7
+  wall_s: 224.1
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 0.3018254389591888
-      sync_max_mm: 0.22411107070219952
-      final_mm: 0.010243170931741177
+      e_ss_mm: 0.17010611498882852
+      sync_max_mm: 0.19291887181792464
+      final_mm: 0.018518306836046272
       settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 0.2854416989585976
-      sync_max_mm: 0.17692024313573215
-      final_mm: 0.010143528448277551
+      e_ss_mm: 0.21453644962262428
+      sync_max_mm: 0.17661043338048754
+      final_mm: 0.005656592900316931
       settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 0.2425
-      e_ss_right_mm: 0.3018
-      sync_max_mm: 0.2241
-      sync_rms_mm: 0.0568
-      final_left_mm: 0.0102
-      final_right_mm: 0.0054
+      e_ss_left_mm: 0.148
+      e_ss_right_mm: 0.1701
+      sync_max_mm: 0.1929
+      sync_rms_mm: 0.0558
+      final_left_mm: 0.0185
+      final_right_mm: 0.0025
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.2425
-      peak_right_mm: 0.3018
+      peak_left_mm: 0.148
+      peak_right_mm: 0.1701
     2:
-      e_ss_left_mm: 0.2826
-      e_ss_right_mm: 0.2854
-      sync_max_mm: 0.1769
-      sync_rms_mm: 0.0595
-      final_left_mm: 0.0101
-      final_right_mm: 0.0072
+      e_ss_left_mm: 0.1892
+      e_ss_right_mm: 0.2145
+      sync_max_mm: 0.1766
+      sync_rms_mm: 0.0603
+      final_left_mm: 0.0037
+      final_right_mm: 0.0057
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.2826
-      peak_right_mm: 0.2854
+      peak_left_mm: 0.1892
+      peak_right_mm: 0.2145
 params:
   smc_left:
     pid_kd: 0.0
@@ -117,39 +113,39 @@ params:
     pid_kp: 0.5
     smc_epsilon: 2.4
     smc_rate: 5.0
-    c1: 64.2682582470221
-    c2: 230.64460778230435
-    k0: 0.5499881533401174
-    k1: 11.790108296682172
-    phi: 2.930373149953816
-    observer_bandwidth: 22.5402235423492
-    sync_gain: 6.085657214621697e-05
-    afc_step: 0.0010818827078891437
+    afc_step: 0.0
+    c1: 26.33418885702562
+    c2: 174.58845832874866
+    k0: 28.625603263816373
+    k1: 20.100366666574597
+    phi: 2.06710176842978
+    observer_bandwidth: 21.724960888909695
+    sync_gain: 3.9253907159500044e-05
   smc_right:
     pid_kd: 0.0
     pid_ki: 0.1
     pid_kp: 0.5
     smc_epsilon: 2.4
     smc_rate: 5.0
-    c1: 64.2682582470221
-    c2: 230.64460778230435
-    k0: 0.5499881533401174
-    k1: 11.790108296682172
-    phi: 2.930373149953816
-    observer_bandwidth: 22.5402235423492
-    sync_gain: 6.085657214621697e-05
-    afc_step: 0.0010818827078891437
+    afc_step: 0.0
+    c1: 26.33418885702562
+    c2: 174.58845832874866
+    k0: 28.625603263816373
+    k1: 20.100366666574597
+    phi: 2.06710176842978
+    observer_bandwidth: 21.724960888909695
+    sync_gain: 3.9253907159500044e-05
   synchroniser:
     pid_kd: 0.0
     pid_ki: 0.1
     pid_kp: 0.5
     smc_epsilon: 2.4
     smc_rate: 5.0
-    c1: 64.2682582470221
-    c2: 230.64460778230435
-    k0: 0.5499881533401174
-    k1: 11.790108296682172
-    phi: 2.930373149953816
-    observer_bandwidth: 22.5402235423492
-    sync_gain: 6.085657214621697e-05
-    afc_step: 0.0010818827078891437
+    afc_step: 0.0
+    c1: 26.33418885702562
+    c2: 174.58845832874866
+    k0: 28.625603263816373
+    k1: 20.100366666574597
+    phi: 2.06710176842978
+    observer_bandwidth: 21.724960888909695
+    sync_gain: 3.9253907159500044e-05

@@ -54,50 +54,50 @@ procedure:
     = the previously tuned gains of this method (warm start); then scrambled Sobol
     (seed 1) up to budget//2; then Nelder-Mead (scipy, adaptive, bounded, maxfev =
     the rest) from the best; best of all kept
-  date: '2026-12-14T00:14:16+00:00'
-  best_cost: 1.136692
-  best_evaluation: 220
-  start_cost: 1648.458278
+  date: '2026-12-14T00:26:50+00:00'
+  best_cost: 0.892977
+  best_evaluation: 238
+  start_cost: 1192.250852
   evaluations: 240
   simulated_s: 15360.0
-  wall_s: 202.7
+  wall_s: 195.0
 metrics:
   cost_parts:
     1:
-      e_ss_mm: 0.7669747123625771
-      sync_max_mm: 0.23669192216818977
-      final_mm: 0.02392092301206573
+      e_ss_mm: 0.5462459046059215
+      sync_max_mm: 0.2142843756312102
+      final_mm: 0.022907593580716288
       settling_s: 0.0
       diverged: false
     2:
-      e_ss_mm: 0.8163622601251967
-      sync_max_mm: 0.3688373595868026
-      final_mm: 0.01833766655236567
+      e_ss_mm: 0.5878122963719279
+      sync_max_mm: 0.35525956753828086
+      final_mm: 0.018268009776256533
       settling_s: 0.0
       diverged: false
   per_seed:
     1:
-      e_ss_left_mm: 0.7004
-      e_ss_right_mm: 0.767
-      sync_max_mm: 0.2367
-      sync_rms_mm: 0.054
-      final_left_mm: 0.0018
-      final_right_mm: 0.0239
+      e_ss_left_mm: 0.5045
+      e_ss_right_mm: 0.5462
+      sync_max_mm: 0.2143
+      sync_rms_mm: 0.0527
+      final_left_mm: 0.001
+      final_right_mm: 0.0229
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.7004
-      peak_right_mm: 0.767
+      peak_left_mm: 0.5045
+      peak_right_mm: 0.5462
     2:
-      e_ss_left_mm: 0.7536
-      e_ss_right_mm: 0.8164
-      sync_max_mm: 0.3688
-      sync_rms_mm: 0.0595
-      final_left_mm: 0.0093
+      e_ss_left_mm: 0.5256
+      e_ss_right_mm: 0.5878
+      sync_max_mm: 0.3553
+      sync_rms_mm: 0.0561
+      final_left_mm: 0.008
       final_right_mm: 0.0183
       settling_left_s: 0.0
       settling_right_s: 0.0
-      peak_left_mm: 0.7536
-      peak_right_mm: 0.8164
+      peak_left_mm: 0.5256
+      peak_right_mm: 0.5878
 params:
   smc_left:
     afc_step: 0.0
@@ -108,11 +108,11 @@ params:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-    c1: 2979.672620151089
-    c2: 46.435815653495915
-    smc_epsilon: 77593.15743593201
-    smc_rate: 208.76613435138555
-    observer_bandwidth: 108.08529825350593
+    c1: 2999.9999999999977
+    c2: 43.317391741216
+    smc_epsilon: 96421.27118830022
+    smc_rate: 202.46761628520701
+    observer_bandwidth: 109.5527048228571
   smc_right:
     afc_step: 0.0
     k0: 2.4
@@ -122,11 +122,11 @@ params:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-    c1: 2979.672620151089
-    c2: 46.435815653495915
-    smc_epsilon: 77593.15743593201
-    smc_rate: 208.76613435138555
-    observer_bandwidth: 108.08529825350593
+    c1: 2999.9999999999977
+    c2: 43.317391741216
+    smc_epsilon: 96421.27118830022
+    smc_rate: 202.46761628520701
+    observer_bandwidth: 109.5527048228571
   synchroniser:
     afc_step: 0.0
     k0: 2.4
@@ -136,8 +136,8 @@ params:
     pid_ki: 0.1
     pid_kp: 0.5
     sync_gain: 0.0002
-    c1: 2979.672620151089
-    c2: 46.435815653495915
-    smc_epsilon: 77593.15743593201
-    smc_rate: 208.76613435138555
-    observer_bandwidth: 108.08529825350593
+    c1: 2999.9999999999977
+    c2: 43.317391741216
+    smc_epsilon: 96421.27118830022
+    smc_rate: 202.46761628520701
+    observer_bandwidth: 109.5527048228571
