@@ -23,14 +23,7 @@ TARGETS = {
 }
 # Figures reached (lockstep, seed of the params file) where a target is not met; see the
 # comparison report. Keep the reason exact: it is what the closing note quotes.
-NOT_MET: dict[str, str] = {
-    'paper_sim': 'e_ss 0.888 / 0.897 mm > 0.5 mm at 20 mm/s (sync 0.185, final 0.015 mm, '
-                 'settling 0 s met)',
-    'bench_unloaded': 'e_ss 0.714 / 0.709 mm > 0.5 mm at 17 mm/s (sync 0.214, final 0.043 mm, '
-                      'settling 0 s met)',
-    'heavy_full_stroke': 'e_ss 0.688 / 0.726 mm > 0.5 mm at 13.3 mm/s (sync 0.220, final '
-                         '0.057 mm, settling 0 s met)',
-}
+NOT_MET: dict[str, str] = {}   # every row met (lockstep compare 2026-12-14, README)
 
 
 def _params(scenario):
