@@ -38,6 +38,14 @@ AFC (paper eq. 29): a periodic disturbance at ω_d is cancelled by
 with e the tracking error (m), λ the step size (A/m per sample), θ the phase advance that
 makes the plant's phase lag at ω_d harmless. Correction: the paper does not bound p, q; here
 |p|, |q| are limited to ``limit`` (A) so a drifting error cannot wind the canceller up.
+
+Stability (averaging over a period of ω_d, small λ): with φ_G the phase at ω_d of the closed
+loop from the canceller's output to the position (y = |G| sin(ω_d t + φ_G) for u_afc = sin ω_d t),
+p, q converge iff cos(φ_G − θ) > 0. θ = 0 suits a static plant (the unit test); in this loop
+φ_G measured −111° to −126° (tuned proposed_dz, holding and lifting), so θ = 0 lies outside
+the window and a small λ winds p, q up to ``limit`` over tens of seconds. ``tools/tune.py``
+therefore keeps the AFC off (λ = 0); a commissioning step that measures φ_G is what using it
+would need.
 """
 from __future__ import annotations
 
