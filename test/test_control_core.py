@@ -72,6 +72,20 @@ def test_eso_tracks_a_constant_speed_lift_without_bias(bandwidth):
     assert eso.disturbance == pytest.approx(aa[1] * speed - bb0 * u, abs=1e-6)
 
 
+def test_three_state_observer_tracks_a_model_ramp_without_bias():
+    # Without a disturbance state (the classic SMC's observer) a ramp is a model trajectory
+    # when bb0 u = aa1 v; the first-order hold must then be exact too, and z[3] stays 0.
+    aa, period, speed = (0.0, 3600.0, 96.0), 0.01, 0.015
+    bb0 = 8.0 * 3600.0
+    eso = ExtendedStateObserver(aa, bb0, bandwidth=30.0, period=period,
+                                estimate_disturbance=False)
+    eso.reset(0.0, 0.0)
+    for k in range(1, 1500):
+        eso.update(speed * k * period, aa[1] * speed / bb0)
+    assert eso.z[1] == pytest.approx(speed, abs=1e-9)
+    assert abs(eso.z[2]) < 1e-6 and eso.z[3] == 0.0
+
+
 def test_eso_poles_are_at_minus_bandwidth():
     eso = ExtendedStateObserver((0.0, 3600.0, 96.0), 31680.0, bandwidth=30.0, period=0.01)
     poles = np.log(np.linalg.eigvals(eso.error_dynamics).astype(complex)) / 0.01
