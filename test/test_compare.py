@@ -224,6 +224,30 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
     assert 'warm start' in again['procedure']['design']
 
 
+def test_a_tuned_file_that_cannot_warm_start_is_ignored_with_a_warning(tmp_path, capsys):
+    tuned = tmp_path / 'tuned'
+    tuned.mkdir()
+    good = {d.name: d.value(0.5) for d in tune.SEARCH_SPACES['pid']}
+    cases = {
+        'broken yaml': 'method: pid\nparams: [unclosed',
+        'other method': yaml.safe_dump({'method': 'smc', 'params': {'smc_left': good}}),
+        'params not a mapping': yaml.safe_dump({'method': 'pid', 'params': [1, 2]}),
+        'missing gain': yaml.safe_dump({'method': 'pid', 'params': {'smc_left': {'pid_kp': 1.0}}}),
+        'null gain': yaml.safe_dump({'method': 'pid', 'params': {'smc_left': {**good,
+                                                                              'pid_ki': None}}}),
+        'nan gain': yaml.safe_dump({'method': 'pid', 'params': {'smc_left': {**good,
+                                                                             'pid_kd': math.nan}}}),
+    }
+    for label, text in cases.items():
+        (tuned / 'pid.yaml').write_text(text)
+        assert tune.previous_gains('pid', tmp_path) is None, label
+        assert 'ignored as a warm start' in capsys.readouterr().err, label
+    (tuned / 'pid.yaml').write_text(yaml.safe_dump({'method': 'pid',
+                                                    'params': {'smc_left': good}}))
+    assert tune.previous_gains('pid', tmp_path) == pytest.approx(good)
+    assert tune.previous_gains('smc', tmp_path) is None          # no file for that method
+
+
 def test_held_gains_pin_what_a_method_does_not_search_at_the_core_defaults():
     assert tune.held_gains('smc')['phi'] == DEFAULTS['phi']
     assert 'c1' not in tune.held_gains('smc') and 'pid_kp' in tune.held_gains('smc')

@@ -236,3 +236,34 @@ def test_identified_model_guard_rejects_non_integrating_or_wrong_gain_models():
     assert not plausible_model(NominalModel(322.0, 186.0, 44.6, 382.0), nominal)[0]
     assert not plausible_model(NominalModel.valve_cylinder(40.0, 60.0, 0.8), nominal)[0]
     assert not plausible_model(NominalModel(0.0, -5.0, 10.0, 100.0), nominal)[0]
+
+
+def test_adopting_an_identified_model_scales_it_to_the_controllers_demand():
+    from segment_lift_ros.core.smc import NominalModel
+    nominal = NominalModel.valve_cylinder(8.8, 60.0, 0.8)
+    identified = NominalModel.valve_cylinder(7.5, 30.0, 0.3)      # per ampere beyond the dz
+    factor = methods.demand_gain_factor({'method': 'proposed_dz'}, 'left')   # 0.92
+    gain = methods.adopt_identified(identified, nominal, 'gain', factor)
+    assert (gain.aa0, gain.aa1, gain.aa2) == (nominal.aa0, nominal.aa1, nominal.aa2)
+    assert gain.bb0 / gain.aa1 == pytest.approx(7.5 * 0.92)
+    full = methods.adopt_identified(identified, nominal, 'full', factor)
+    assert full.aa1 == identified.aa1 and full.bb0 == pytest.approx(identified.bb0 * 0.92)
+    # without compensation the demand is the valve current: no scaling
+    plain = methods.adopt_identified(identified, nominal, 'gain',
+                                     methods.demand_gain_factor({'method': 'proposed'}, 'left'))
+    assert plain.bb0 / plain.aa1 == pytest.approx(7.5)
+    with pytest.raises(ValueError, match='kept out'):
+        methods.adopt_identified(NominalModel.valve_cylinder(40.0, 60.0, 0.8), nominal, 'gain',
+                                 factor)
+    with pytest.raises(ValueError, match='adapt mode'):
+        methods.adopt_identified(identified, nominal, 'both', factor)
+
+
+@pytest.mark.parametrize('width', [0.040, 0.05, -0.001])
+def test_a_dead_zone_at_or_beyond_the_rated_current_is_refused_by_the_controller(width):
+    params = {'method': 'proposed_dz', 'dead_zone_left': width}
+    with pytest.raises(ValueError, match='dead_zone_left'):
+        methods.demand_gain_factor(params, 'left')
+    with pytest.raises(ValueError, match='dead_zone_left'):
+        methods.build_controller(params, 'left')
+    assert methods.demand_gain_factor({**params, 'method': 'smc'}, 'left') == 1.0

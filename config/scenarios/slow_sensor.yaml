@@ -11,7 +11,8 @@ params:
       sample_period: 0.1
   displacement_filter:
     sensor_period: 0.1
-    process_noise: 1.0e-5          # m²/s⁵: a 10 Hz sensor needs a faster model (filtering.py)
+    process_noise: 1.0e-5          # m²/s⁵: the 10 Hz tuning of filtering.py's table (at least 1e-5;
+                                   # smoother velocity than the 3e-5 default: 1.1 vs 1.5 mm/s)
   lift_manager:
     default_speed: 0.007
     enable_on_start: true

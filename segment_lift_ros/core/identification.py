@@ -696,8 +696,10 @@ def effective_current(u: np.ndarray, dead_zone: float | np.ndarray) -> np.ndarra
     """The valve current beyond the dead zone, ``sign(u)·max(|u| − dz, 0)`` (A).
 
     Identify on it when the valve command carries dead-zone compensation (method
-    proposed_dz): the model then has the gain per *effective* ampere that the SMC's
-    nominal model uses. ``dead_zone`` (A) per column or scalar.
+    proposed_dz): the model then has the gain per ampere beyond the dead zone, the unit of
+    ``velocity_gain`` (the controller scales it to its own demand,
+    ``methods.demand_gain_factor``). Not D(i) of ``deadzone.py``, which is further divided
+    by (1 − w/I_r). ``dead_zone`` (A) per column or scalar.
     """
     u = np.asarray(u, dtype=float)
     dz = np.asarray(dead_zone, dtype=float)

@@ -22,7 +22,8 @@ from .baselines import PIDController
 from .deadzone import DeadZoneCompensator
 from .excitation import PRBS
 from .observers import AdaptiveFeedforward
-from .smc import ClassicSMC, NominalModel, SlidingModeController, SMCGains
+from .smc import (ClassicSMC, NominalModel, SlidingModeController, SMCGains,
+                  adapt_velocity_gain, plausible_model)
 from .synchronisation import DeviationCoupling, SingleNeuronPID, ValveMixer
 
 METHODS = ('pid', 'smc', 'proposed', 'proposed_dz')
@@ -95,7 +96,11 @@ def demand_gain_factor(params: dict[str, Any], side: str) -> float:
     p = merged(params)
     if p['method'] != 'proposed_dz':
         return 1.0
-    return 1.0 - float(_get(p, 'dead_zone', side)) / float(p['rated_current'])
+    width, rated = float(_get(p, 'dead_zone', side)), float(p['rated_current'])
+    if not 0.0 <= width < rated:
+        raise ValueError(f'dead_zone_{side} must lie in [0, rated_current = {rated:g} A), '
+                         f'got {width:g} A')
+    return 1.0 - width / rated
 
 
 def controller_model(params: dict[str, Any], side: str) -> NominalModel:
@@ -103,6 +108,26 @@ def controller_model(params: dict[str, Any], side: str) -> NominalModel:
     :func:`demand_gain_factor`."""
     model = nominal_model(params, side)
     return replace(model, bb0=model.bb0 * demand_gain_factor(params, side))
+
+
+def adopt_identified(identified: NominalModel, nominal: NominalModel, mode: str,
+                     demand_factor: float, tolerance: float = 3.0) -> NominalModel:
+    """The controller model to switch to for an identified model (adaptive controllers).
+
+    ``identified`` and ``nominal`` are per ampere beyond the dead zone (the identifier's and
+    ``velocity_gain``'s unit); the guard ``smc.plausible_model`` compares them. ``mode``
+    'gain' keeps the nominal poles and takes the identified velocity gain
+    (``smc.adapt_velocity_gain``), 'full' takes the whole model. The result is scaled to the
+    controller's own demand by ``demand_factor`` (:func:`demand_gain_factor`). Raises
+    ValueError (the controller keeps its model) for an implausible model or unknown mode.
+    """
+    if mode not in ('gain', 'full'):
+        raise ValueError(f"adapt mode must be 'gain' or 'full', got {mode!r}")
+    ok, reason = plausible_model(identified, nominal, tolerance)
+    if not ok:
+        raise ValueError(f'identified model kept out: {reason}')
+    model = adapt_velocity_gain(nominal, identified) if mode == 'gain' else identified
+    return replace(model, bb0=model.bb0 * float(demand_factor))
 
 
 def build_controller(params: dict[str, Any] | None, side: str):

@@ -22,8 +22,9 @@ linearly between y(k−1) and y(k) (first-order hold):
 
 with Φ = e^{(A−LC)T}, Γ_u = ∫₀ᵀ e^{(A−LC)τ} dτ B bb0, Γ_0 = ∫₀ᵀ e^{(A−LC)τ} dτ L and
 Γ_1 = ∫₀ᵀ e^{(A−LC)(T−τ)} L τ dτ, all from one matrix exponential. It keeps the poles at
-e^{−ω_o T} (stable for any ω_o·T), and a constant-velocity lift with constant d — a ramp, which
-the first-order hold reproduces exactly — is a fixed point with zero estimation error. An
+e^{−ω_o T} (stable for any ω_o·T), and (for an integrating model, aa0 = 0, as the nominal one)
+a constant-velocity lift with constant u and d — a ramp, which the first-order hold reproduces
+exactly — is a fixed point with zero estimation error. An
 earlier version held y(k) over the whole period (zero-order hold of both inputs); on a ramp that
 biased ÿ̂ by −0.53 mm/s² per mm/s of lift speed (−10.6 mm/s² at 20 mm/s, ω_o = 21.8 rad/s),
 which the sliding surface turned into a steady tracking error growing with the speed (0.75 mm

@@ -53,7 +53,8 @@ class NominalModel:
     def valve_cylinder(cls, velocity_gain: float, bandwidth: float, damping: float) -> 'NominalModel':
         """Velocity source behind a second-order lag (paper eq. 6): Y/U = K_v ω²/(s(s²+2ζωs+ω²)).
 
-        ``velocity_gain`` K_v in m/(s·A) (effective current), ``bandwidth`` ω in rad/s.
+        ``velocity_gain`` K_v in m/(s·A) per ampere of the model's input (the controller's
+        demand: ``methods.controller_model``), ``bandwidth`` ω in rad/s.
         """
         return cls(0.0, bandwidth ** 2, 2.0 * damping * bandwidth, velocity_gain * bandwidth ** 2)
 

@@ -37,8 +37,8 @@ FILTER_PARAMETERS = (
      1e-7, 0.01),
     ('process_noise', 3e-5, 'white-noise spectral density driving the model: jerk (m²/s⁵) '
      "for model 'ca', acceleration (m²/s³) for 'cv'; larger = less lag, noisier velocity. "
-     'The default keeps the lag of a 20 mm/s start within 0.2 mm at 100 Hz; with '
-     'sensor_period 0.1 use >= 1e-5 (see core/filtering.py)', 0.0, 1e3),
+     'The default keeps the lag of a 20 mm/s start within 0.2 mm at 100 Hz; never go '
+     'below 1e-5 with sensor_period 0.1 (see core/filtering.py)', 0.0, 1e3),
     ('gate_sigma', 6.0, 'spike gate: a sample is rejected when its innovation exceeds '
      'gate_sigma·sqrt(S) and gate_min_abs (standard deviations, -)', 1.0, 1e3),
     ('gate_min_abs', 0.002, 'innovations below this are never spikes (m)', 0.0, 1.2),

@@ -60,8 +60,8 @@ ESTIMATOR_PARAMETERS = (
      'over excitation_window is below this (A); 0 = always learn', 0.0, 0.04),
     ('excitation_window', 100, 'samples over which the input excitation is measured', 1, 100000),
     ('dead_zone_left', 0.0, 'valve dead zone removed from the left command before '
-     'identification (A): sign(u)·max(|u|-dz, 0), so b1 is per effective ampere as the SMC '
-     'nominal model; 0 = identify on the command itself', 0.0, 0.04),
+     'identification (A): sign(u)·max(|u|-dz, 0), so b1 is per ampere beyond the dead zone '
+     'as velocity_gain; 0 = identify on the command itself', 0.0, 0.04),
     ('dead_zone_right', 0.0, 'the same for the right valve (A)', 0.0, 0.04),
 )
 # Publishing and validity, changeable live: name, default, description, low, high.

@@ -74,18 +74,11 @@ class SMCControllerNode(Node):
             model = discrete_to_continuous(theta, self.period)
             if not hasattr(self.controller, 'set_model'):
                 return
-            from ..core.smc import NominalModel, adapt_velocity_gain, plausible_model
+            from ..core.smc import NominalModel
             identified = NominalModel(float(model.aa0), float(model.aa1), float(model.aa2),
                                       float(model.bb0))
-            ok, reason = plausible_model(identified, self.nominal, self.model_tolerance)
-            if not ok:
-                raise ValueError(f'identified model kept out: {reason}')
-            if self.adapt_mode == 'gain':
-                identified = adapt_velocity_gain(self.nominal, identified)
-            # identified per ampere beyond the dead zone, as velocity_gain; the controller's
-            # model is per ampere of its own demand (methods.demand_gain_factor)
-            identified = NominalModel(identified.aa0, identified.aa1, identified.aa2,
-                                      identified.bb0 * self.demand_factor)
+            identified = methods.adopt_identified(identified, self.nominal, self.adapt_mode,
+                                                  self.demand_factor, self.model_tolerance)
             previous = self.controller.model
             self.controller.set_model(identified)
             change = abs(identified.bb0 / previous.bb0 - 1.0)

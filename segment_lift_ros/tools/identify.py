@@ -394,7 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='reject samples beyond this many innovation RMS (default off)')
     p.add_argument('--dead-zone', type=float, nargs=2, default=None, metavar=('LEFT', 'RIGHT'),
                    help='valve dead zones (A) removed from the commands before identification '
-                        '(sign(u)·max(|u|-dz, 0)): b1 per effective ampere, as the SMC uses')
+                        '(sign(u)·max(|u|-dz, 0)): b1 per ampere beyond the dead zone, as '
+                        'velocity_gain')
     p.add_argument('--holdout', type=float, default=0.3, help='fraction held back for scoring')
     p.add_argument('--min-fit', type=float, default=ValidityLimits().min_fit,
                    help='free-run fit a model needs to be valid')

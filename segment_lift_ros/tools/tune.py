@@ -43,10 +43,11 @@ honestly, same procedure and budget on the nominal scenario):
   params file.
 * **Budget** ``B`` (default 80): evaluation 1 is the defaults (``core.methods.DEFAULTS``
   clipped into the box); with ``--warm-start`` (the default) evaluation 2 is the method's
-  previously tuned gains (``<config-dir>/tuned/<method>.yaml``, if there is one), so a
-  re-tuning after a change to the code continues from where the last one ended instead of
-  starting again — every method gets the same treatment, and a re-tuned method has had the
-  same total budget as every other; the rest of evaluations 2 … ⌊B/2⌋ are a scrambled Sobol
+  previously tuned gains (``<config-dir>/tuned/<method>.yaml``, if there is one and it is
+  a valid file of that method; needs B ≥ 4), so a re-tuning after a change to the code
+  continues from where the last one ended instead of starting again — every method gets the
+  same treatment (when every method is re-tuned together, each has had the same number of
+  tunings and evaluations); the rest of evaluations 2 … ⌊B/2⌋ are a scrambled Sobol
   sequence
   (``scipy.stats.qmc.Sobol``, seed ``seed``) over the box; the remaining ``B − ⌊B/2⌋`` go to
   Nelder–Mead (``scipy.optimize.minimize``, adaptive, bounds = the box, ``maxfev``) started
@@ -373,14 +374,29 @@ def worker_pool(jobs: int):
 
 
 def previous_gains(method: str, config_dir: str | Path | None = None) -> dict[str, float] | None:
-    """The searched gains of ``method``'s tuned file (``smc_left`` section), None if none."""
+    """The searched gains of ``method``'s tuned file (``smc_left`` section), None if none.
+
+    A file that cannot serve as a warm start — unreadable YAML, written for another method,
+    a searched gain missing or not a finite number — is reported on stderr and ignored (the
+    tuning then runs without a warm start), never fatal.
+    """
     from segment_lift_ros.paths import config_dir as shipped
     path = Path(config_dir if config_dir is not None else shipped()) / 'tuned' / f'{method}.yaml'
     if not path.is_file():
         return None
-    section = ((yaml.safe_load(path.read_text()) or {}).get('params') or {}).get('smc_left') or {}
-    gains = {d.name: float(section[d.name]) for d in SEARCH_SPACES[method] if d.name in section}
-    return gains if len(gains) == len(SEARCH_SPACES[method]) else None
+    try:
+        doc = yaml.safe_load(path.read_text())
+        if not isinstance(doc, dict) or doc.get('method') != method:
+            raise ValueError(f"not a tuned file of method {method!r}")
+        section = doc['params']['smc_left']
+        gains = {d.name: float(section[d.name]) for d in SEARCH_SPACES[method]}
+        if not all(math.isfinite(v) for v in gains.values()):
+            raise ValueError('a gain is not finite')
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+        print(f'segment-lift tune: warning: {path} ignored as a warm start: {err}',
+              file=sys.stderr)
+        return None
+    return gains
 
 
 def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded', seed: int = 1,
