@@ -17,8 +17,7 @@ from segment_lift_ros.core.batch import BatchRun
 from segment_lift_ros.core.methods import DEFAULTS, METHODS
 from segment_lift_ros.core.smc import ClassicSMC, SlidingModeController
 from segment_lift_ros.tools import compare, tune
-from segment_lift_ros.tools.batch import (batch_metrics, batch_run, method_overlay_from,
-                                          node_params_of, shorten)
+from segment_lift_ros.tools.batch import batch_metrics, batch_run, node_params_of, shorten
 from segment_lift_ros.tools.scenario import load_scenario, method_overlay
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -200,14 +199,14 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
     monkeypatch.setattr(paths, 'config_dir', lambda: tmp_path)
     overlay = method_overlay('pid')
     assert overlay['smc_left']['pid_kp'] == gains['pid_kp']
-    assert overlay == method_overlay_from('pid', tmp_path)
+    assert overlay == method_overlay('pid', tmp_path)
     monkeypatch.undo()
     # ...and a run with those gains (serial, this process) reproduces the tuned cost
     result = batch_metrics(load_scenario(str(scenario_file)), 'pid', seed=4,
                            config_dir=tmp_path)
     assert tune.cost(result)[0] == pytest.approx(best, abs=1e-6)
     params = node_params_of(load_scenario(str(scenario_file)),
-                            method_overlay_from('pid', tmp_path))
+                            method_overlay('pid', tmp_path))
     assert params['smc_right']['pid_ki'] == gains['pid_ki']
 
     # a re-tuning warm-starts from the tuned file: evaluation 2 is exactly the previous best
@@ -270,10 +269,10 @@ def test_shipped_params_carry_the_tuned_proposed_dz_gains():
                 (node, name)
 
 
-def test_method_overlay_from_without_a_tuned_file_only_switches_the_method(tmp_path):
-    assert method_overlay_from('smc', tmp_path) == {'all_controllers': {'method': 'smc'}}
+def test_method_overlay_with_a_config_dir_without_a_tuned_file_only_switches_the_method(tmp_path):
+    assert method_overlay('smc', tmp_path) == {'all_controllers': {'method': 'smc'}}
     with pytest.raises(ValueError):
-        method_overlay_from('lqr', tmp_path)
+        method_overlay('lqr', tmp_path)
 
 
 def test_batch_report_puts_project_figures_next_to_the_papers(tmp_path):

@@ -9,8 +9,8 @@ import pytest
 
 from segment_lift_ros.core.batch import BatchRun
 from segment_lift_ros.tools import sweep
-from segment_lift_ros.tools.batch import method_overlay_from, node_params_of
-from segment_lift_ros.tools.scenario import load_scenario, merge_overlays
+from segment_lift_ros.tools.batch import node_params_of, resolve_scenario
+from segment_lift_ros.tools.scenario import load_scenario, merge_overlays, method_overlay
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
@@ -45,7 +45,7 @@ def test_a_draw_reaches_the_plant_and_the_controllers_identified_dead_zone():
     draw = {'segment_mass': 2500.0, 'load_split': 0.70, 'dead_zone': [0.10, 0.02],
             'dead_zone_identification': [1.1, 0.9], 'noise_factor': 2.0,
             'leakage_factor': [3.0, 1.5], 'friction_factor': [0.7, 1.3], 'seed': 99}
-    overlay = merge_overlays(method_overlay_from('proposed_dz'),
+    overlay = merge_overlays(method_overlay('proposed_dz'),
                              sweep.draw_overrides(draw, base))
     params = node_params_of(sc, overlay)
     loop = BatchRun(params, sc.script, sc.duration).loop
@@ -81,7 +81,7 @@ def test_tiny_sweep_gives_percentiles_of_its_draws_and_repeats_for_a_seed(tmp_pa
     for key, target in doc['targets'].items():
         assert target['met'] == (doc['percentiles'][key]['p95'] <= sweep.TARGETS[key])
     assert doc['sim_per_wall'] > 0
-    short = sweep._scenario('bench_loaded', 0.15)
+    short = resolve_scenario('bench_loaded', 0.15)
     assert doc['sim_time'] == pytest.approx(4 * short.duration)
     data = json.loads((out / 'sweep.json').read_text())
     assert data['draws'] == 4 and set(data['percentiles']) == set(sweep.METRICS)

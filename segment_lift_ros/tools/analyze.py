@@ -115,18 +115,22 @@ def analyze_bags(paths: Sequence[str | Path], *, labels: Sequence[str] | None = 
 
 def json_document(results: list[dict], **parameters: float) -> dict:
     """The JSON file's content: version, definitions, parameters, runs (NaN -> null)."""
-    return _jsonable({'metrics_version': M.METRICS_VERSION, 'units': 'SI (m, s, A, Pa)',
+    return jsonable({'metrics_version': M.METRICS_VERSION, 'units': 'SI (m, s, A, Pa)',
                       'definitions': M.DEFINITIONS, 'parameters': parameters,
                       'runs': results})
 
 
-def _jsonable(value):
+def jsonable(value):
+    """Plain Python for JSON/YAML dumps: numpy scalars and arrays to numbers and lists,
+    non-finite floats to None, keys other than str/int to str (int keys stay: json.dumps
+    writes them as strings, YAML keeps them)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {(k if isinstance(k, (str, int)) else str(k)): jsonable(v)
+                for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.integer,)):
         return int(value)
     if isinstance(value, (float, np.floating)):

@@ -18,8 +18,6 @@ Python API:
   the analysis result of one run (``motions``, ``summary`` … as ``analyze_bags``) plus
   ``sim_time``, ``wall_time``, ``sim_per_wall``, ``seed``, ``refusals``;
 * :func:`batch_run` — the same run returning ``(RunData, info)`` for plots;
-* :func:`method_overlay_from` — ``scenario.method_overlay`` reading the tuned gains from
-  another config directory (tests, tuning into a scratch directory);
 * :func:`shorten` — a time-scaled copy of a scenario for quick tests.
 """
 from __future__ import annotations
@@ -34,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from segment_lift_ros.core import metrics as M
 from segment_lift_ros.core.batch import BatchRun
@@ -42,32 +39,14 @@ from segment_lift_ros.tools.bagdata import RunData
 from segment_lift_ros.tools.scenario import (Scenario, load_scenario, merge_overlays,
                                              method_overlay, run_params)
 
-__all__ = ['batch_metrics', 'batch_run', 'method_overlay_from', 'node_params_of', 'shorten',
+__all__ = ['batch_metrics', 'batch_run', 'node_params_of', 'resolve_scenario', 'shorten',
            'run_data_from_arrays', 'main']
 
 
-def _scenario(scenario: Scenario | str) -> Scenario:
-    return scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
-
-
-def method_overlay_from(method: str, config_dir: str | Path | None = None) -> dict[str, Any]:
-    """The params overlay of ``method`` with its tuned gains from ``config_dir/tuned``.
-
-    ``config_dir=None`` is exactly :func:`scenario.method_overlay` (the shipped config).
-    Otherwise the same merge is done with ``<config_dir>/tuned/<method>.yaml`` (missing file:
-    only the method switches).
-    """
-    if config_dir is None:
-        return method_overlay(method)
-    from segment_lift_ros.core.methods import METHODS
-    if method not in METHODS:
-        raise ValueError(f'unknown method {method!r}; known: {METHODS}')
-    overlay: dict[str, Any] = {'all_controllers': {'method': method}}
-    tuned = Path(config_dir) / 'tuned' / f'{method}.yaml'
-    if tuned.is_file():
-        data = yaml.safe_load(tuned.read_text()) or {}
-        overlay = merge_overlays(overlay, data.get('params') or {})
-    return overlay
+def resolve_scenario(scenario: Scenario | str, short: float | None = None) -> Scenario:
+    """A scenario object, name or YAML path, time-scaled by ``short`` (:func:`shorten`) if set."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
+    return shorten(sc, short) if short else sc
 
 
 def node_params_of(scenario: Scenario, overrides: dict | None = None) -> dict[str, dict]:
@@ -86,7 +65,7 @@ def shorten(scenario: Scenario | str, factor: float) -> Scenario:
     values scale too. Plant, disturbance and controller parameters are unchanged, and so are
     the metric definitions. ``path`` is None (it no longer is the file).
     """
-    base = _scenario(scenario)
+    base = resolve_scenario(scenario)
     if not (0.0 < factor <= 1.0):
         raise ValueError(f'shorten factor must lie in (0, 1], got {factor}')
     if factor == 1.0:
@@ -151,12 +130,12 @@ def batch_run(scenario: Scenario | str, method: str | None = None,
               label: str | None = None) -> tuple[RunData, dict[str, Any]]:
     """Run one scenario in batch mode; return (RunData, info).
 
-    Params: shipped ∘ scenario ∘ ``method_overlay_from(method, config_dir)`` (if a method is
+    Params: shipped ∘ scenario ∘ ``method_overlay(method, config_dir)`` (if a method is
     given) ∘ ``overrides`` ∘ ``{plant: {seed}}`` (if a seed is given). ``info``: scenario,
     method, seed, sim_time (s), wall_time (s), sim_per_wall, refusals.
     """
-    sc = _scenario(scenario)
-    layers = [method_overlay_from(method, config_dir) if method else None, overrides]
+    sc = resolve_scenario(scenario)
+    layers = [method_overlay(method, config_dir) if method else None, overrides]
     if seed is not None:
         layers.append({'plant': {'seed': int(seed)}})
     params = node_params_of(sc, merge_overlays(*layers))
@@ -218,11 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from segment_lift_ros.tools.analyze import _jsonable, format_table
+    from segment_lift_ros.tools.analyze import jsonable, format_table
     try:
-        scenario = load_scenario(args.scenario)
-        if args.short:
-            scenario = shorten(scenario, args.short)
+        scenario = resolve_scenario(args.scenario, args.short)
         result = batch_metrics(scenario, args.method, seed=args.seed, config_dir=args.config_dir)
     except (FileNotFoundError, ValueError) as err:
         print(f'segment-lift batch: error: {err}', file=sys.stderr)
@@ -235,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         print('refused commands:', *result['refusals'], sep='\n  ')
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(_jsonable(result), indent=2, allow_nan=False) + '\n')
+        args.json.write_text(json.dumps(jsonable(result), indent=2, allow_nan=False) + '\n')
         print(f'metrics written to {args.json}')
     return 0
 

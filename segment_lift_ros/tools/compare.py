@@ -40,6 +40,7 @@ import yaml
 
 from segment_lift_ros.core import metrics as M
 from segment_lift_ros.core.methods import METHODS
+from segment_lift_ros.tools.batch import resolve_scenario
 
 SCENARIOS = ('paper_sim', 'bench_unloaded', 'bench_loaded', 'compound_unloaded',
              'compound_loaded', 'slow_sensor', 'heavy_full_stroke')
@@ -85,17 +86,10 @@ DIVERGED_SYNC = 0.010       # m
 
 # --- running ------------------------------------------------------------------------------
 
-def _scenario(name: str, short: float | None):
-    from segment_lift_ros.tools.batch import shorten
-    from segment_lift_ros.tools.scenario import load_scenario
-    sc = load_scenario(name)
-    return shorten(sc, short) if short else sc
-
-
 def _batch_job(args: tuple) -> tuple:
     name, method, short, seed, config_dir = args
     from segment_lift_ros.tools.batch import batch_run
-    run, info = batch_run(_scenario(name, short), method, seed=seed, config_dir=config_dir)
+    run, info = batch_run(resolve_scenario(name, short), method, seed=seed, config_dir=config_dir)
     return name, method, run, info
 
 
@@ -131,11 +125,11 @@ def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process:
                   log, reanalyse: bool = False) -> dict[tuple, dict]:
     from segment_lift_ros.tools.analyze import analyze_bags
     from segment_lift_ros.tools.bagdata import load_run
-    from segment_lift_ros.tools.batch import method_overlay_from
+    from segment_lift_ros.tools.scenario import method_overlay
     from segment_lift_ros.tools.launcher import RunConfig, run
     done: dict[tuple, dict] = {}
     for name, method in pairs:
-        sc = _scenario(name, short)
+        sc = resolve_scenario(name, short)
         if sc.path is None:     # shortened: the run's scenario file, recorded with the bag
             sc.path = _write_scenario(sc, out_dir / 'scenarios' / f'{name}.yaml')
         bag = out_dir / 'bags' / f'{name}_{method}'
@@ -149,7 +143,7 @@ def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process:
         if bag.exists():
             shutil.rmtree(bag)
         config = RunConfig(scenario=sc, bag_dir=bag, seed=seed, single_process=single_process,
-                           overrides=method_overlay_from(method, config_dir),
+                           overrides=method_overlay(method, config_dir),
                            log_dir=None)
         started = time.monotonic()
         suite, orchestrator = run(config)
@@ -440,12 +434,12 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
                 reanalyse: bool = False, log=print) -> dict[str, Any]:
     """Run scenario × method, write OUT/report.md, report.json and plots; return the document."""
     from segment_lift_ros.tools import plots as P
-    from segment_lift_ros.tools.analyze import _jsonable
+    from segment_lift_ros.tools.analyze import jsonable
     for method in methods:
         if method not in METHODS:
             raise ValueError(f'unknown method {method!r}; known: {METHODS}')
     for name in scenarios:
-        _scenario(name, None)               # unknown scenario: error before any run
+        resolve_scenario(name)               # unknown scenario: error before any run
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     pairs = [(s, m) for s in scenarios for m in methods]
@@ -468,7 +462,7 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
     doc = build_report(results, mode='batch' if batch else 'lockstep', short=short, seed=seed,
                        methods=methods, scenarios=scenarios, plots=plots, config_dir=config_dir)
     doc['wall_time'] = time.monotonic() - started
-    (out / 'report.json').write_text(json.dumps(_jsonable(doc), indent=2, allow_nan=False) + '\n')
+    (out / 'report.json').write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False) + '\n')
     (out / 'report.md').write_text(render_markdown(doc))
     return doc
 

@@ -85,18 +85,20 @@ def node_params(content: dict[str, Any], node: str) -> dict[str, Any]:
     return (content.get(f'/**/{node}') or {}).get('ros__parameters', {}) or {}
 
 
-def method_overlay(method: str) -> dict[str, dict[str, Any]]:
+def method_overlay(method: str, config_dir: str | Path | None = None
+                   ) -> dict[str, dict[str, Any]]:
     """Params overlay selecting a control method with its tuned gains.
 
-    ``config/tuned/<method>.yaml`` (written by ``segment-lift tune``) holds per-node sections
-    (``smc_left``, ``smc_right``, ``synchroniser``); without it only the method switches.
+    ``<config_dir>/tuned/<method>.yaml`` (default: the shipped config; written by
+    ``segment-lift tune``) holds per-node sections (``smc_left``, ``smc_right``,
+    ``synchroniser``); without it only the method switches.
     """
     from ..core.methods import METHODS
-    from ..paths import config_dir
+    from ..paths import config_dir as shipped
     if method not in METHODS:
         raise ValueError(f'unknown method {method!r}; known: {METHODS}')
     overlay: dict[str, dict[str, Any]] = {'all_controllers': {'method': method}}
-    tuned = config_dir() / 'tuned' / f'{method}.yaml'
+    tuned = Path(config_dir if config_dir is not None else shipped()) / 'tuned' / f'{method}.yaml'
     if tuned.is_file():
         data = yaml.safe_load(tuned.read_text()) or {}
         for node, values in (data.get('params') or {}).items():

@@ -48,7 +48,7 @@ import numpy as np
 
 from segment_lift_ros.core.hydraulics import Disturbances, PlantParams
 from segment_lift_ros.core.sensor import SensorParams
-from segment_lift_ros.tools.scenario import Scenario, load_scenario
+from segment_lift_ros.tools.scenario import Scenario
 
 RANGES: dict[str, dict[str, Any]] = {
     'segment_mass': {'low': 0.0, 'high': 4000.0, 'unit': 'kg', 'law': 'uniform'},
@@ -67,12 +67,6 @@ RANGES: dict[str, dict[str, Any]] = {
 }
 TARGETS = {'e_ss_mm': 1.0, 'sync_max_mm': 1.0}      # p95 over all draws (issue)
 METRICS = ('e_ss_mm', 'sync_max_mm', 'sync_rms_mm', 'final_mm', 'settling_s', 'peak_mm')
-
-
-def _scenario(scenario: Scenario | str, short: float | None = None) -> Scenario:
-    from segment_lift_ros.tools.batch import shorten
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
-    return shorten(sc, short) if short else sc
 
 
 def nominal(scenario: Scenario) -> dict[str, Any]:
@@ -195,7 +189,8 @@ def run_sweep(draws: int = 200, method: str = 'proposed_dz', seed: int = 0,
               short: float | None = None, config_dir: str | Path | None = None,
               out: str | Path | None = None, log=print) -> dict[str, Any]:
     """Run the sweep; return the document (and write it with plots under ``out``)."""
-    sc = _scenario(scenario, short)
+    from segment_lift_ros.tools.batch import resolve_scenario
+    sc = resolve_scenario(scenario, short)
     base = nominal(sc)
     plan = make_draws(draws, seed)
     cfg = None if config_dir is None else str(config_dir)
@@ -261,9 +256,9 @@ def render_markdown(doc: dict[str, Any]) -> str:
 def write_outputs(doc: dict[str, Any], out: Path) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from segment_lift_ros.tools.analyze import _jsonable
+    from segment_lift_ros.tools.analyze import jsonable
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'sweep.json').write_text(json.dumps(_jsonable(doc), indent=2, allow_nan=False) + '\n')
+    (out / 'sweep.json').write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False) + '\n')
     (out / 'sweep.md').write_text(render_markdown(doc))
     rows = doc['rows']
     fig = Figure(figsize=(12, 7), dpi=100, layout='constrained')

@@ -83,6 +83,8 @@ import numpy as np
 import yaml
 
 from segment_lift_ros.core.methods import DEFAULTS, METHODS
+from segment_lift_ros.tools.analyze import jsonable
+from segment_lift_ros.tools.batch import resolve_scenario
 from segment_lift_ros.tools.scenario import Scenario, load_scenario
 
 DIVERGED_ERROR = 0.030      # m, |e| beyond which a run counts as diverged
@@ -259,7 +261,7 @@ def _job(args: tuple) -> dict[str, Any]:
 def evaluate_gains(method: str, gains: dict[str, float], scenario: Scenario | str = 'bench_loaded',
                    seeds: Sequence[int] = (1,), pool=None) -> dict[str, Any]:
     """Cost of one candidate: mean J over ``seeds`` (and the per-seed results)."""
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
+    sc = resolve_scenario(scenario)
     jobs = [(sc, method, dict(gains), int(s)) for s in seeds]
     runs = list(pool.map(_job, jobs)) if pool is not None else [_job(j) for j in jobs]
     return {'cost': float(np.mean([r['cost'] for r in runs])), 'runs': runs}
@@ -411,7 +413,7 @@ def tune(method: str, budget: int = 80, scenario: Scenario | str = 'bench_loaded
         raise ValueError(f'budget must be >= 1, got {budget}')
     if eval_seeds < 1:
         raise ValueError(f'eval_seeds must be >= 1, got {eval_seeds}')
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(str(scenario))
+    sc = resolve_scenario(scenario)
     space = SEARCH_SPACES[method]
     seeds = [int(seed) + i for i in range(eval_seeds)]
     result = TuneResult(method, sc.name, int(seed), seeds, int(budget), space)
@@ -504,22 +506,8 @@ def write_tuned(result: TuneResult, config_dir: str | Path | None = None) -> Pat
     header = (f'# Tuned gains of method {result.method!r}, written by `segment-lift tune`.\n'
               '# Procedure (same for every method): see procedure below and the docstring of\n'
               '# segment_lift_ros/tools/tune.py. Read by scenario.method_overlay().\n')
-    path.write_text(header + yaml.safe_dump(_plain(tuned_document(result)), sort_keys=False))
+    path.write_text(header + yaml.safe_dump(jsonable(tuned_document(result)), sort_keys=False))
     return path
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (np.floating,)):
-        return float(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _format_gains(gains: dict[str, float]) -> str:
@@ -553,11 +541,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from segment_lift_ros.tools.batch import shorten
     try:
-        scenario = load_scenario(args.scenario)
-        if args.short:
-            scenario = shorten(scenario, args.short)
+        scenario = resolve_scenario(args.scenario, args.short)
     except (FileNotFoundError, ValueError) as err:
         print(f'segment-lift tune: error: {err}', file=sys.stderr)
         return 1
@@ -585,10 +570,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  seed {run["seed"]}: {run["metrics"]}')
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        doc = {**_plain(tuned_document(result)),
+        doc = {**jsonable(tuned_document(result)),
                'history': [{'index': e.index, 'stage': e.stage, 'cost': e.cost, 'gains': e.gains,
                             'runs': e.runs} for e in result.evaluations]}
-        args.json.write_text(json.dumps(_plain(doc), indent=2) + '\n')
+        args.json.write_text(json.dumps(jsonable(doc), indent=2) + '\n')
         print(f'history written to {args.json}')
     if args.write:
         path = write_tuned(result, args.config_dir)
