@@ -41,6 +41,7 @@ import yaml
 from segment_lift_ros.core import metrics as M
 from segment_lift_ros.core.methods import METHODS
 from segment_lift_ros.tools.batch import resolve_scenario
+from segment_lift_ros.tools.tune import DIVERGED_ERROR, DIVERGED_SYNC
 
 SCENARIOS = ('paper_sim', 'bench_unloaded', 'bench_loaded', 'compound_unloaded',
              'compound_loaded', 'slow_sensor', 'heavy_full_stroke')
@@ -80,8 +81,6 @@ TARGETS: dict[str, dict[str, float]] = {
     'slow_sensor': {'e_ss': 1.0e-3, 'sync': 1.0e-3, 'final': 0.3e-3, 'settling': 5.0},
 }
 TARGET_METHOD = 'proposed_dz'
-DIVERGED_ERROR = 0.030      # m: |e| beyond this (or sync beyond DIVERGED_SYNC) faults the lift
-DIVERGED_SYNC = 0.010       # m
 
 
 # --- running ------------------------------------------------------------------------------

@@ -140,25 +140,14 @@ def draw_overrides(draw: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]
 
 
 def _draw_metrics(result: dict[str, Any]) -> dict[str, Any]:
+    from segment_lift_ros.tools.tune import worst_case
+    w = worst_case(result)
     s = result['summary']
-    motions = result.get('motions') or []
-    length = max([m['t_end'] - m['t_start'] for m in motions] or [math.nan])
-    peak = [float(v) for v in s['peak_error']]
-    e_ss, settle, final, unsettled = [], [], [], False
-    for j in range(2):
-        v = s['steady_state_error'][j]
-        if v is None or not math.isfinite(v):
-            v, unsettled = peak[j], True
-        e_ss.append(v)
-        t = s['settling_time'][j]
-        settle.append(t if t is not None and math.isfinite(t) else length)
-        f = s['final_error'][j]
-        final.append(f if f is not None and math.isfinite(f) else peak[j])
-    return {'e_ss_mm': 1e3 * max(e_ss), 'e_ss_left_mm': 1e3 * e_ss[0],
-            'e_ss_right_mm': 1e3 * e_ss[1], 'sync_max_mm': 1e3 * s['sync_max'],
-            'sync_rms_mm': 1e3 * s['sync_rms'], 'final_mm': 1e3 * max(final),
-            'settling_s': max(settle), 'peak_mm': 1e3 * max(peak), 'unsettled': unsettled,
-            'motions': len(motions)}
+    return {'e_ss_mm': 1e3 * max(w['e_ss']), 'e_ss_left_mm': 1e3 * w['e_ss'][0],
+            'e_ss_right_mm': 1e3 * w['e_ss'][1], 'sync_max_mm': 1e3 * w['sync'],
+            'sync_rms_mm': 1e3 * s['sync_rms'], 'final_mm': 1e3 * max(w['final']),
+            'settling_s': max(w['settling']), 'peak_mm': 1e3 * max(w['peak']),
+            'unsettled': w['unsettled'], 'diverged': w['diverged'], 'motions': w['motions']}
 
 
 def _job(args: tuple) -> dict[str, Any]:
@@ -216,8 +205,7 @@ def run_sweep(draws: int = 200, method: str = 'proposed_dz', seed: int = 0,
         'ranges': RANGES, 'nominal': base,
         'percentiles': stats, 'targets': targets,
         'unsettled_draws': int(sum(r['metrics']['unsettled'] for r in rows)),
-        'diverged_draws': int(sum(r['metrics']['peak_mm'] > 30.0
-                                  or r['metrics']['sync_max_mm'] > 10.0 for r in rows)),
+        'diverged_draws': int(sum(r['metrics']['diverged'] for r in rows)),
         'sim_time': sim, 'wall_time': wall, 'sim_per_wall': sim / wall if wall > 0 else math.inf,
         'jobs': jobs,
         'rows': rows,

@@ -169,15 +169,22 @@ def _finite(value) -> bool:
     return value is not None and isinstance(value, (int, float)) and math.isfinite(value)
 
 
-def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
-    """J of one analysed run (``batch_metrics`` / ``analyze_bags`` dict); (J, parts in mm, s)."""
+def worst_case(result: dict[str, Any]) -> dict[str, Any]:
+    """Per-cylinder figures of one analysed run with the cost's substitutions (SI units).
+
+    A cylinder that never settles counts its peak error as e_ss (``unsettled``) and the
+    motion's length as its settling time; a missing final error counts the peak error; a run
+    without motions has infinite peak and sync. ``diverged``: peak > DIVERGED_ERROR, sync >
+    DIVERGED_SYNC or anything non-finite. Shared by :func:`cost` and the sweep.
+    """
     summary = result['summary']
     motions = result.get('motions') or []
     peak = [float(v) for v in summary['peak_error']] if motions else [math.inf, math.inf]
-    e_ss, settle, final = [], [], []
+    e_ss, settle, final, unsettled = [], [], [], False
     length = max([m['t_end'] - m['t_start'] for m in motions] or [math.inf])
     for j in range(2):
         value = summary['steady_state_error'][j] if motions else math.nan
+        unsettled = unsettled or not _finite(value)
         e_ss.append(value if _finite(value) else peak[j])
         value = summary['settling_time'][j] if motions else math.nan
         settle.append(value if _finite(value) else length)
@@ -186,12 +193,20 @@ def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
     sync = float(summary['sync_max']) if motions else math.inf
     diverged = (not all(math.isfinite(p) for p in peak) or max(peak) > DIVERGED_ERROR
                 or not math.isfinite(sync) or sync > DIVERGED_SYNC)
-    parts = {'e_ss_mm': 1e3 * max(e_ss), 'sync_max_mm': 1e3 * sync,
-             'final_mm': 1e3 * max(final), 'settling_s': max(settle), 'diverged': bool(diverged)}
+    return {'e_ss': e_ss, 'settling': settle, 'final': final, 'peak': peak, 'sync': sync,
+            'unsettled': unsettled, 'diverged': bool(diverged), 'motions': len(motions)}
+
+
+def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+    """J of one analysed run (``batch_metrics`` / ``analyze_bags`` dict); (J, parts in mm, s)."""
+    w = worst_case(result)
+    parts = {'e_ss_mm': 1e3 * max(w['e_ss']), 'sync_max_mm': 1e3 * w['sync'],
+             'final_mm': 1e3 * max(w['final']), 'settling_s': max(w['settling']),
+             'diverged': w['diverged']}
     terms = [parts['e_ss_mm'], parts['sync_max_mm'], FINAL_WEIGHT * parts['final_mm'],
              SETTLING_WEIGHT * max(0.0, parts['settling_s'] - SETTLING_ALLOWANCE)]
     j_value = sum(t if math.isfinite(t) else 1.0e4 for t in terms)
-    if diverged:
+    if w['diverged']:
         j_value += DIVERGED_PENALTY
     return float(j_value), parts
 
