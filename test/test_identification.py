@@ -366,23 +366,6 @@ def test_identify_tool_refuses_bad_input_and_writes_nothing(tmp_path, capsys):
     assert identify.main([str(bad), '--methods', 'lms']) == 2
 
 
-def test_excitation_signals_for_identification_runs():
-    from segment_lift_ros.core.identification import excitation_signal
-    prbs = excitation_signal('prbs', 10.0, 0.01, 0.004, hold=0.2, seed=3)
-    assert prbs.size == 1000 and set(np.unique(prbs)) == {-0.004, 0.004}
-    switches = np.flatnonzero(np.diff(prbs)) + 1
-    assert np.all(switches % 20 == 0)                      # only every 0.2 s
-    sweep = excitation_signal('chirp', 20.0, 0.01, 0.002, f0=0.1, f1=5.0)
-    assert np.max(np.abs(sweep)) <= 0.002 + 1e-12 and sweep[0] == pytest.approx(0.0, abs=1e-9)
-    # Instantaneous frequency rises: zero crossings get denser towards the end.
-    crossings = np.flatnonzero(np.diff(np.sign(sweep)) != 0)
-    assert np.sum(crossings > 1500) > 3 * np.sum(crossings < 500)
-    with pytest.raises(ValueError):
-        excitation_signal('sine', 1.0, 0.01, 0.001)
-    with pytest.raises(ValueError):
-        excitation_signal('chirp', 1.0, 0.01, 0.001, f1=80.0)
-
-
 def test_effective_current_removes_the_dead_zone():
     from segment_lift_ros.core.identification import effective_current
     u = np.array([[-0.01, 0.002], [0.003, -0.0035], [0.0, 0.04]])

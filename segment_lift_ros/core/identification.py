@@ -706,35 +706,3 @@ def effective_current(u: np.ndarray, dead_zone: float | np.ndarray) -> np.ndarra
     if np.any(dz < 0) or not np.all(np.isfinite(dz)):
         raise ValueError(f'dead zone must be finite and >= 0, got {dead_zone}')
     return np.sign(u) * np.maximum(np.abs(u) - dz, 0.0)
-
-
-# --- excitation for identification experiments ---------------------------------------------
-
-EXCITATIONS = ('prbs', 'chirp')
-
-
-def excitation_signal(kind: str, duration: float, dt: float, amplitude: float, *,
-                      hold: float = 0.2, f0: float = 0.05, f1: float = 2.0,
-                      seed: int = 0) -> np.ndarray:
-    """Valve-current excitation (A) to add to a position-holding controller's output.
-
-    ``prbs``: ±amplitude, a new random sign every ``hold`` s (seeded; spectrum flat up to
-    about 1/(2·hold) Hz). ``chirp``: amplitude·sin of a linear sweep f0 → f1 Hz over the
-    duration. Returns ``round(duration/dt)`` samples, sample k applied over [k·dt, (k+1)·dt).
-    """
-    if kind not in EXCITATIONS:
-        raise ValueError(f'kind must be one of {EXCITATIONS}, got {kind!r}')
-    if not (duration > 0 and dt > 0 and np.isfinite(amplitude) and amplitude >= 0):
-        raise ValueError('duration and dt must be > 0 and amplitude finite and >= 0')
-    n = int(round(duration / dt))
-    t = np.arange(n) * dt
-    if kind == 'prbs':
-        if not hold >= dt:
-            raise ValueError(f'hold must be >= dt, got {hold}')
-        per = max(int(round(hold / dt)), 1)
-        signs = np.random.default_rng(seed).choice([-1.0, 1.0], size=n // per + 1)
-        return amplitude * np.repeat(signs, per)[:n]
-    if not (0 < f0 < f1 <= 0.5 / dt):
-        raise ValueError(f'need 0 < f0 < f1 <= Nyquist {0.5 / dt} Hz, got {f0}, {f1}')
-    from scipy.signal import chirp
-    return amplitude * chirp(t, f0=f0, t1=max(t[-1], dt), f1=f1, method='linear', phi=-90)
