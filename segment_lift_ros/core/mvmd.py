@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .signals import as_channels
+
 INITS = ('uniform', 'zero', 'random')
 
 
@@ -85,13 +87,7 @@ def mvmd(signal: np.ndarray, K: int, alpha: float = 2000.0, tau: float = 0.0,
     there. ``alpha``: bandwidth penalty; ``tau``: dual step (0 = noise slack, exact
     reconstruction not enforced); ``dc``: keep mode 0 at ω = 0.
     """
-    x = np.asarray(signal, dtype=float)
-    single = x.ndim == 1
-    X = x[:, None] if single else x
-    if X.ndim != 2 or X.shape[0] < 8:
-        raise ValueError(f'expected (N,) or (N, C) with N >= 8, got {x.shape}')
-    if not np.all(np.isfinite(X)):
-        raise ValueError('signal contains NaN or inf')
+    X, single = as_channels(signal, minimum=8)
     if K < 1:
         raise ValueError(f'K must be >= 1, got {K}')
     if init not in INITS:

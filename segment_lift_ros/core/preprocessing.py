@@ -33,21 +33,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import butter, medfilt, savgol_filter, sosfilt, sosfilt_zi, sosfiltfilt
 
+from .signals import as_channels, as_signal
+
 
 def default_cutoff(fs: float) -> float:
     """Default low-pass cut-off (Hz): fs/8 (1.25 Hz at the bench's 10 Hz)."""
     return fs / 8.0
-
-
-def _check_signal(x: np.ndarray, minimum: int = 16) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 1:
-        raise ValueError(f'expected a 1-D signal, got shape {x.shape}')
-    if x.size < minimum:
-        raise ValueError(f'signal has {x.size} samples, needs at least {minimum}')
-    if not np.all(np.isfinite(x)):
-        raise ValueError('signal contains NaN or inf')
-    return x
 
 
 def _butter_sos(fs: float, cutoff: float, order: int) -> np.ndarray:
@@ -60,7 +51,7 @@ def median_lowpass(x: np.ndarray, fs: float, cutoff: float, kernel: int = 5,
                    order: int = 4) -> np.ndarray:
     """Median filter (``kernel`` samples, removes spikes) then zero-phase Butterworth
     (``order``, ``cutoff`` Hz; forward-backward, so the magnitude order doubles, no lag)."""
-    x = _check_signal(x)
+    x = as_signal(x)
     if kernel % 2 != 1 or kernel < 1:
         raise ValueError(f'kernel must be an odd number of samples, got {kernel}')
     padded = np.concatenate([np.full(kernel // 2, x[0]), x, np.full(kernel // 2, x[-1])])
@@ -72,7 +63,7 @@ def causal_median_lowpass(x: np.ndarray, fs: float, cutoff: float, kernel: int =
                           order: int = 2) -> np.ndarray:
     """Running median over the last ``kernel`` samples, then a causal Butterworth: what an
     online filter could do (it lags the signal; the identification sees that lag)."""
-    x = _check_signal(x)
+    x = as_signal(x)
     if kernel < 1:
         raise ValueError(f'kernel must be >= 1, got {kernel}')
     padded = np.concatenate([np.full(kernel - 1, x[0]), x])
@@ -103,7 +94,7 @@ def kalman_smooth(x: np.ndarray, fs: float, bandwidth: float | None = None,
     MAD/0.6745/√6). ``gate``: a sample whose innovation exceeds gate·√S is not used
     (spike), None = use all.
     """
-    x = _check_signal(x, minimum=4)
+    x = as_signal(x, minimum=4)
     dt = 1.0 / fs
     if measurement_std is None:
         d2 = np.diff(x, 2)
@@ -223,13 +214,7 @@ def paper_pipeline(y: np.ndarray, fs: float, config: PipelineConfig = PipelineCo
     from segment_lift_ros.core.mvmd import mvmd
     from segment_lift_ros.core.tvfemd import tvf_emd
 
-    y = np.asarray(y, dtype=float)
-    single = y.ndim == 1
-    Y = y[:, None] if single else y
-    if Y.ndim != 2 or Y.shape[0] < 64:
-        raise ValueError(f'expected (N,) or (N, C) with N >= 64, got {y.shape}')
-    if not np.all(np.isfinite(Y)):
-        raise ValueError('signal contains NaN or inf')
+    Y, single = as_channels(y, minimum=64)
     if config.selection not in ('kurtosis', 'residue'):
         raise ValueError(f"selection must be 'kurtosis' or 'residue', got {config.selection!r}")
     cutoff = config.cutoff if config.cutoff is not None else default_cutoff(fs)

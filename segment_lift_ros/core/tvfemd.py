@@ -40,6 +40,8 @@ from scipy.interpolate import BSpline, PchipInterpolator
 from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.signal import hilbert
 
+from .signals import as_signal
+
 
 def find_extrema(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Indices of the local minima and maxima of ``x`` (interior points only).
@@ -316,11 +318,7 @@ def tvf_emd(x: np.ndarray, max_imf: int = 5, thresh_bwr: float = 0.1, bsp_order:
 
     thresh_bwr: bandwidth-ratio threshold ξ; bsp_order: B-spline order n (reference 26).
     """
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 1 or x.size < 16:
-        raise ValueError(f'expected a 1-D signal of at least 16 samples, got {x.shape}')
-    if not np.all(np.isfinite(x)):
-        raise ValueError('signal contains NaN or inf')
+    x = as_signal(x, minimum=16)
     if max_imf < 1:
         raise ValueError(f'max_imf must be >= 1, got {max_imf}')
     n = x.size
