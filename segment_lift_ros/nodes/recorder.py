@@ -44,6 +44,7 @@ from pathlib import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
 
 from segment_lift_ros.bagio import msgdefs
 from segment_lift_ros.bagio.metadata import (RUN_CONFIG_RECORD, dump_qos_profiles,
@@ -172,14 +173,12 @@ class RecorderNode(Node):
         self._thread.start()
         self._progress_pub = None
         self._progress_source = ''
+        self._ready_sent = False
         if p['progress_topic']:
-            from std_msgs.msg import Header
             # latched: a plant that matches late still gets the last acknowledgement
             self._progress_pub = self.create_publisher(Header, p['progress_topic'], LATCHED_QOS)
-            self._ready_sent = False
             self._progress_source = (self._namespace.rstrip('/') + '/'
                                      + p['progress_source'].lstrip('/'))
-            self._progress_msg = Header
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover()
         self._timer = self.create_timer(p['discovery_period'], self._discover,
@@ -238,7 +237,7 @@ class RecorderNode(Node):
         if self._progress_source not in subs or any(
                 s.get_publisher_count() < 1 for s in subs.values()):
             return
-        msg = self._progress_msg()
+        msg = Header()
         msg.frame_id = 'ready'
         self._progress_pub.publish(msg)
         self._ready_sent = True
@@ -271,7 +270,7 @@ class RecorderNode(Node):
         append = self._queue.append
         now = self.get_clock().now
         if name == self._progress_source and self._progress_pub is not None:
-            publish, header = self._progress_pub.publish, self._progress_msg
+            publish, header = self._progress_pub.publish, Header
             stamp_of = msgdefs.header_stamp_ns
 
             def on_source_message(data: bytes) -> None:
