@@ -265,5 +265,24 @@ def paper_pipeline(y: np.ndarray, fs: float, config: PipelineConfig = PipelineCo
                           centre_frequencies=freqs, useful_mode=useful_mode, timings=timings)
 
 
-__all__ = ['PipelineConfig', 'PipelineResult', 'causal_median_lowpass', 'default_cutoff',
-           'kalman_smooth', 'kurtosis', 'median_lowpass', 'paper_pipeline']
+DENOISERS = ('none', 'lowpass', 'causal', 'paper')
+
+
+def denoise(y: np.ndarray, fs: float, mode: str, cutoff: float | None = None) -> np.ndarray:
+    """``y`` (N, C) denoised per channel by ``mode`` (units kept): 'none'; 'lowpass' =
+    :func:`median_lowpass` (zero-phase); 'causal' = :func:`causal_median_lowpass`; 'paper' =
+    :func:`paper_pipeline`. ``cutoff`` (Hz) defaults to :func:`default_cutoff`."""
+    if mode not in DENOISERS:
+        raise ValueError(f'denoising mode must be one of {DENOISERS}, got {mode!r}')
+    if mode == 'none':
+        return y
+    fc = cutoff if cutoff is not None else default_cutoff(fs)
+    if mode == 'paper':
+        return paper_pipeline(y, fs, PipelineConfig(cutoff=fc)).y
+    one = median_lowpass if mode == 'lowpass' else causal_median_lowpass
+    return np.column_stack([one(y[:, j], fs, fc) for j in range(y.shape[1])])
+
+
+__all__ = ['DENOISERS', 'PipelineConfig', 'PipelineResult', 'causal_median_lowpass',
+           'default_cutoff', 'denoise', 'kalman_smooth', 'kurtosis', 'median_lowpass',
+           'paper_pipeline']

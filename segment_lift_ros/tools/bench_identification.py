@@ -67,15 +67,9 @@ def bench_like_record(seed: int, n: int = 3000) -> dict[str, np.ndarray]:
 
 
 def preprocess_alternatives(y: np.ndarray, fs: float) -> dict[str, np.ndarray]:
+    """``y`` (N, 2) under every denoising mode of ``preprocessing.denoise``."""
     from segment_lift_ros.core import preprocessing as pp
-    fc = pp.default_cutoff(fs)
-    return {
-        'none': y,
-        'paper': pp.paper_pipeline(y, fs).y,
-        'lowpass': np.column_stack([pp.median_lowpass(y[:, j], fs, fc) for j in range(2)]),
-        'causal': np.column_stack([pp.causal_median_lowpass(y[:, j], fs, fc)
-                                   for j in range(2)]),
-    }
+    return {mode: pp.denoise(y, fs, mode) for mode in pp.DENOISERS}
 
 
 def held_back_errors(u: np.ndarray, y_used: np.ndarray, y_true: np.ndarray, method: str,

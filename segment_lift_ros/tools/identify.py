@@ -37,9 +37,9 @@ from segment_lift_ros.core.identification import (METHODS, ArxStructure, Estimat
                                                   run_estimator, simulate, simulation_fit)
 from segment_lift_ros.core.model_conversion import (ValidityLimits, discrete_to_continuous,
                                                     model_is_valid)
+from segment_lift_ros.core.preprocessing import DENOISERS as PREPROCESS
 
 SIDES = ('left', 'right')
-PREPROCESS = ('none', 'lowpass', 'causal', 'paper')
 MODEL_FIELDS = ('a1', 'a2', 'a3', 'b1', 'd')
 # Topics relative to the namespace (segment_lift_ros.contract; not imported: it needs rclpy).
 TOPIC_Y = 'filtered/displacement'
@@ -192,14 +192,7 @@ def preprocess(data: IdentificationData, mode: str, cutoff: float | None = None
         return data
     fs = 1.0 / data.dt
     fc = cutoff if cutoff is not None else preprocessing.default_cutoff(fs)
-    if mode == 'lowpass':
-        y = np.column_stack([preprocessing.median_lowpass(data.y[:, j], fs, fc)
-                             for j in range(2)])
-    elif mode == 'causal':
-        y = np.column_stack([preprocessing.causal_median_lowpass(data.y[:, j], fs, fc)
-                             for j in range(2)])
-    else:
-        y = preprocessing.paper_pipeline(data.y, fs, preprocessing.PipelineConfig(cutoff=fc)).y
+    y = preprocessing.denoise(data.y, fs, mode, fc)
     out = replace(data, y=y, y_measured=data.y_measured)
     out.notes = data.notes + [f'pre-processing: {mode} (cut-off {fc:.3g} Hz)']
     return out
