@@ -1,10 +1,10 @@
-"""The topic and service contract (DESIGN §3): names, QoS, and message <-> numpy helpers.
+"""The topic and service contract (docs/contract.md): rclpy QoS and message <-> numpy helpers.
 
-This is the one place topic names, joint names and message layouts live. Every node and
+Names and QoS choices live in the ROS-free ``names`` module; message layouts live here. Every node and
 tool converts messages here, at the edge, so the core only ever sees numpy arrays in SI
 units with joint order (left, right).
 
-Contract details beyond DESIGN §3 (documented in the README):
+Contract details beyond the base contract (docs/contract.md):
 
 * ``reference`` with **no points** means "no motion authority": controllers output zero
   current and reset their integrators, the synchroniser sends zero valve current. The lift
@@ -27,53 +27,28 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-DEFAULT_NAMESPACE = '/lift'
-JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
-SIDES: tuple[str, str] = ('left', 'right')
-MODEL_FIELDS: tuple[str, ...] = ('a1', 'a2', 'a3', 'b1', 'd')
-
-# Topics, relative to the node namespace (default /lift).
-PLANT_DISPLACEMENT = 'plant/displacement'
-FILTERED_DISPLACEMENT = 'filtered/displacement'
-REFERENCE = 'reference'
-VALVE_COMMAND = 'valve_command'
-COMMAND = 'command'
-STATE = 'state'
-STATUS = 'status'
-IN_POSITION = 'in_position'
-CLOCK = '/clock'
-# Extra plant outputs (not in DESIGN §3, documented in the README): chamber pressures.
-PLANT_PRESSURES = 'plant/pressures'
-# displacement_filter diagnostics (DiagnosticArray, LATCHED_QOS): sample counts.
-FILTER_STATUS = 'filter/status'
-# identifier diagnostics (DiagnosticArray, LATCHED_QOS): per-side fit quality and validity.
-IDENTIFICATION_STATUS = 'identification/status'
+from .names import (CLOCK, COMMAND, DEFAULT_NAMESPACE, FILTER_STATUS,  # noqa: F401
+                    FILTERED_DISPLACEMENT, IDENTIFICATION_STATUS, IN_POSITION, JOINT_NAMES,
+                    MODEL_FIELDS, PLANT_DISPLACEMENT, PLANT_PRESSURES, PLANT_TRUE_DISPLACEMENT,
+                    PRESSURE_JOINTS, RECORDER_PROGRESS, REFERENCE, SIDES, SRV_ENABLE,
+                    SRV_ESTOP, SRV_PLANT_START, SRV_RESET, SRV_STOP, STATE, STATUS,
+                    SYNCHRONISER_STATUS, VALVE_COMMAND, QosSpec, effort_topic, model_topic,
+                    side_index)
+from . import names
 
 
-def model_topic(side: str) -> str:
-    """``<side>/model``: identifier -> smc_controller, Float64MultiArray [a1, a2, a3, b1, d]."""
-    check_side(side)
-    return f'{side}/model'
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """The rclpy QoS profile of a :class:`names.QosSpec`."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+                      reliability=(ReliabilityPolicy.RELIABLE if spec.reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                                  else DurabilityPolicy.VOLATILE))
 
 
-def effort_topic(side: str) -> str:
-    """``<side>/control_effort``: smc_controller -> synchroniser, valve current (A)."""
-    check_side(side)
-    return f'{side}/control_effort'
-
-
-# Services, relative to the node namespace.
-SRV_ENABLE = 'enable'
-SRV_STOP = 'stop'
-SRV_ESTOP = 'estop'
-SRV_RESET = 'reset'
-
-LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LOOP_QOS = qos_profile(names.LOOP_QOS)
+LATCHED_QOS = qos_profile(names.LATCHED_QOS)
+CLOCK_QOS = qos_profile(names.CLOCK_QOS)
 
 
 class ContractError(ValueError):
@@ -81,13 +56,11 @@ class ContractError(ValueError):
 
 
 def check_side(side: str) -> str:
-    if side not in SIDES:
-        raise ContractError(f'side must be one of {SIDES}, got {side!r}')
-    return side
-
-
-def side_index(side: str) -> int:
-    return SIDES.index(check_side(side))
+    """``side`` if it is 'left' or 'right', else ContractError."""
+    try:
+        return names.check_side(side)
+    except ValueError as err:
+        raise ContractError(str(err)) from None
 
 
 # --- time -----------------------------------------------------------------------------
@@ -99,10 +72,6 @@ def stamp_to_ns(stamp: Time) -> int:
 def ns_to_stamp(ns: int) -> Time:
     ns = int(ns)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def stamp_to_sec(stamp: Time) -> float:
-    return stamp_to_ns(stamp) * 1e-9
 
 
 def sec_to_ns(seconds: float) -> int:

@@ -1,6 +1,11 @@
-"""Shared node plumbing: parameter declaration with descriptors, and the spin loop.
+"""Shared node plumbing: the parameter tables, the rate-limited problem log, the spin loop.
 
-DESIGN §8: MultiThreadedExecutor is unusably slow here and ``EventsExecutor.spin()`` neither
+Every node declares its parameters from a table of :class:`Param` rows (name, default,
+description, unit, range, read-only) through :func:`declare_table`, so ``ros2 param
+describe`` gives the unit and range of each. Every node reports bad input through one
+:class:`ProblemLog` (counted, remembered, logged at most once per kind per interval).
+
+docs/design.md §8: MultiThreadedExecutor is unusably slow here and ``EventsExecutor.spin()`` neither
 idles nor returns on SIGINT, so every executable drives an EventsExecutor with
 ``spin_once`` in a ``rclpy.ok()`` loop and exits cleanly on Ctrl-C or external shutdown.
 """
@@ -9,6 +14,8 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
+from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -52,9 +59,64 @@ def declare(node: Node, name: str, default: Any, description: str,
     return value
 
 
-def declare_many(node: Node, specs: Iterable[tuple]) -> dict[str, Any]:
-    """Declare ``(name, default, description[, low, high])`` tuples; return name -> value."""
-    return {spec[0]: declare(node, *spec) for spec in specs}
+@dataclass(frozen=True)
+class Param:
+    """One row of a node's parameter table.
+
+    ``unit`` is an SI unit ('m', 's', 'A', 'm/s', ...), '-' for a dimensionless number or a
+    count, '' for text and switches; ``low``/``high`` bound a number (inclusive).
+    ``read_only`` parameters are fixed at start (``ros2 param set`` is refused); every other
+    one takes effect on the node's next step when set live.
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+
+    @property
+    def text(self) -> str:
+        unit = f' [{self.unit}]' if self.unit else ''
+        fixed = ' (read-only: fixed at start)' if self.read_only else ''
+        return f'{self.description}{unit}{fixed}'
+
+
+def declare_table(node: Node, table: Iterable[Param]) -> dict[str, Any]:
+    """Declare every row of ``table``; return name -> value after overrides."""
+    return {p.name: declare(node, p.name, p.default, p.text, p.low, p.high, p.read_only)
+            for p in table}
+
+
+class ProblemLog:
+    """Bad input and faults of one node: counted per kind, the last one remembered, each kind
+    logged at most once per ``interval`` seconds of wall time (a flood of bad messages costs
+    a counter increment, not a log line)."""
+
+    def __init__(self, node: Node, interval: float = 10.0, hint: str = '') -> None:
+        self._logger = node.get_logger()
+        self._interval = float(interval)
+        self._hint = hint
+        self._next_log: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.last = ''
+
+    def report(self, kind: str, text: str, level: str = 'warning') -> None:
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        self.last = f'{kind}: {text}'
+        now = time.monotonic()
+        if now < self._next_log.get(kind, -1.0):
+            return
+        self._next_log[kind] = now + self._interval
+        repeats = self.counts[kind]
+        suffix = f' ({repeats} so far{"; " + self._hint if self._hint else ""})' \
+            if repeats > 1 or self._hint else ''
+        getattr(self._logger, level)(text + suffix)
+
+    def total(self) -> int:
+        return sum(self.counts.values())
 
 
 def make_executor():
@@ -113,3 +175,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def declare_many(node: Node, specs: Iterable[tuple]) -> dict[str, Any]:
+    """Transitional: declare ``(name, default, description[, low, high])`` tuples."""
+    return {spec[0]: declare(node, *spec) for spec in specs}
