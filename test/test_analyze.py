@@ -10,12 +10,15 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from segment_lift_ros import names
 from segment_lift_ros.tools import analyze, bagdata
 from segment_lift_ros.tools.bagdata import BagDataError
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
-JOINTS = ['left_cylinder', 'right_cylinder']
+JOINTS = list(names.JOINT_NAMES)
+# rod right, cap left, cap right, rod left: the reader must match pressures by joint name
+SHUFFLED_PRESSURE_JOINTS = [names.PRESSURE_JOINTS[i] for i in (3, 0, 2, 1)]
 T0_NS = 1_000 * 1_000_000_000        # first stamp: 1000 s of sim time
 DT_NS = 100_000_000                  # 0.1 s
 N = 45
@@ -86,14 +89,15 @@ def write_bag(path: Path, *, scale: float = 1.0, method: str | None = 'proposed'
         if method:
             w.set_custom_data('method', method)
         conn = {}
-        topics = [('reference', 'trajectory_msgs/msg/JointTrajectory'),
-                  ('plant/displacement', 'sensor_msgs/msg/JointState')]
+        topics = [(names.REFERENCE, 'trajectory_msgs/msg/JointTrajectory'),
+                  (names.PLANT_DISPLACEMENT, 'sensor_msgs/msg/JointState')]
         if optional:
-            topics += [('plant/true_displacement', 'sensor_msgs/msg/JointState'),
-                       ('plant/pressures', 'sensor_msgs/msg/JointState'),
-                       ('valve_command', 'sensor_msgs/msg/JointState')]
+            topics += [(names.PLANT_TRUE_DISPLACEMENT, 'sensor_msgs/msg/JointState'),
+                       (names.PLANT_PRESSURES, 'sensor_msgs/msg/JointState'),
+                       (names.VALVE_COMMAND, 'sensor_msgs/msg/JointState')]
         for name, msgtype in topics:
-            conn[name] = w.add_connection(f'{namespace}/{name}', msgtype, typestore=TS)
+            conn[name] = w.add_connection(names.topic_name(namespace, name), msgtype,
+                                          typestore=TS)
 
         def put(name, k, msg, delay_ns=0):
             if name in conn:
@@ -101,20 +105,20 @@ def write_bag(path: Path, *, scale: float = 1.0, method: str | None = 'proposed'
                 w.write(conn[name], T0_NS + k * DT_NS + delay_ns, data)
 
         for k in range(N):
-            put('plant/displacement', k, joint_state(k, JOINTS, y[k] + 0.0002,
-                                                     effort=[1e4, 2e4]))
-            put('plant/true_displacement', k,
+            put(names.PLANT_DISPLACEMENT, k, joint_state(k, JOINTS, y[k] + 0.0002,
+                                                         effort=[1e4, 2e4]))
+            put(names.PLANT_TRUE_DISPLACEMENT, k,
                 joint_state(k, JOINTS[::-1], y[k, ::-1], velocity=r_dot[k, ::-1]))
-            put('plant/pressures', k, joint_state(
-                k, ['right_cylinder_rod', 'left_cylinder_cap', 'right_cylinder_cap',
-                    'left_cylinder_rod'], [4e6, 1e7, 3e6, 2e6]))
-            put('reference', k, reference(k, offset_ns=ref_offset_ns) if k < 3 else
+            put(names.PLANT_PRESSURES, k, joint_state(k, SHUFFLED_PRESSURE_JOINTS,
+                                                      [4e6, 1e7, 3e6, 2e6]))
+            put(names.REFERENCE, k, reference(k, offset_ns=ref_offset_ns) if k < 3 else
                 reference(k, r[k], r_dot[k], offset_ns=ref_offset_ns), delay_ns=500_000)
             if malformed and k == 20:
-                put('plant/displacement', k, joint_state(k, ['a', 'b'], [1.0, 1.0]), 1)
-                put('reference', k, reference(k, [1.0], [0.0], joints=JOINTS[:1]), 600_000)
+                put(names.PLANT_DISPLACEMENT, k, joint_state(k, ['a', 'b'], [1.0, 1.0]), 1)
+                put(names.REFERENCE, k, reference(k, [1.0], [0.0], joints=JOINTS[:1]),
+                    600_000)
             u = [0.04 if 5 <= k < 10 else 0.01, -0.02]
-            put('valve_command', k, joint_state(k, JOINTS, effort=u),
+            put(names.VALVE_COMMAND, k, joint_state(k, JOINTS, effort=u),
                 delay_ns=10_000_000 if k == 30 else 2_000_000)
     return path
 

@@ -53,7 +53,8 @@ def _mcap_messages(bag: Path):
 
 
 def test_every_contract_topic_reads_back_identically_with_rosbags_and_mcap(recorded_run):
-    meta = yaml.safe_load((recorded_run / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    meta = yaml.safe_load((recorded_run / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['topics_with_message_count']}
     assert meta['storage_identifier'] == 'mcap'
@@ -83,7 +84,8 @@ def test_every_contract_topic_reads_back_identically_with_rosbags_and_mcap(recor
 
 
 def test_run_configuration_is_stored_in_the_bag(recorded_run):
-    meta = yaml.safe_load((recorded_run / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    meta = yaml.safe_load((recorded_run / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
     custom = meta.get('custom_data') or {}
     assert custom.get('scenario') == 'short_lift'
     assert custom.get('method') == 'proposed_dz'

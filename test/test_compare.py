@@ -192,7 +192,8 @@ def test_tune_tiny_budget_keeps_or_improves_and_writes_an_overlay_method_overlay
     assert doc['params']['smc_right'] == gains == doc['params']['synchroniser']
     # the other methods' searched gains are pinned at the core defaults, not inherited
     assert gains['c1'] == DEFAULTS['c1'] and gains['phi'] == DEFAULTS['phi']
-    assert set(gains) == {d.name for space in tune.SEARCH_SPACES.values() for d in space} | {'afc_step'}
+    searched = {d.name for space in tune.SEARCH_SPACES.values() for d in space}
+    assert set(gains) == searched | {'afc_step'}
 
     # scenario.method_overlay reads the file from the config directory...
     from segment_lift_ros import paths

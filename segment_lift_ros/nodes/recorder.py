@@ -50,10 +50,10 @@ from segment_lift_ros.bagio import msgdefs
 from segment_lift_ros.bagio.metadata import (RUN_CONFIG_RECORD, dump_qos_profiles,
                                              ns_to_qos_time, run_config_data)
 from segment_lift_ros.bagio.writer import COMPRESSIONS, BagWriter
-from segment_lift_ros.contract import DEFAULT_NAMESPACE, LATCHED_QOS
+from segment_lift_ros import names
+from segment_lift_ros.contract import LATCHED_QOS
 from segment_lift_ros.nodes import _runtime
 
-DEFAULT_EXTRA_TOPICS = ['/clock', '/rosout', '/parameter_events']
 _REGISTER = object()  # queue marker: register a topic with the writer
 _IDLE_SLEEP_S = 0.005
 
@@ -103,8 +103,9 @@ class RecorderNode(Node):
              "bag (empty strings ignored)"),
             ('custom_data', [''], "extra custom_data entries 'key=value' (e.g. method=proposed)"),
             ('namespace', '', "namespace to record; '' = this node's namespace "
-             f"({DEFAULT_NAMESPACE} when that is '/'), '/' = every topic"),
-            ('extra_topics', list(DEFAULT_EXTRA_TOPICS), 'absolute topics recorded as well'),
+             f"({names.DEFAULT_NAMESPACE} when that is '/'), '/' = every topic"),
+            ('extra_topics', list(names.GLOBAL_RECORDED_TOPICS),
+             'absolute topics recorded as well'),
             ('include_regex', '', "record only topics this regex finds in the name ('' = all)"),
             ('exclude_regex', '', "never record topics this regex finds ('' = none)"),
             ('include_hidden', False, 'also record hidden topics (a name part starting _)'),
@@ -120,10 +121,10 @@ class RecorderNode(Node):
             ('queue_depth', 1000, 'keep-last depth of each recording subscription, messages',
              1, 1000000),
             ('fsync', False, 'fsync every chunk (survives power loss; slower)'),
-            ('progress_topic', 'recorder/progress', "std_msgs/Header with the stamp of the "
+            ('progress_topic', names.RECORDER_PROGRESS, "std_msgs/Header with the stamp of the "
              "latest progress_source message received; a lockstep plant paces itself on it "
              "so a busy recorder never loses messages ('' = off)"),
-            ('progress_source', 'plant/displacement', 'topic (relative to the recording '
+            ('progress_source', names.PLANT_DISPLACEMENT, 'topic (relative to the recording '
              'namespace) whose stamps progress_topic reports'),
         ])
         if p['compression'] not in COMPRESSIONS:
@@ -131,7 +132,7 @@ class RecorderNode(Node):
                              f"got {p['compression']!r}")
         namespace = p['namespace'] or self.get_namespace()
         if namespace == '/' and not p['namespace']:
-            namespace = DEFAULT_NAMESPACE
+            namespace = names.DEFAULT_NAMESPACE
         self._namespace = namespace.rstrip('/') or '/'
         self._extra = {t for t in p['extra_topics'] if t}
         self._include = re.compile(p['include_regex']) if p['include_regex'] else None
@@ -177,8 +178,7 @@ class RecorderNode(Node):
         if p['progress_topic']:
             # latched: a plant that matches late still gets the last acknowledgement
             self._progress_pub = self.create_publisher(Header, p['progress_topic'], LATCHED_QOS)
-            self._progress_source = (self._namespace.rstrip('/') + '/'
-                                     + p['progress_source'].lstrip('/'))
+            self._progress_source = names.topic_name(self._namespace, p['progress_source'])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover()
         self._timer = self.create_timer(p['discovery_period'], self._discover,

@@ -18,23 +18,21 @@ from typing import Sequence
 
 import numpy as np
 
-# Topic names relative to the namespace. They mirror segment_lift_ros.contract, which
-# cannot be imported here because it imports rclpy (analysis must run without ROS);
-# test_analyze checks that the two agree.
-DEFAULT_NAMESPACE = '/lift'
-JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
-PRESSURE_NAMES: tuple[str, str, str, str] = (
-    'left_cylinder_cap', 'left_cylinder_rod', 'right_cylinder_cap', 'right_cylinder_rod')
+from segment_lift_ros import names
+
+DEFAULT_NAMESPACE = names.DEFAULT_NAMESPACE
+JOINT_NAMES = names.JOINT_NAMES
+PRESSURE_NAMES = names.PRESSURE_JOINTS
 TOPICS: dict[str, str] = {
-    'displacement': 'plant/displacement',
-    'true_displacement': 'plant/true_displacement',
-    'pressures': 'plant/pressures',
-    'filtered': 'filtered/displacement',
-    'reference': 'reference',
-    'valve_command': 'valve_command',
-    'command': 'command',
-    'status': 'status',
-    'in_position': 'in_position',
+    'displacement': names.PLANT_DISPLACEMENT,
+    'true_displacement': names.PLANT_TRUE_DISPLACEMENT,
+    'pressures': names.PLANT_PRESSURES,
+    'filtered': names.FILTERED_DISPLACEMENT,
+    'reference': names.REFERENCE,
+    'valve_command': names.VALVE_COMMAND,
+    'command': names.COMMAND,
+    'status': names.STATUS,
+    'in_position': names.IN_POSITION,
 }
 SIGNAL_TOPICS: dict[str, str] = {'true': 'true_displacement', 'raw': 'displacement',
                                  'filtered': 'filtered'}

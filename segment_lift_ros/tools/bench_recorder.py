@@ -28,12 +28,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
 
+from segment_lift_ros.names import DEFAULT_NAMESPACE
+
 REPO = Path(__file__).resolve().parents[2]
 
 
 # --- helpers shared with the tests --------------------------------------------------------
 
-def recorder_command(output_dir: str | Path, namespace: str = '/lift',
+def recorder_command(output_dir: str | Path, namespace: str = DEFAULT_NAMESPACE,
                      params: Mapping[str, object] | None = None) -> list[str]:
     """argv that runs the recorder node as a process (``-p`` for each parameter)."""
     argv = [sys.executable, '-m', 'segment_lift_ros.nodes.recorder', '--ros-args',
@@ -60,7 +62,7 @@ def process_env(env: Mapping[str, str] | None = None) -> dict[str, str]:
     return out
 
 
-def start_recorder(output_dir: str | Path, *, namespace: str = '/lift',
+def start_recorder(output_dir: str | Path, *, namespace: str = DEFAULT_NAMESPACE,
                    params: Mapping[str, object] | None = None,
                    env: Mapping[str, str] | None = None, log: Path | None = None,
                    ) -> subprocess.Popen:

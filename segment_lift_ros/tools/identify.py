@@ -32,6 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
+from segment_lift_ros import names
 from segment_lift_ros.core.identification import (METHODS, ArxStructure, EstimatorConfig,
                                                   effective_current, predict_one_step, rmse,
                                                   run_estimator, simulate, simulation_fit)
@@ -39,11 +40,8 @@ from segment_lift_ros.core.model_conversion import (ValidityLimits, discrete_to_
                                                     model_is_valid)
 from segment_lift_ros.core.preprocessing import DENOISERS as PREPROCESS
 
-SIDES = ('left', 'right')
-MODEL_FIELDS = ('a1', 'a2', 'a3', 'b1', 'd')
-# Topics relative to the namespace (segment_lift_ros.contract; not imported: it needs rclpy).
-TOPIC_Y = 'filtered/displacement'
-TOPIC_U = 'valve_command'
+TOPIC_Y = names.FILTERED_DISPLACEMENT     # identified output: the filtered displacement
+TOPIC_U = names.VALVE_COMMAND             # identified input: the valve current
 
 
 class IdentifyError(ValueError):
@@ -102,10 +100,10 @@ def load_csv(path: Path, dt: float | None = None) -> IdentificationData:
     except (OSError, ValueError) as exc:
         raise IdentifyError(f'{path}: cannot read CSV: {exc}') from exc
     needed = ('t', 'u_left', 'y_left', 'u_right', 'y_right')
-    names = table.dtype.names or ()
-    missing = [c for c in needed if c not in names]
+    columns = table.dtype.names or ()
+    missing = [c for c in needed if c not in columns]
     if missing:
-        raise IdentifyError(f'{path}: CSV lacks columns {missing} (has {list(names)})')
+        raise IdentifyError(f'{path}: CSV lacks columns {missing} (has {list(columns)})')
     table = np.atleast_1d(table)
     t = table['t']
     u = np.column_stack([table['u_left'], table['u_right']])
@@ -153,8 +151,8 @@ def load_bag(path: Path, dt: float, namespace: str | None = None) -> Identificat
     for key in (TOPIC_Y, TOPIC_U):
         if not records[key]:
             raise IdentifyError(f'{path}: no messages on {ns}/{key}')
-    ys = bagdata._joint_series(records[TOPIC_Y], bagdata.JOINT_NAMES, TOPIC_Y, skips)
-    us = bagdata._joint_series(records[TOPIC_U], bagdata.JOINT_NAMES, TOPIC_U, skips)
+    ys = bagdata._joint_series(records[TOPIC_Y], names.JOINT_NAMES, TOPIC_Y, skips)
+    us = bagdata._joint_series(records[TOPIC_U], names.JOINT_NAMES, TOPIC_U, skips)
     y_ok = np.all(np.isfinite(ys.position), axis=1)
     u_ok = np.all(np.isfinite(us.effort), axis=1)
     if y_ok.sum() < 20 or u_ok.sum() < 2:
@@ -228,7 +226,7 @@ def identify(data: IdentificationData, methods: Sequence[str] = METHODS,
     if split < 50 or n - split < 20:
         raise IdentifyError(f'{n} samples are too few for a {holdout:.0%} hold-out')
     results: dict[str, dict[str, MethodResult]] = {}
-    for j, side in enumerate(SIDES):
+    for j, side in enumerate(names.SIDES):
         u, y, y_meas = data.u[:, j], data.y[:, j], data.y_measured[:, j]
         results[side] = {}
         for method in methods:
@@ -254,7 +252,7 @@ def identify(data: IdentificationData, methods: Sequence[str] = METHODS,
 
 def format_table(results: dict[str, dict[str, MethodResult]]) -> str:
     """Parameters and held-back RMSE per side and method (cf. the paper's Tables 2, 3)."""
-    lines = [f'{"side":<6} {"method":<9}' + ''.join(f'{f:>12}' for f in MODEL_FIELDS)
+    lines = [f'{"side":<6} {"method":<9}' + ''.join(f'{f:>12}' for f in names.MODEL_FIELDS)
              + f'{"1-step mm":>11}{"free-run mm":>12}{"fit":>8}  valid']
     for side, by_method in results.items():
         for method, r in by_method.items():
@@ -265,7 +263,7 @@ def format_table(results: dict[str, dict[str, MethodResult]]) -> str:
 
 
 def estimates_json(results: dict[str, dict[str, MethodResult]]) -> dict:
-    return {side: {method: {f: float(v) for f, v in zip(MODEL_FIELDS, r.theta)}
+    return {side: {method: {f: float(v) for f, v in zip(names.MODEL_FIELDS, r.theta)}
                    for method, r in by_method.items()} for side, by_method in results.items()}
 
 
@@ -296,8 +294,8 @@ def params_yaml(results: dict[str, dict[str, MethodResult]], dt: float, method: 
     """A ROS 2 params file setting the SMC controllers' nominal model from ``method``."""
     import yaml
     lines = [f'# Identified by `segment-lift identify` from {source} ({method}, dt = {dt} s).',
-             '# Load after the suite params: --params-file <this file>. Model (7) and (16) per side',
-             '# are recorded in the comments; the controllers read the nominal-model keys.']
+             '# Load after the suite params: --params-file <this file>. Model (7) and (16) per',
+             '# side are recorded in the comments; the controllers read the nominal-model keys.']
     nodes = {}
     for side, by_method in results.items():
         r = by_method[method]
@@ -329,7 +327,7 @@ def plot(data: IdentificationData, results: dict[str, dict[str, MethodResult]],
     from matplotlib.figure import Figure
     paths = []
     out_dir.mkdir(parents=True, exist_ok=True)
-    for j, side in enumerate(SIDES):
+    for j, side in enumerate(names.SIDES):
         methods = list(results[side])
         fig = Figure(figsize=(9.0, 2.2 * (2 + len(methods))), dpi=100, layout='constrained')
         FigureCanvasAgg(fig)

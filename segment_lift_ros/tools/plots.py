@@ -16,9 +16,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from segment_lift_ros.core.metrics import DEFAULT_BAND, RATED_CURRENT, MotionMetrics
+from segment_lift_ros.names import SIDES
 from segment_lift_ros.tools.bagdata import RunData
 
-SIDES = ('left', 'right')
 _DPI = 100
 
 

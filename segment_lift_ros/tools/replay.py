@@ -34,13 +34,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
+from segment_lift_ros import names
 from segment_lift_ros.bagio import msgdefs
 from segment_lift_ros.bagio.metadata import is_transient_local
 from segment_lift_ros.bagio.reader import read_bag_info, read_messages
 
-CLOCK_TOPIC = '/clock'
-DEFAULT_EXCLUDED = ('/rosout', '/parameter_events')
-CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+# Recorded but not replayed by default: the run's log and parameter events (/rosout,
+# /parameter_events), which the replaying graph produces for itself.
+DEFAULT_EXCLUDED = tuple(t for t in names.GLOBAL_RECORDED_TOPICS if t != names.CLOCK)
 
 
 @dataclass
@@ -88,22 +89,18 @@ def parse_remaps(remaps: Iterable[str] | Mapping[str, str] | None) -> dict[str, 
     return out
 
 
-def resolve_topic(name: str, namespace: str) -> str:
-    return name if name.startswith('/') else f'{namespace.rstrip("/")}/{name}'
-
-
 def select_topics(available: Mapping[str, str], topics: Sequence[str] | None, clock: bool,
-                  namespace: str = '/lift') -> list[str]:
+                  namespace: str = names.DEFAULT_NAMESPACE) -> list[str]:
     """Recorded topics to republish (see the module docstring); ValueError for unknown ones."""
     if topics:
-        chosen = [resolve_topic(t, namespace) for t in topics]
+        chosen = [names.topic_name(namespace, t) for t in topics]
         unknown = [t for t in chosen if t not in available]
         if unknown:
             raise ValueError(f'topics not in the bag: {unknown}; bag has {sorted(available)}')
     else:
         chosen = [t for t in available if t not in DEFAULT_EXCLUDED]
     if clock:
-        chosen = [t for t in chosen if t != CLOCK_TOPIC]
+        chosen = [t for t in chosen if t != names.CLOCK]
     return chosen
 
 
@@ -120,7 +117,7 @@ class BagReplayer:
                  clock_hz: float = 100.0, rate: float = 1.0, start_offset: float = 0.0,
                  loop: bool = False, wait_for: str | None = None,
                  drive: Sequence[str] | None = None, match: str = 'count',
-                 wait_timeout: float = 5.0, namespace: str = '/lift') -> None:
+                 wait_timeout: float = 5.0, namespace: str = names.DEFAULT_NAMESPACE) -> None:
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         if not rate > 0:
             raise ValueError(f'rate must be > 0, got {rate}')
@@ -143,7 +140,7 @@ class BagReplayer:
         self.topics = select_topics(types, topics, clock, namespace)
         self.remap = parse_remaps(remap)
         self.out_name = {t: self.remap.get(t, t) for t in self.topics}
-        self.drive = set(resolve_topic(t, namespace) for t in drive) if drive else \
+        self.drive = set(names.topic_name(namespace, t) for t in drive) if drive else \
             set(self.topics)
         unknown = self.drive - set(self.topics)
         if unknown:
@@ -162,7 +159,7 @@ class BagReplayer:
         if clock:
             from rosgraph_msgs.msg import Clock
             self._clock_msg = Clock
-            self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(
+            self.clock_pub = node.create_publisher(Clock, names.CLOCK, QoSProfile(
                 depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.wait_for = wait_for
         self._outputs = 0
@@ -213,7 +210,7 @@ class BagReplayer:
                 return self.stats.missing_subscribers
         pubs = dict((self.out_name[t], p) for t, p in self.publishers.items())
         if self.clock_pub is not None and wait_clock:
-            pubs[CLOCK_TOPIC] = self.clock_pub
+            pubs[names.CLOCK] = self.clock_pub
 
         def missing() -> list[str]:
             out = [name for name, p in pubs.items() if p.get_subscription_count() == 0]
@@ -330,7 +327,7 @@ def replay_bag(bag: str | Path, *, rate: float = 1.0, start_offset: float = 0.0,
                clock_hz: float = 100.0, wait_for: str | None = None,
                drive: Sequence[str] | None = None, match: str = 'count',
                wait_timeout: float = 5.0, subscriber_timeout: float = 5.0,
-               wait_clock: bool | None = None, namespace: str = '/lift',
+               wait_clock: bool | None = None, namespace: str = names.DEFAULT_NAMESPACE,
                spin_with: Sequence = (), context=None, linger: float = 0.2,
                should_stop: Callable[[], bool] = lambda: False) -> ReplayStats:
     """Replay ``bag`` from a node of its own; see the module docstring for the modes.
@@ -408,8 +405,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--subscriber-timeout', type=float, default=5.0)
     parser.add_argument('--wait-clock', action=argparse.BooleanOptionalAction, default=None,
                         help='wait for a /clock subscriber too (default: with --wait-for)')
-    parser.add_argument('--namespace', default='/lift',
-                        help='namespace for relative topic names (default /lift)')
+    parser.add_argument('--namespace', default=names.DEFAULT_NAMESPACE,
+                        help='namespace for relative topic names (default %(default)s)')
     args = parser.parse_args(argv)
     try:
         stats = replay_bag(args.bag, rate=args.rate, start_offset=args.start_offset,
