@@ -1,13 +1,13 @@
-"""The closed loop without ROS: plant → sensor → filter → reference → controllers → mixer.
+"""The closed loop without ROS: plant → sensor → the loop nodes' step objects → plant.
 
 Each control step k does exactly what the node suite does in lockstep for the measurement
-stamped t_k: the sensor reads the plant, the displacement filter estimates position and
-velocity, the reference is sampled at t_k, each side's controller computes its demand from
-the filtered state, the reference and the effective current applied over the previous
-period, the synchroniser mixes the demands with the deviation coupling (and dead-zone
-compensation), and the plant integrates t_k → t_k+1 with that valve current held.
+stamped t_k, with the same objects (``core.stages``): the sensor reads the plant; the filter
+stage estimates position and velocity; the lift supervisor applies its interlocks and samples
+the reference (None = no motion authority: FAULT, ESTOP, IDLE); each side's controller stage
+computes its demand; the valve stage mixes the demands with the deviation coupling (and
+dead-zone compensation); the plant integrates t_k → t_k+1 with that valve current held.
 
-Used for batch runs, sweeps and tests; the nodes wrap the same objects.
+Used for batch runs, sweeps and tests (``core.batch`` drives the supervisor from a script).
 """
 from __future__ import annotations
 
@@ -16,12 +16,14 @@ from typing import Callable
 
 import numpy as np
 
-from .filtering import DisplacementKalman, KalmanConfig
+from .filtering import KalmanConfig
 from .hydraulics import Disturbances, DualCylinderPlant, PlantParams
-from .methods import build_controller, build_mixer, merged
+from .methods import merged
 from .sensor import DisplacementSensor, SensorParams
+from .stages import ControllerStage, FilterStage, LiftSupervisor, SupervisorConfig, ValveStage
 
-ReferenceFn = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray] | None]
+Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
+ReferenceFn = Callable[[float, np.ndarray], Reference | None]
 
 
 @dataclass
@@ -45,7 +47,7 @@ class RunLog:
 
 
 class ClosedLoop:
-    """A batch closed loop; ``run(reference, duration)`` returns the arrays."""
+    """A batch closed loop of the suite's stages; ``step()`` is one control period."""
 
     def __init__(self, plant_params: PlantParams | None = None,
                  disturbances: Disturbances | None = None,
@@ -54,72 +56,80 @@ class ClosedLoop:
                  control: dict | None = None, seed: int = 0,
                  initial_position: tuple[float, float] = (0.0, 0.0),
                  side_control: dict[str, dict] | None = None,
-                 period: float | None = None) -> None:
+                 period: float | None = None,
+                 supervisor: SupervisorConfig | None = None) -> None:
         """``control`` configures both controllers and the synchroniser (core/methods.py keys);
         ``side_control`` adds per-side keys on top (as the smc_left / smc_right nodes read
-        their own params sections)."""
+        their own params sections); ``supervisor`` configures the lift supervisor."""
         self.control = merged(control)
         self.period = float(period if period is not None else self.control['period'])
+        self.period_ns = int(round(self.period * 1e9))
         self.plant = DualCylinderPlant(plant_params, disturbances)
         self.plant.reset(initial_position)
         self.sensor = DisplacementSensor(sensor_params, seed=seed)
-        self.filter = DisplacementKalman(filter_config)
+        self.filter = FilterStage(filter_config)
+        self.supervisor = LiftSupervisor(supervisor)
         side_control = side_control or {}
-        self.controllers = [build_controller({**self.control, **side_control.get(side, {})}, side)
-                            for side in ('left', 'right')]
-        self.mixer = build_mixer(self.control)
-        self.applied = np.zeros(2)
+        self.sides = [ControllerStage({**self.control, **side_control.get(side, {})}, side)
+                      for side in ('left', 'right')]
+        self.valve = ValveStage(self.control)
         self.k = 0
 
-    def step(self, reference, log: RunLog | None = None) -> np.ndarray:
-        """One control period. ``reference`` is (r, ṙ, r̈) arrays, None (no motion authority)
-        or a callable ``(t, filtered position) -> (r, ṙ, r̈) | None`` evaluated after the
-        filter, as the lift manager does with each filtered measurement."""
-        stamp_ns = self.k * int(round(self.period * 1e9))
+    @property
+    def controllers(self) -> list:
+        """The two control laws (left, right)."""
+        return [stage.controller for stage in self.sides]
+
+    @property
+    def mixer(self):
+        """The synchroniser's valve mixer."""
+        return self.valve.mixer
+
+    @property
+    def stamp_ns(self) -> int:
+        """Stamp of the next step's measurement (ns)."""
+        return self.k * self.period_ns
+
+    def step(self, log: RunLog | None = None, reference: ReferenceFn | None = None
+             ) -> np.ndarray:
+        """One control period; returns the valve currents (A). The reference comes from the
+        lift supervisor, or from ``reference(t, filtered position)`` when given (a control
+        test without the lift manager's logic)."""
+        stamp_ns = self.stamp_ns
         t = stamp_ns * 1e-9                  # exactly as the nodes convert their stamps
         state = self.plant.state
         y_meas = self.sensor.read(t, state.position)
-        position, velocity, _ = self.filter.step(t, y_meas, np.isfinite(y_meas))
-        if callable(reference):
-            reference = reference(t, position)
-        if reference is None:           # no motion authority: valves closed, loop reset
-            for controller in self.controllers:
-                controller.reset()
-            self.mixer.reset()
-            current = np.zeros(2)
-            sync = np.zeros(2)
-            r = dr = np.full(2, np.nan)
-        else:
-            r, dr, ddr = reference
-            demand = np.array([c.update(position[i], velocity[i], r[i], dr[i], ddr[i],
-                                        self.applied[i])
-                               for i, c in enumerate(self.controllers)])
-            current, sync = self.mixer.mix(demand, r - position, t)
-            # Each observer is told its own demand only: the synchronising part, the dead-zone
-            # remainder and saturation are disturbances for it (telling it the total made the
-            # SMC cancel the coupling and the two loops oscillate against each other).
-            self.applied = demand
-        if reference is None:
-            self.applied = np.zeros(2)
+        position, velocity = self.filter.step(stamp_ns, y_meas, np.isfinite(y_meas))
+        ref = (self.supervisor.step(stamp_ns, position) if reference is None
+               else reference(t, position))
+        demand = np.array([stage.step(position[i], velocity[i],
+                                      None if ref is None else (ref[0][i], ref[1][i], ref[2][i]))
+                           for i, stage in enumerate(self.sides)])
+        current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand)
         if log is not None:
-            log.t.append(t)
-            log.y_true.append(state.position)
-            log.y_meas.append(y_meas)
-            log.y_filt.append(position.copy())
-            log.v_filt.append(velocity.copy())
-            log.r.append(np.asarray(r, dtype=float))
-            log.dr.append(np.asarray(dr, dtype=float))
-            log.u.append(current)
-            log.u_sync.append(sync)
-            log.p_rod.append(state.p_rod)
-            log.p_cap.append(state.p_cap)
+            self._record(log, t, state, y_meas, position, velocity, ref, current)
         self.plant.step(current, self.period)
         self.k += 1
         return current
 
-    def run(self, reference: ReferenceFn, duration: float) -> dict[str, np.ndarray]:
+    def _record(self, log: RunLog, t, state, y_meas, position, velocity, ref, current) -> None:
+        nan = np.full(2, np.nan)
+        log.t.append(t)
+        log.y_true.append(state.position)
+        log.y_meas.append(y_meas)
+        log.y_filt.append(position.copy())
+        log.v_filt.append(velocity.copy())
+        log.r.append(nan if ref is None else np.asarray(ref[0], dtype=float))
+        log.dr.append(nan if ref is None else np.asarray(ref[1], dtype=float))
+        log.u.append(current)
+        log.u_sync.append(self.valve.last_sync.copy())
+        log.p_rod.append(state.p_rod)
+        log.p_cap.append(state.p_cap)
+
+    def run(self, reference: Callable[[float], Reference | None], duration: float
+            ) -> dict[str, np.ndarray]:
+        """Follow ``reference(t)`` for ``duration`` s (no supervisor); the per-step arrays."""
         log = RunLog()
-        steps = int(round(duration / self.period))
-        for _ in range(steps):
-            self.step(lambda t, y: reference(t), log)
+        for _ in range(int(round(duration / self.period))):
+            self.step(log, lambda t, y: reference(t))
         return log.arrays()

@@ -388,6 +388,12 @@ class RLSFF:
         return float(np.trace(self.state.P))
 
     @property
+    def learnt_samples(self) -> int:
+        """Samples the recursion learnt from (gated samples are counted apart, in
+        ``state.gated``, and never subtracted)."""
+        return int(self.state.samples)
+
+    @property
     def sigma2(self) -> float:
         """Estimated output-noise variance σ̂² (m²); RLS only has the residual variance."""
         return self.state.sigma2

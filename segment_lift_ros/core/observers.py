@@ -129,6 +129,11 @@ class ExtendedStateObserver:
         self.z = np.array([y, dy, 0.0, 0.0])
         self._last_y = float(y)
 
+    def take_state(self, other: 'ExtendedStateObserver') -> None:
+        """Continue from ``other``'s estimate (a retuned observer replacing a running one)."""
+        self.z = other.z.copy()
+        self._last_y = other._last_y
+
     def update(self, y_meas: float, u: float) -> np.ndarray:
         """Advance one period with the input ``u`` (A) applied over it and the new sample
         ``y_meas`` (m) taken at its end (the previous sample is remembered)."""
