@@ -1,10 +1,16 @@
 """Plant physics (core/hydraulics.py) without ROS: the figures follow from Table 1."""
+import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from segment_lift_ros.core.hydraulics import G, LPM, Disturbances, DualCylinderPlant, PlantParams
+from segment_lift_ros.core.sensor import SensorParams
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 def run(plant, current, seconds, period=0.01):
@@ -119,3 +125,44 @@ def test_unknown_parameter_names_are_rejected():
         PlantParams.from_dict({'segmnt_mass': 3000})
     with pytest.raises(ValueError):
         PlantParams.from_dict({'dead_zone': [0.1, 1.5]})
+
+
+UNITS = {'m', 's', 'A', 'Pa', 'N', 'kg', 'Hz', 'm/s', 'm³', 'm³/s', 'm³/(s·Pa)', 'N·s/m', 'N/m',
+         '-'}
+
+
+@pytest.mark.parametrize('cls', [PlantParams, Disturbances, SensorParams])
+def test_every_physics_parameter_has_an_si_unit_a_description_and_a_range_holding_its_default(cls):
+    for f in dataclasses.fields(cls):
+        meta = f.metadata
+        assert meta['unit'] in UNITS, f.name
+        assert meta['description'], f.name
+        assert meta['low'] < meta['high'], f.name
+        default = getattr(cls(), f.name)
+        for value in (default if isinstance(default, list) else [default]):
+            assert meta['low'] <= value <= meta['high'], f.name
+
+
+def _plant_sections():
+    config = yaml.safe_load((REPO / 'config' / 'segment_lift.yaml').read_text())
+    yield 'segment_lift.yaml', config['/**/plant']['ros__parameters']
+    for path in sorted((REPO / 'config' / 'scenarios').glob('*.yaml')):
+        yield path.name, (yaml.safe_load(path.read_text()).get('params') or {}).get('plant', {})
+
+
+def test_shipped_config_and_every_scenario_lie_inside_the_parameter_ranges():
+    sections = list(_plant_sections())
+    assert len(sections) > 5
+    for name, plant in sections:
+        PlantParams.from_dict(plant.get('hydraulics') or {})          # raises when outside
+        Disturbances.from_dict(plant.get('disturbance') or {})
+        SensorParams.from_dict(plant.get('sensor') or {})
+
+
+def test_a_value_outside_its_range_is_refused_with_the_range_and_unit():
+    with pytest.raises(ValueError, match=r'spool_tau .* outside \[0.001, 0.2\] s'):
+        PlantParams.from_dict({'spool_tau': [0.015, 0.5]})
+    with pytest.raises(ValueError, match='supply_drop'):
+        Disturbances.from_dict({'supply_drop': 1.5})
+    with pytest.raises(ValueError, match='noise_std'):
+        SensorParams.from_dict({'noise_std': -1e-5})

@@ -57,6 +57,26 @@ def _pair(value: float) -> list[float]:
     return [float(value), float(value)]
 
 
+def param_field(default, unit: str, low: float, high: float, description: str):
+    """A dataclass field carrying its SI ``unit`` ('-' = dimensionless), the inclusive range
+    ``[low, high]`` a real machine can have and a short ``description``. A list default is
+    per cylinder [left, right]; the range then bounds each element."""
+    metadata = {'unit': unit, 'low': low, 'high': high, 'description': description}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+def check_ranges(instance, what: str) -> None:
+    """ValueError naming the first field of ``instance`` outside its ``[low, high]``."""
+    for f in fields(instance):
+        value = getattr(instance, f.name)
+        low, high = f.metadata['low'], f.metadata['high']
+        if not all(low <= v <= high for v in (value if isinstance(value, list) else [value])):
+            raise ValueError(f'{what} {f.name} = {value} outside [{low}, {high}] '
+                             f'{f.metadata["unit"]}')
+
+
 def _fill(instance, values: dict[str, Any], what: str):
     """Set dataclass fields from a (partial) dict: unknown keys raise, scalars widen to pairs."""
     known = {f.name for f in fields(instance)}
@@ -79,48 +99,74 @@ class PlantParams:
     """Physical parameters; per-cylinder values are [left, right]. Defaults: paper Table 1."""
 
     # Valve (proportional multi-way valve with pressure compensator)
-    rated_current: float = 0.040                                    # A
-    rated_flow: list[float] = field(default_factory=lambda: _pair(160 * LPM))  # m³/s at rated current
-    comp_dp: float = 1.0e6                                          # Pa, compensator Δp (meter-in)
-    meter_out_dp: float = 0.5e6                                     # Pa, Δp at rated flow, meter-out edge
-    spool_tau: list[float] = field(default_factory=lambda: _pair(0.015))     # s
-    dead_zone: list[float] = field(default_factory=lambda: _pair(0.08))      # fraction of rated current
+    rated_current: float = param_field(0.040, 'A', 0.001, 3.0,
+                                       'valve current of full spool travel (saturation)')
+    rated_flow: list[float] = param_field(_pair(160 * LPM), 'm³/s', 1e-5, 0.02,
+                                          'flow at rated current, compensated meter-in edge')
+    comp_dp: float = param_field(1.0e6, 'Pa', 1.0e5, 5.0e6,
+                                 'pressure compensator setting: meter-in Δp held constant')
+    meter_out_dp: float = param_field(0.5e6, 'Pa', 1.0e5, 5.0e6,
+                                      'meter-out edge Δp that passes rated flow')
+    spool_tau: list[float] = param_field(_pair(0.015), 's', 0.001, 0.2,
+                                         'spool first-order lag time constant')
+    dead_zone: list[float] = param_field(_pair(0.08), '-', 0.0, 0.5,
+                                         'spool overlap as a fraction of rated current')
     # Cylinder
-    piston_diameter: float = 0.130                                  # m
-    rod_diameter: float = 0.080                                     # m
-    stroke: float = 1.2                                             # m
-    hose_volume: float = 0.0015                                     # m³ per chamber (dead volume)
-    bulk_modulus: float = 1.7e9                                     # Pa
-    supply_pressure: float = 25.0e6                                 # Pa
-    tank_pressure: float = 0.2e6                                    # Pa
-    relief_pressure: float = 28.0e6                                 # Pa, shock valves
-    internal_leakage: list[float] = field(default_factory=lambda: _pair(2.0e-13))  # m³/(s·Pa)
-    external_leakage: list[float] = field(default_factory=lambda: _pair(2.0e-14))  # m³/(s·Pa)
+    piston_diameter: float = param_field(0.130, 'm', 0.02, 0.5, 'piston diameter')
+    rod_diameter: float = param_field(0.080, 'm', 0.01, 0.45, 'rod diameter (< piston diameter)')
+    stroke: float = param_field(1.2, 'm', 0.05, 5.0, 'cylinder stroke')
+    hose_volume: float = param_field(0.0015, 'm³', 1.0e-5, 0.05,
+                                     'dead volume of each chamber (hose, valve block)')
+    bulk_modulus: float = param_field(1.7e9, 'Pa', 1.0e8, 4.0e9,
+                                      'effective bulk modulus of the oil')
+    supply_pressure: float = param_field(25.0e6, 'Pa', 1.0e6, 42.0e6, 'pump supply pressure')
+    tank_pressure: float = param_field(0.2e6, 'Pa', 0.0, 2.0e6, 'return line (tank) pressure')
+    relief_pressure: float = param_field(28.0e6, 'Pa', 1.0e6, 50.0e6,
+                                         'shock valve setting: chamber pressure limit')
+    internal_leakage: list[float] = param_field(_pair(2.0e-13), 'm³/(s·Pa)', 0.0, 1.0e-10,
+                                                'cross-piston leakage coefficient')
+    external_leakage: list[float] = param_field(_pair(2.0e-14), 'm³/(s·Pa)', 0.0, 1.0e-10,
+                                                'leakage coefficient of each chamber to tank')
     # Balance (counterbalance) valve on the rod (lifting) chamber
-    cbv_crack: float = 6.0e6                                        # Pa, setting
-    cbv_pilot_ratio: float = 3.0                                    # pilot area ratio
-    cbv_span: float = 1.5e6                                         # Pa from crack to fully open
-    cbv_tau: float = 0.010                                          # s
-    cbv_flow: float = 200 * LPM                                     # m³/s fully open at cbv_dp
-    cbv_dp: float = 1.0e6                                           # Pa
+    cbv_crack: float = param_field(6.0e6, 'Pa', 0.0, 40.0e6,
+                                   'balance valve setting: p_rod + ratio·p_cap that cracks it')
+    cbv_pilot_ratio: float = param_field(3.0, '-', 0.0, 20.0, 'balance valve pilot area ratio')
+    cbv_span: float = param_field(1.5e6, 'Pa', 1.0e4, 20.0e6,
+                                  'balance valve pressure rise from cracked to fully open')
+    cbv_tau: float = param_field(0.010, 's', 1.0e-4, 0.5, 'balance valve poppet time constant')
+    cbv_flow: float = param_field(200 * LPM, 'm³/s', 1.0e-5, 0.05,
+                                  'balance valve flow fully open at cbv_dp')
+    cbv_dp: float = param_field(1.0e6, 'Pa', 1.0e4, 1.0e7, 'balance valve Δp that passes cbv_flow')
     # Mechanics
-    segment_mass: float = 3300.0                                    # kg (both cylinders; 2 × 1650)
-    com_offset: float = 0.0                                         # m, centre of mass toward right (+)
-    cylinder_spacing: float = 1.2                                   # m
-    segment_length: float = 2.5                                     # m, for the pitch inertia
-    moving_mass: list[float] = field(default_factory=lambda: _pair(150.0))  # kg, piston+rod+grab
-    viscous_damping: list[float] = field(default_factory=lambda: _pair(1500.0))  # N·s/m
-    coulomb_friction: list[float] = field(default_factory=lambda: _pair(3200.0))  # N
-    static_friction: list[float] = field(default_factory=lambda: _pair(4000.0))   # N
-    stribeck_velocity: float = 0.004                                # m/s
-    friction_smoothing: float = 1.0e-5                              # m/s, tanh regularisation
-    load_force: list[float] = field(default_factory=lambda: _pair(9000.0))  # N, interference F_L
-    frame_stiffness: float = 2.0e6                                  # N/m, racking between cylinders
-    frame_damping: float = 2.0e4                                    # N·s/m
+    segment_mass: float = param_field(3300.0, 'kg', 0.0, 20000.0,
+                                      'segment mass carried by both cylinders')
+    com_offset: float = param_field(0.0, 'm', -2.5, 2.5,
+                                    'centre of mass toward the right cylinder (< spacing/2)')
+    cylinder_spacing: float = param_field(1.2, 'm', 0.2, 5.0, 'distance between the cylinders')
+    segment_length: float = param_field(2.5, 'm', 0.1, 10.0,
+                                        'segment length, for its pitch inertia')
+    moving_mass: list[float] = param_field(_pair(150.0), 'kg', 1.0, 5000.0,
+                                           'piston, rod and grab of each cylinder')
+    viscous_damping: list[float] = param_field(_pair(1500.0), 'N·s/m', 0.0, 1.0e6,
+                                               'viscous damping B_p')
+    coulomb_friction: list[float] = param_field(_pair(3200.0), 'N', 0.0, 1.0e5, 'Coulomb friction')
+    static_friction: list[float] = param_field(_pair(4000.0), 'N', 0.0, 1.0e5,
+                                               'static (breakaway) friction')
+    stribeck_velocity: float = param_field(0.004, 'm/s', 1.0e-4, 0.1,
+                                           'Stribeck velocity: static to Coulomb friction')
+    friction_smoothing: float = param_field(1.0e-5, 'm/s', 1.0e-7, 1.0e-3,
+                                            'tanh regularisation of friction at v = 0')
+    load_force: list[float] = param_field(_pair(9000.0), 'N', -1.0e5, 1.0e5,
+                                          'load interference force F_L against lifting')
+    frame_stiffness: float = param_field(2.0e6, 'N/m', 0.0, 1.0e9,
+                                         'erector frame racking stiffness between the cylinders')
+    frame_damping: float = param_field(2.0e4, 'N·s/m', 0.0, 1.0e7,
+                                       'erector frame racking damping between the cylinders')
     # Pump
-    pump_flow: float = 240 * LPM                                    # m³/s shared by all motions
+    pump_flow: float = param_field(240 * LPM, 'm³/s', 1.0e-5, 0.05,
+                                   'pump flow shared by all motions')
     # Integration
-    dt_sub: float = 2.0e-4                                          # s
+    dt_sub: float = param_field(2.0e-4, 's', 1.0e-6, 1.0e-3, 'integration sub-step')
 
     @property
     def area_cap(self) -> float:
@@ -141,29 +187,12 @@ class PlantParams:
         return asdict(self)
 
     def validate(self) -> None:
-        positive = ['rated_current', 'comp_dp', 'meter_out_dp', 'piston_diameter', 'stroke',
-                    'hose_volume', 'bulk_modulus', 'supply_pressure', 'cbv_span', 'cbv_tau',
-                    'cbv_flow', 'cbv_dp', 'cylinder_spacing', 'segment_length', 'dt_sub',
-                    'stribeck_velocity', 'friction_smoothing']
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
-        if not 0 < self.rod_diameter < self.piston_diameter:
-            raise ValueError('rod diameter must be between 0 and the piston diameter')
-        if self.segment_mass < 0 or self.pump_flow <= 0:
-            raise ValueError('segment mass must be >= 0 and pump flow > 0')
+        """ValueError unless every field lies in its range and the geometry is consistent."""
+        check_ranges(self, 'plant')
+        if not self.rod_diameter < self.piston_diameter:
+            raise ValueError('rod diameter must be smaller than the piston diameter')
         if abs(self.com_offset) >= self.cylinder_spacing / 2:
             raise ValueError('centre of mass must lie between the cylinders')
-        for name in ('rated_flow', 'spool_tau', 'moving_mass'):
-            if min(getattr(self, name)) <= 0:
-                raise ValueError(f'{name} must be > 0')
-        for name in ('dead_zone',):
-            if not all(0 <= v < 1 for v in getattr(self, name)):
-                raise ValueError(f'{name} must lie in [0, 1)')
-        for name in ('internal_leakage', 'external_leakage', 'viscous_damping',
-                     'coulomb_friction', 'static_friction'):
-            if min(getattr(self, name)) < 0:
-                raise ValueError(f'{name} must be >= 0')
 
     def load_share(self) -> np.ndarray:
         """Fraction of the segment weight on [left, right] (static, from the CoM offset)."""
@@ -183,20 +212,31 @@ class PlantParams:
 class Disturbances:
     """Switchable disturbances and faults acting on the physics (the sensor has its own)."""
 
-    vibration_force: list[float] = field(default_factory=lambda: _pair(0.0))  # N amplitude
-    vibration_frequency: float = 12.0                # Hz
-    leakage_factor: list[float] = field(default_factory=lambda: _pair(1.0))   # × nominal leakage
-    supply_drop: float = 0.0                         # fraction of supply pressure lost
-    translate_flow: float = 0.0                      # m³/s drawn by the translation when active
-    translate_start: float = 0.0                     # s
-    translate_duration: float = 0.0                  # s (0 = no translation)
-    translate_vibration: float = 0.0                 # N amplitude added while translating
-    valve_stuck: list[float] = field(default_factory=lambda: _pair(0.0))      # 1 = spool frozen
-    valve_slow_factor: list[float] = field(default_factory=lambda: _pair(1.0))  # × spool_tau
+    vibration_force: list[float] = param_field(_pair(0.0), 'N', 0.0, 1.0e5,
+                                               'amplitude of the structural vibration force')
+    vibration_frequency: float = param_field(12.0, 'Hz', 0.0, 1000.0,
+                                             'frequency of the structural vibration')
+    leakage_factor: list[float] = param_field(_pair(1.0), '-', 0.0, 50.0,
+                                              'factor on both nominal leakage coefficients')
+    supply_drop: float = param_field(0.0, '-', 0.0, 1.0, 'fraction of the supply pressure lost')
+    translate_flow: float = param_field(0.0, 'm³/s', 0.0, 0.05,
+                                        'pump flow drawn by the translation while it runs')
+    translate_start: float = param_field(0.0, 's', 0.0, 1.0e6, 'start time of the translation')
+    translate_duration: float = param_field(0.0, 's', 0.0, 1.0e6,
+                                            'duration of the translation (0 = none)')
+    translate_vibration: float = param_field(0.0, 'N', 0.0, 1.0e5,
+                                             'vibration force amplitude added while translating')
+    valve_stuck: list[float] = param_field(_pair(0.0), '-', 0.0, 1.0,
+                                           'stuck valve flag: 1 = spool frozen where it is')
+    valve_slow_factor: list[float] = param_field(_pair(1.0), '-', 0.1, 100.0,
+                                                 'factor on the spool time constant (slow valve)')
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> 'Disturbances':
-        return _fill(cls(), values, 'disturbance')
+        """Build from a (partial) dict; unknown keys or values out of range raise ValueError."""
+        disturbances = _fill(cls(), values, 'disturbance')
+        check_ranges(disturbances, 'disturbance')
+        return disturbances
 
     def translating(self, t: float) -> bool:
         return (self.translate_duration > 0
@@ -290,7 +330,8 @@ def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_f
                 if margin < glob[G_COMPDP]:
                     comp = _sqrt_signed(margin, dp_lin) / math.sqrt(glob[G_COMPDP])
                 q_in = q_rated * opening * comp
-                q_out = q_rated * opening * _sqrt_signed(p_cap - pt, dp_lin) / math.sqrt(glob[G_MODP])
+                q_out = (q_rated * opening * _sqrt_signed(p_cap - pt, dp_lin)
+                         / math.sqrt(glob[G_MODP]))
                 q_rod[i] = q_in if q_in > 0.0 else 0.0   # check valve of the balance valve
                 q_cap[i] = -q_out
                 demand += q_rod[i]
@@ -307,7 +348,8 @@ def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_f
                     target = 0.0
                 elif target > 1.0:
                     target = 1.0
-                state[i, S_CBV] = target + (state[i, S_CBV] - target) * math.exp(-h / glob[G_CBVTAU])
+                state[i, S_CBV] = (target + (state[i, S_CBV] - target)
+                                   * math.exp(-h / glob[G_CBVTAU]))
                 k_valve = -q_rated * opening / math.sqrt(glob[G_MODP])
                 k_cbv = glob[G_CBVK] * state[i, S_CBV]
                 if k_cbv > 1e-12 and k_valve > 1e-12:
@@ -411,6 +453,7 @@ class DualCylinderPlant:
         self.params = params or PlantParams()
         self.params.validate()
         self.disturbances = disturbances or Disturbances()
+        check_ranges(self.disturbances, 'disturbance')
         self._state = np.zeros((2, NS))
         self._flow = np.zeros(2)
         self.t = 0.0
@@ -471,6 +514,7 @@ class DualCylinderPlant:
 
     def set_disturbances(self, disturbances: Disturbances) -> None:
         """Switch disturbances/faults on or off mid-run (state is kept)."""
+        check_ranges(disturbances, 'disturbance')
         self.disturbances = disturbances
         self._pack()
 
@@ -482,7 +526,8 @@ class DualCylinderPlant:
         p_rod = (load + p.area_cap * p_cap) / p.area_rod
         return p_rod, p_cap
 
-    def reset(self, position: tuple[float, float] | np.ndarray = (0.0, 0.0), t: float = 0.0) -> None:
+    def reset(self, position: tuple[float, float] | np.ndarray = (0.0, 0.0),
+              t: float = 0.0) -> None:
         """Rest at ``position`` (m) with the load hanging on the closed balance valves."""
         y = np.clip(np.asarray(position, dtype=float), 0.0, self.params.stroke)
         p_rod, p_cap = self.holding_pressures(y)

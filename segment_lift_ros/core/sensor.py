@@ -19,31 +19,41 @@ from typing import Any
 
 import numpy as np
 
+from .hydraulics import check_ranges
+from .hydraulics import param_field as _param
+
 
 @dataclass
 class SensorParams:
-    noise_std: float = 5.0e-5          # m (0.05 mm)
-    quantum: float = 1.0e-5            # m (0.01 mm resolution); 0 = none
-    spike_probability: float = 0.0     # per sample and cylinder
-    spike_amplitude: float = 0.02      # m
-    vibration_amplitude: float = 0.0   # m, structural vibration seen by the sensor
-    vibration_frequency: float = 12.0  # Hz
-    dropout_start: float = -1.0        # s (< 0: no dropout)
-    dropout_duration: float = 0.0      # s
-    dropout_side: int = 0              # 0 left, 1 right, 2 both
-    sample_period: float = 0.0         # s, 0 = a new sample every read
+    """The displacement sensor of each cylinder (the same model for both)."""
+
+    noise_std: float = _param(5.0e-5, 'm', 0.0, 0.01, 'standard deviation of the reading noise')
+    quantum: float = _param(1.0e-5, 'm', 0.0, 0.01,
+                            'resolution the reading is rounded to (0 = none)')
+    spike_probability: float = _param(0.0, '-', 0.0, 1.0,
+                                      'probability of a spike per sample and cylinder')
+    spike_amplitude: float = _param(0.02, 'm', 0.0, 1.2, 'size of a spike (either sign)')
+    vibration_amplitude: float = _param(0.0, 'm', 0.0, 0.05,
+                                        'amplitude of the structural vibration seen by the sensor')
+    vibration_frequency: float = _param(12.0, 'Hz', 0.0, 1000.0,
+                                        'frequency of the vibration seen by the sensor')
+    dropout_start: float = _param(-1.0, 's', -1.0, 1.0e6,
+                                  'start of the dropout window (< 0: no dropout)')
+    dropout_duration: float = _param(0.0, 's', 0.0, 1.0e6, 'length of the dropout window')
+    dropout_side: int = _param(0, '-', 0, 2, 'cylinder that drops out: 0 left, 1 right, 2 both')
+    sample_period: float = _param(0.0, 's', 0.0, 10.0,
+                                  'time between new samples, held in between (0 = every read)')
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> 'SensorParams':
+        """Build from a (partial) dict; unknown keys or values out of range raise ValueError."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f'unknown sensor parameters: {unknown}')
-        params = cls(**{k: (int(v) if k == 'dropout_side' else float(v)) for k, v in values.items()})
-        if params.noise_std < 0 or params.quantum < 0 or params.sample_period < 0:
-            raise ValueError('noise_std, quantum and sample_period must be >= 0')
-        if not 0 <= params.spike_probability <= 1:
-            raise ValueError('spike_probability must lie in [0, 1]')
+        params = cls(**{k: (int(v) if k == 'dropout_side' else float(v))
+                        for k, v in values.items()})
+        check_ranges(params, 'sensor')
         return params
 
 
