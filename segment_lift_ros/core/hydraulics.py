@@ -77,6 +77,24 @@ def check_ranges(instance, what: str) -> None:
                              f'{f.metadata["unit"]}')
 
 
+def parameter_rows(prefix: str, cls) -> list[tuple]:
+    """``(name, default, description, unit, low, high)`` of every field of the dataclass ``cls``,
+    named ``prefix.<field>``: the rows of a node's parameter table. A per-cylinder field has no
+    scalar range (ROS has none for arrays); its description states the range of each element."""
+    rows = []
+    for f in fields(cls):
+        default, meta = getattr(cls(), f.name), f.metadata
+        name = f'{prefix}.{f.name}'
+        if isinstance(default, list):
+            rows.append((name, [float(v) for v in default], f'{meta["description"]}; [left, '
+                         f'right], each in [{meta["low"]:g}, {meta["high"]:g}]', meta['unit'],
+                         None, None))
+        else:
+            rows.append((name, default, meta['description'], meta['unit'], meta['low'],
+                         meta['high']))
+    return rows
+
+
 def _fill(instance, values: dict[str, Any], what: str):
     """Set dataclass fields from a (partial) dict: unknown keys raise, scalars widen to pairs."""
     known = {f.name for f in fields(instance)}

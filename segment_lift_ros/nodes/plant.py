@@ -1,22 +1,15 @@
-"""``plant``: the simulated dual-cylinder lift behind the contract's topics (DESIGN §3, §4).
+"""``plant``: the simulated dual-cylinder lift behind the contract (docs/design.md §3, §4).
 
-Publishes ``plant/displacement`` (raw sensor reading, effort = net hydraulic force), the
-simulation-only ``plant/true_displacement`` (ground truth position/velocity) and
-``plant/pressures``; subscribes ``valve_command``.
-
-Lockstep (``mode: lockstep``): the plant owns time. It publishes ``/clock`` and the measurement
-for step k, waits for the ``valve_command`` stamped with step k's time, integrates to k+1 and
-repeats. If the command for step k does not come within ``resend_timeout`` (wall clock) the
-measurement for step k is sent again (the other nodes answer a repeated stamp with their
-cached output), so a message lost while the graph is still discovering itself cannot stall
-the loop. With ``start_paused`` the plant waits for a ``plant/start`` (std_srvs/Trigger)
-call before step 0, so an orchestrator that needs seconds of discovery still commands the
-scenario from t = 0. Real time (``mode: realtime``): a wall timer integrates every ``period`` with the
-latest valve command held; a command older than ``command_timeout`` closes the valves.
+Publishes the raw sensor reading (effort = net hydraulic force), the ground truth and the
+chamber pressures; subscribes the valve command. Lockstep: the plant owns ``/clock``; it sends
+the measurement of step k, integrates to k+1 on the valve command stamped t_k, and resends the
+measurement when that command is late (a message lost during discovery cannot stall the loop).
+Real time: a wall timer integrates every ``period`` with the latest command held. Physics,
+faults and sensor are ``hydraulics.*``, ``disturbance.*`` and ``sensor.*``: one parameter per
+field of core/hydraulics.py and core/sensor.py, with its unit and range.
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
@@ -24,34 +17,42 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from .. import contract
-from ..core.hydraulics import Disturbances, DualCylinderPlant, PlantParams
+from ..core.hydraulics import Disturbances, DualCylinderPlant, PlantParams, parameter_rows
 from ..core.sensor import DisplacementSensor, SensorParams
-from ._runtime import declare, run_node
+from . import _runtime
+from ._runtime import Param, run_node
 
-PRESSURE_JOINTS = ('left_cylinder_cap', 'left_cylinder_rod', 'right_cylinder_cap',
-                   'right_cylinder_rod')
+NODE_PARAMETERS = (
+    Param('mode', 'lockstep', "timing: 'lockstep' (owns /clock) or 'realtime'"),
+    Param('period', 0.01, 'control and measurement period', 's', 1e-4, 1.0),
+    Param('seed', 0, 'random seed of the sensor model', '-', 0, 2**31 - 1),
+    Param('initial_position', [0.0, 0.0], 'cylinder positions at start, [left, right]', 'm'),
+    Param('resend_timeout', 0.3, 'lockstep: resend the measurement when no valve command '
+          'arrives within this wall time', 's', 0.05, 60.0),
+    Param('end_time', 0.0, 'lockstep: stop stepping at this sim time (0 = never)', 's', 0.0, 1e9),
+    Param('start_paused', False, f'lockstep: wait for {contract.SRV_PLANT_START} before step 0 '
+          '(like a paused physics engine), so an orchestrator that joins late still sees the '
+          'scenario from t = 0'),
+    Param('start_subscribers', 1, f'lockstep: matched {contract.PLANT_DISPLACEMENT} '
+          'subscriptions needed before step 0 (2 when a recorder must see the run from t = 0)',
+          '-', 1, 100),
+    Param('pace_topic', '', "lockstep: std_msgs/Header stamps of an observer (the recorder's "
+          f'{contract.RECORDER_PROGRESS}); step k waits until it has acknowledged step '
+          "k - pace_lag, step 0 its first (latched) message ('' = off)"),
+    Param('pace_lag', 20, 'lockstep: steps an observer may lag', '-', 1, 10000),
+    Param('command_timeout', 0.1, 'realtime: close the valves when the last command is older '
+          'than this', 's', 0.001, 10.0),
+)
+
+SECTIONS = (('hydraulics', PlantParams), ('disturbance', Disturbances), ('sensor', SensorParams))
 
 
-def _declare_dataclass(node: Node, prefix: str, instance) -> dict:
-    """Declare one parameter per dataclass field (``prefix.field``); return the values."""
-    values = {}
-    for f in dataclasses.fields(instance):
-        default = getattr(instance, f.name)
-        unit = f.metadata.get('unit', '') if f.metadata else ''
-        text = f'{prefix} {f.name.replace("_", " ")}{f" ({unit})" if unit else ""}; ' \
-               f'see core/{ "hydraulics" if prefix != "sensor" else "sensor"}.py for the unit'
-        if isinstance(default, list):
-            value = declare(node, f'{prefix}.{f.name}', [float(v) for v in default],
-                            text + ' — [left, right]')
-        elif isinstance(default, int) and not isinstance(default, bool):
-            value = declare(node, f'{prefix}.{f.name}', default, text)
-        else:
-            value = declare(node, f'{prefix}.{f.name}', float(default), text)
-        values[f.name] = value
-    return values
+def _section(values: dict, prefix: str) -> dict:
+    return {k[len(prefix) + 1:]: v for k, v in values.items() if k.startswith(prefix + '.')}
 
 
 class PlantNode(Node):
@@ -59,71 +60,41 @@ class PlantNode(Node):
 
     def __init__(self, node_name: str = 'plant', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        self.mode = declare(self, 'mode', 'lockstep', 'timing: lockstep (owns /clock) or realtime')
+        values = _runtime.declare_table(self, NODE_PARAMETERS + tuple(
+            Param(*row) for prefix, cls in SECTIONS for row in parameter_rows(prefix, cls)))
+        for name in ('mode', 'period', 'seed', 'resend_timeout', 'end_time', 'start_paused',
+                     'start_subscribers', 'pace_topic', 'pace_lag', 'command_timeout'):
+            setattr(self, name, values[name])
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f'mode must be lockstep or realtime, got {self.mode!r}')
-        self.period = declare(self, 'period', 0.01, 'control/measurement period (s)', 1e-4, 1.0)
-        self.seed = declare(self, 'seed', 0, 'random seed of the sensor model', 0, 2**31 - 1)
-        initial = declare(self, 'initial_position', [0.0, 0.0],
-                          'initial cylinder positions [left, right] (m)')
-        self.resend_timeout = declare(self, 'resend_timeout', 0.3,
-                                      'lockstep: resend the measurement if no valve command '
-                                      'arrives within this wall time (s)', 0.05, 60.0)
-        self.end_time = declare(self, 'end_time', 0.0,
-                                'lockstep: stop stepping at this sim time (s); 0 = never',
-                                0.0, 1e9)
-        self.start_paused = declare(self, 'start_paused', False,
-                                    'lockstep: wait for the plant/start service before step 0 '
-                                    '(like a paused physics engine), so an orchestrator that '
-                                    'joins late still sees the scenario from t = 0')
-        self.start_subscribers = declare(self, 'start_subscribers', 1,
-                                         'lockstep: matched plant/displacement subscriptions '
-                                         'needed before step 0 (2 when a recorder must see '
-                                         'the run from t = 0)', 1, 100)
-        self.pace_topic = declare(self, 'pace_topic', '',
-                                  'lockstep: std_msgs/Header stamps of an observer (the '
-                                  'recorder\'s recorder/progress); step k waits until it has '
-                                  'acknowledged step k - pace_lag, step 0 its first '
-                                  '(latched) message (\'\' = off)')
-        self.pace_lag = declare(self, 'pace_lag', 20, 'lockstep: steps an observer may lag',
-                                1, 10000)
-        self.command_timeout = declare(self, 'command_timeout', 0.1,
-                                       'realtime: close the valves when the last command is '
-                                       'older than this (s)', 0.001, 10.0)
-        plant_values = _declare_dataclass(self, 'hydraulics', PlantParams())
-        dist_values = _declare_dataclass(self, 'disturbance', Disturbances())
-        sensor_values = _declare_dataclass(self, 'sensor', SensorParams())
-        self.plant = DualCylinderPlant(PlantParams.from_dict(plant_values),
-                                       Disturbances.from_dict(dist_values))
-        self.plant.reset(np.asarray(initial, dtype=float))
-        self.sensor = DisplacementSensor(SensorParams.from_dict(sensor_values), seed=self.seed)
+        self.plant = DualCylinderPlant(PlantParams.from_dict(_section(values, 'hydraulics')),
+                                       Disturbances.from_dict(_section(values, 'disturbance')))
+        self.plant.reset(np.asarray(values['initial_position'], dtype=float))
+        self.sensor = DisplacementSensor(SensorParams.from_dict(_section(values, 'sensor')),
+                                         seed=self.seed)
+        self._problems = _runtime.ProblemLog(self)
 
-        self.pub_meas = self.create_publisher(JointState, contract.PLANT_DISPLACEMENT,
-                                              contract.LOOP_QOS)
-        self.pub_true = self.create_publisher(JointState, 'plant/true_displacement',
-                                              contract.LOOP_QOS)
-        self.pub_pressure = self.create_publisher(JointState, contract.PLANT_PRESSURES,
-                                                  contract.LOOP_QOS)
+        def publisher(topic):
+            return self.create_publisher(JointState, topic, contract.LOOP_QOS)
+        self.pub_meas = publisher(contract.PLANT_DISPLACEMENT)
+        self.pub_true = publisher(contract.PLANT_TRUE_DISPLACEMENT)
+        self.pub_pressure = publisher(contract.PLANT_PRESSURES)
         self.sub_cmd = self.create_subscription(JointState, contract.VALVE_COMMAND,
                                                 self._on_command, contract.LOOP_QOS)
         self.current = np.zeros(2)
         self.step_index = 0
         self.period_ns = contract.sec_to_ns(self.period)
-        self._bad_logged: set[str] = set()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.mode == 'lockstep':
-            self.pub_clock = self.create_publisher(ClockMsg, contract.CLOCK, 10)
-            self._started = False
-            self._finished = False
+            self.pub_clock = self.create_publisher(ClockMsg, contract.CLOCK, contract.CLOCK_QOS)
+            self._started = self._finished = self._held_step = False
             self._last_send = 0.0
             self._released = not self.start_paused
             self._acknowledged = -1
-            self._held_step = False
             if self.pace_topic:
-                from std_msgs.msg import Header
                 self.create_subscription(Header, self.pace_topic, self._on_progress,
                                          contract.LATCHED_QOS)
-            self.create_service(Trigger, 'plant/start', self._on_start)
+            self.create_service(Trigger, contract.SRV_PLANT_START, self._on_start)
             self.create_timer(0.05, self._lockstep_watchdog, clock=self._wall)
         else:
             self._last_cmd_wall = -1e9
@@ -131,18 +102,11 @@ class PlantNode(Node):
         self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s, '
                                f'segment {self.plant.params.segment_mass:.0f} kg)')
 
-    # -- time ------------------------------------------------------------------------------
-    def _stamp_ns(self) -> int:
-        if self.mode == 'lockstep':
-            return self.step_index * self.period_ns
-        return self.get_clock().now().nanoseconds
-
     # -- publishing ------------------------------------------------------------------------
     def _publish_step(self) -> None:
-        stamp = self._stamp_ns()
-        state = self.plant.state
-        reading = self.sensor.read(stamp * 1e-9, state.position)
-        self._reading = (stamp, reading)
+        stamp = (self.step_index * self.period_ns if self.mode == 'lockstep'
+                 else self.get_clock().now().nanoseconds)
+        self._reading = (stamp, self.sensor.read(stamp * 1e-9, self.plant.state.position))
         self._publish_cached()
 
     def _publish_cached(self) -> None:
@@ -154,7 +118,7 @@ class PlantNode(Node):
                                                         state.net_force))
         self.pub_pressure.publish(contract.make_joint_state(
             stamp, [state.p_cap[0], state.p_rod[0], state.p_cap[1], state.p_rod[1]],
-            names=PRESSURE_JOINTS))
+            names=contract.PRESSURE_JOINTS))
         self.pub_meas.publish(contract.make_joint_state(stamp, reading, effort=state.net_force))
         self._last_send = time.monotonic()
 
@@ -183,10 +147,10 @@ class PlantNode(Node):
         try:
             sample = contract.read_joint_state(msg, require=('effort',))
         except contract.ContractError as err:
-            self._log_once('command', f'valve_command refused: {err}')
+            self._problems.report('command', f'{contract.VALVE_COMMAND} refused: {err}')
             return
-        current = np.clip(sample.effort, -self.plant.params.rated_current,
-                          self.plant.params.rated_current)
+        rated = self.plant.params.rated_current
+        current = np.clip(sample.effort, -rated, rated)
         if self.mode == 'realtime':
             self.current = current
             self._last_cmd_wall = time.monotonic()
@@ -222,11 +186,6 @@ class PlantNode(Node):
             self.current = np.zeros(2)
         self.plant.step(self.current, self.period)
         self._publish_step()
-
-    def _log_once(self, key: str, text: str) -> None:
-        if key not in self._bad_logged:
-            self._bad_logged.add(key)
-            self.get_logger().warning(text)
 
 
 def main(args=None) -> int:
