@@ -1,7 +1,7 @@
 """The topic and service contract (docs/contract.md): rclpy QoS and message <-> numpy helpers.
 
-Names and QoS choices live in the ROS-free ``names`` module; message layouts live here. Every node and
-tool converts messages here, at the edge, so the core only ever sees numpy arrays in SI
+Names and QoS choices live in the ROS-free ``names`` module; message layouts live here.
+Every node and tool converts messages here, at the edge, so the core only ever sees numpy arrays in SI
 units with joint order (left, right).
 
 Contract details beyond the base contract (docs/contract.md):

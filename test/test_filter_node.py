@@ -95,8 +95,8 @@ def test_every_input_gets_exactly_one_output_with_its_stamp_even_if_malformed(su
     counts = node.counts
     assert counts['messages'] == counts['published'] == n_messages
     assert counts['invalid_messages'] == 3                 # names, length, no names
-    assert node._per_cylinder['invalid'].tolist() == [5, 4]  # 3 malformed + dropout + inf
-    assert node._per_cylinder['rejected'].tolist() == [1, 0]
+    assert node.stage.per_cylinder['invalid'].tolist() == [5, 4]  # 3 malformed + dropout + inf
+    assert node.stage.per_cylinder['rejected'].tolist() == [1, 0]
     assert counts['dropped_messages'] == 0
 
     # The node is alive: it still answers, and reports the counts on filter/status.
@@ -141,10 +141,10 @@ def test_parameters_are_described_validated_and_applied_live(ros_env):
         assert not result.successful                          # outside the descriptor range
         result = node.set_parameters([Parameter('model', value='kalman')])[0]
         assert not result.successful and 'model' in result.reason
-        assert node._filter.config.model == 'ca'
+        assert node.stage.config.model == 'ca'
         result = node.set_parameters([Parameter('process_noise', value=1e-5)])[0]
         assert result.successful
-        assert node._filter.config.process_noise == 1e-5
+        assert node.stage.config.process_noise == 1e-5
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
@@ -155,8 +155,8 @@ def test_sample_detection_parameter_reaches_the_filter(ros_env):
     try:
         node = DisplacementFilterNode(namespace=NAMESPACE, parameter_overrides=[
             Parameter('sensor_period', value=0.1), Parameter('sample_detection', value='change')])
-        assert node._filter.config.sensor_period == 0.1
-        assert node._filter.config.sample_detection == 'change'
+        assert node.stage.config.sensor_period == 0.1
+        assert node.stage.config.sample_detection == 'change'
         assert not node.set_parameters([Parameter('sample_detection', value='x')])[0].successful
         node.destroy_node()
     finally:

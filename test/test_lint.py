@@ -20,9 +20,12 @@ def test_ruff_finds_no_errors_unused_names_or_long_lines():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_core_and_bag_modules_never_import_rclpy():
-    importing = re.compile(r'^\s*(import rclpy|from rclpy)', re.MULTILINE)
-    offenders = [str(p.relative_to(REPO)) for folder in ('core', 'bagio')
-                 for p in (REPO / 'segment_lift_ros' / folder).glob('*.py')
-                 if importing.search(p.read_text())]
+def test_core_bag_and_name_modules_never_import_rclpy():
+    importing = re.compile(r'^\s*(import rclpy|from rclpy|from \.+nodes|from segment_lift_ros'
+                           r'\.nodes|from \.+ import contract)', re.MULTILINE)
+    package = REPO / 'segment_lift_ros'
+    modules = [p for folder in ('core', 'bagio') for p in (package / folder).rglob('*.py')]
+    modules += [package / 'names.py', package / 'parameters.py']
+    assert len(modules) > 25
+    offenders = [str(p.relative_to(REPO)) for p in modules if importing.search(p.read_text())]
     assert offenders == []

@@ -1,6 +1,6 @@
 """The control methods of the comparison, built from one flat parameter dict.
 
-Methods (DESIGN §6, issue "comparison"):
+Methods (docs/design.md §6):
 
 * ``pid``          PID per cylinder, no coupling, no dead-zone compensation;
 * ``smc``          plain SMC (classic exponential reaching law, no ESO disturbance, no AFC);
@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..parameters import Param
 from .baselines import PIDController
 from .deadzone import DeadZoneCompensator
 from .excitation import PRBS
@@ -187,54 +188,54 @@ def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
                       excitation=excitation)
 
 
-# Description (with unit) and range of every key above, for ROS parameter descriptors.
-PARAMETER_DOC: dict[str, tuple[str, float | None, float | None]] = {
-    'method': ('control method: pid | smc | proposed | proposed_dz', None, None),
-    'period': ('control period (s)', 1e-4, 1.0),
-    'rated_current': ('valve rated current (A)', 1e-4, 1.0),
+# Description, unit and range of every key above (ROS parameter descriptors). ``method``,
+# ``period`` and ``rated_current`` shape the law itself and are fixed at start; every other
+# key is a gain or a model figure that the stages take live (``core.stages``).
+_FIXED = frozenset({'method', 'period', 'rated_current'})
+PARAMETER_DOC: dict[str, tuple[str, str, float | None, float | None]] = {
+    'method': ('control method: pid | smc | proposed | proposed_dz', '', None, None),
+    'period': ('control period', 's', 1e-4, 1.0),
+    'rated_current': ('valve rated current', 'A', 1e-4, 1.0),
     'velocity_gain': ('nominal model: cylinder speed per ampere of valve current beyond the dead '
-                      'zone (m/(s·A))', 0.0, 1e4),
-    'model_bandwidth': ('nominal model: valve/hydraulic bandwidth ω (rad/s)', 0.1, 1e4),
-    'model_damping': ('nominal model: damping ratio ζ (-)', 0.0, 10.0),
-    'observer_bandwidth': ('ESO bandwidth ω_o (rad/s)', 0.1, 1e4),
-    'c1': ('sliding surface c1 (1/s²)', 0.0, 1e6),
-    'c2': ('sliding surface c2 (1/s)', 0.0, 1e6),
-    'k0': ('reaching law k0 (mm/s³, paper units)', 0.0, 1e9),
-    'k1': ('reaching law k1 (mm/s³, paper units)', 0.0, 1e9),
-    'phi': ('reaching law boundary layer φ (mm/s²)', 1e-9, 1e9),
-    'smc_epsilon': ('classic SMC switching gain ε (mm/s³)', 0.0, 1e9),
-    'smc_rate': ('classic SMC exponential rate k (1/s)', 0.0, 1e6),
-    'afc_omega': ('AFC disturbance frequency ω_d (rad/s)', 0.0, 1e4),
-    'afc_step': ('AFC step size λ (A/m per sample; 0 = off)', 0.0, 1e3),
-    'afc_phase': ('AFC phase advance θ (rad)', -7.0, 7.0),
-    'afc_limit': ('AFC bound on |p|, |q| (A)', 0.0, 1.0),
-    'pid_kp': ('PID proportional gain (A/m)', 0.0, 1e6),
-    'pid_ki': ('PID integral gain (A/(m·s))', 0.0, 1e6),
-    'pid_kd': ('PID derivative gain (A·s/m)', 0.0, 1e6),
-    'sync_gain': ('single-neuron gain K0 (A per mm of coupling error)', 0.0, 1.0),
-    'sync_gain_rate': ('single-neuron gain rate η_u (A/mm²)', 0.0, 1.0),
-    'sync_eta_p': ('single-neuron learning rate η_P (paper kp)', 0.0, 10.0),
-    'sync_eta_i': ('single-neuron learning rate η_I (paper ki)', 0.0, 10.0),
-    'sync_eta_d': ('single-neuron learning rate η_D (paper kd)', 0.0, 10.0),
-    'sync_limit': ('synchronising current limit (A)', 0.0, 1.0),
-    'dead_zone_left': ('identified dead-zone width of the left valve (A)', 0.0, 1.0),
-    'dead_zone_right': ('identified dead-zone width of the right valve (A)', 0.0, 1.0),
-    'dead_zone_smoothing': ('dead-zone compensation smoothing δ (A)', 1e-9, 1.0),
-    'excitation_amplitude': ('PRBS identification excitation added to each valve demand (A); '
-                             '0 = off', 0.0, 0.04),
-    'excitation_bit_period': ('PRBS bit period (s)', 1e-3, 10.0),
-    'excitation_start': ('PRBS window start, stamp time (s)', 0.0, 1e9),
-    'excitation_stop': ('PRBS window end, stamp time (s)', 0.0, 1e9),
-    'excitation_seed': ('PRBS seed', 0, 2**31 - 1),
+                      'zone', 'm/(s·A)', 0.0, 1e4),
+    'model_bandwidth': ('nominal model: valve/hydraulic bandwidth ω', 'rad/s', 0.1, 1e4),
+    'model_damping': ('nominal model: damping ratio ζ', '-', 0.0, 10.0),
+    'observer_bandwidth': ('ESO bandwidth ω_o', 'rad/s', 0.1, 1e4),
+    'c1': ('sliding surface c1', '1/s²', 0.0, 1e6),
+    'c2': ('sliding surface c2', '1/s', 0.0, 1e6),
+    'k0': ('reaching law k0 (paper units)', 'mm/s³', 0.0, 1e9),
+    'k1': ('reaching law k1 (paper units)', 'mm/s³', 0.0, 1e9),
+    'phi': ('reaching law boundary layer φ', 'mm/s²', 1e-9, 1e9),
+    'smc_epsilon': ('classic SMC switching gain ε', 'mm/s³', 0.0, 1e9),
+    'smc_rate': ('classic SMC exponential rate k', '1/s', 0.0, 1e6),
+    'afc_omega': ('AFC disturbance frequency ω_d', 'rad/s', 0.0, 1e4),
+    'afc_step': ('AFC step size λ per sample; 0 = off', 'A/m', 0.0, 1e3),
+    'afc_phase': ('AFC phase advance θ', 'rad', -7.0, 7.0),
+    'afc_limit': ('AFC bound on |p|, |q|', 'A', 0.0, 1.0),
+    'pid_kp': ('PID proportional gain', 'A/m', 0.0, 1e6),
+    'pid_ki': ('PID integral gain', 'A/(m·s)', 0.0, 1e6),
+    'pid_kd': ('PID derivative gain', 'A·s/m', 0.0, 1e6),
+    'sync_gain': ('single-neuron gain K0', 'A/mm', 0.0, 1.0),
+    'sync_gain_rate': ('single-neuron gain rate η_u', 'A/mm²', 0.0, 1.0),
+    'sync_eta_p': ('single-neuron learning rate η_P (paper kp)', '-', 0.0, 10.0),
+    'sync_eta_i': ('single-neuron learning rate η_I (paper ki)', '-', 0.0, 10.0),
+    'sync_eta_d': ('single-neuron learning rate η_D (paper kd)', '-', 0.0, 10.0),
+    'sync_limit': ('synchronising current limit', 'A', 0.0, 1.0),
+    'dead_zone_left': ('identified dead-zone width of the left valve', 'A', 0.0, 1.0),
+    'dead_zone_right': ('identified dead-zone width of the right valve', 'A', 0.0, 1.0),
+    'dead_zone_smoothing': ('dead-zone compensation smoothing δ', 'A', 1e-9, 1.0),
+    'excitation_amplitude': ('PRBS identification excitation added to each valve demand; '
+                             '0 = off', 'A', 0.0, 0.04),
+    'excitation_bit_period': ('PRBS bit period', 's', 1e-3, 10.0),
+    'excitation_start': ('PRBS window start, stamp time', 's', 0.0, 1e9),
+    'excitation_stop': ('PRBS window end, stamp time', 's', 0.0, 1e9),
+    'excitation_seed': ('PRBS seed', '-', 0, 2**31 - 1),
     'dead_zone_hysteresis': ('dead-zone compensation: remembered overlap side, switched beyond '
-                             '±h (A); 0 = smooth tanh inverse', 0.0, 1.0),
+                             '±h; 0 = smooth tanh inverse', 'A', 0.0, 1.0),
 }
 
 
-def declare_all(declare_fn) -> dict[str, Any]:
-    """Declare every method parameter through ``declare_fn(name, default, text, low, high)``."""
-    values = {}
-    for key, default in DEFAULTS.items():
-        text, low, high = PARAMETER_DOC[key]
-        values[key] = declare_fn(key, default, text, low, high)
-    return values
+def parameter_table() -> tuple[Param, ...]:
+    """The method parameters as node parameter rows (controllers and synchroniser)."""
+    return tuple(Param(key, default, *PARAMETER_DOC[key], read_only=key in _FIXED)
+                 for key, default in DEFAULTS.items())

@@ -15,7 +15,6 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -23,6 +22,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from ..parameters import Param  # noqa: F401 - the table row type of every node
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -59,35 +60,21 @@ def declare(node: Node, name: str, default: Any, description: str,
     return value
 
 
-@dataclass(frozen=True)
-class Param:
-    """One row of a node's parameter table.
-
-    ``unit`` is an SI unit ('m', 's', 'A', 'm/s', ...), '-' for a dimensionless number or a
-    count, '' for text and switches; ``low``/``high`` bound a number (inclusive).
-    ``read_only`` parameters are fixed at start (``ros2 param set`` is refused); every other
-    one takes effect on the node's next step when set live.
-    """
-
-    name: str
-    default: Any
-    description: str
-    unit: str = ''
-    low: float | None = None
-    high: float | None = None
-    read_only: bool = False
-
-    @property
-    def text(self) -> str:
-        unit = f' [{self.unit}]' if self.unit else ''
-        fixed = ' (read-only: fixed at start)' if self.read_only else ''
-        return f'{self.description}{unit}{fixed}'
-
-
 def declare_table(node: Node, table: Iterable[Param]) -> dict[str, Any]:
     """Declare every row of ``table``; return name -> value after overrides."""
     return {p.name: declare(node, p.name, p.default, p.text, p.low, p.high, p.read_only)
             for p in table}
+
+
+def log_at(logger, level: str, text: str) -> None:
+    """Log ``text`` at ``level`` ('info' | 'warn' | 'warning' | 'error'): one call site per
+    severity, as rclpy requires."""
+    if level == 'error':
+        logger.error(text)
+    elif level in ('warn', 'warning'):
+        logger.warning(text)
+    else:
+        logger.info(text)
 
 
 class ProblemLog:
@@ -113,7 +100,7 @@ class ProblemLog:
         repeats = self.counts[kind]
         suffix = f' ({repeats} so far{"; " + self._hint if self._hint else ""})' \
             if repeats > 1 or self._hint else ''
-        getattr(self._logger, level)(text + suffix)
+        log_at(self._logger, level, text + suffix)
 
     def total(self) -> int:
         return sum(self.counts.values())

@@ -55,31 +55,29 @@ class LoopInputs:
     """Subscribes a loop node to ``filtered/displacement`` and ``reference`` for a joiner.
 
     Both controllers and the synchroniser need the same two inputs of step k; malformed
-    messages are logged once per topic and dropped (the plant's resend fills the gap).
+    messages are counted and logged (rate-limited) by the node's problem log and dropped
+    (the plant's resend fills the gap).
     """
 
-    def __init__(self, node, joiner: StampJoiner, require: tuple[str, ...] = ('position',)):
+    def __init__(self, node, joiner: StampJoiner, problems,
+                 require: tuple[str, ...] = ('position',)):
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
         from .. import contract
-        self._contract, self._node, self._joiner, self._require = contract, node, joiner, require
-        self._logged: set[str] = set()
+        self._contract, self._joiner, self._require = contract, joiner, require
+        self._problems = problems
         node.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, self._on_filtered,
                                  contract.LOOP_QOS)
         node.create_subscription(JointTrajectory, contract.REFERENCE, self._on_reference,
                                  contract.LOOP_QOS)
 
-    def log_once(self, key: str, text: str) -> None:
-        if key not in self._logged:
-            self._logged.add(key)
-            self._node.get_logger().warning(text)
-
     def _on_filtered(self, msg) -> None:
         try:
             sample = self._contract.read_joint_state(msg, require=self._require)
         except self._contract.ContractError as err:
-            self.log_once('filtered', f'filtered/displacement ignored: {err}')
+            self._problems.report('filtered', f'{self._contract.FILTERED_DISPLACEMENT} '
+                                  f'ignored: {err}')
             return
         self._joiner.add('filtered', sample.stamp_ns, sample)
 
@@ -87,6 +85,6 @@ class LoopInputs:
         try:
             reference = self._contract.read_reference(msg)
         except self._contract.ContractError as err:
-            self.log_once('reference', f'reference ignored: {err}')
+            self._problems.report('reference', f'{self._contract.REFERENCE} ignored: {err}')
             return
         self._joiner.add('reference', self._contract.stamp_to_ns(msg.header.stamp), reference)

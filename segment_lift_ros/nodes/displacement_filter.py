@@ -1,16 +1,17 @@
 """``displacement_filter``: causal spike rejection and Kalman estimate of both cylinders.
 
+Adapter of :class:`core.stages.filter.FilterStage` (algorithm: ``core.filtering``).
 Subscribes ``plant/displacement`` (raw positions), publishes ``filtered/displacement``
 (position and velocity) — **exactly one output per input, with the input's header stamp**:
 the lockstep loop waits for the valve command derived from each measurement, so a missing
 output would stall it. An input that cannot be used (NaN/inf = sensor dropout, wrong or
-missing joint names, wrong lengths) yields the filter's prediction for that stamp. Only a
-message whose stamp itself cannot be read is dropped. A stamp earlier than the previous one
-(a restarted plant or bag) resets the filter. The algorithm is ``core.filtering``.
+missing joint names, wrong lengths) yields the filter's prediction for that stamp; only a
+message whose stamp itself cannot be read is dropped. Tuning parameters set live apply from
+the next sample.
 
 ``filter/status`` (DiagnosticArray, transient-local) reports every ``status_period`` of the
-node clock (sim time under ``use_sim_time``): counts of accepted samples, rejected spikes,
-invalid samples and messages, re-initialisations, and the last problem.
+node clock: counts of accepted samples, rejected spikes, invalid samples and messages,
+re-initialisations, and the last problem.
 """
 from __future__ import annotations
 
@@ -23,81 +24,76 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from segment_lift_ros import contract
-from segment_lift_ros.core.filtering import (DisplacementKalman, KalmanConfig, Outcome,
-                                             was_used)
+from segment_lift_ros.core.filtering import KalmanConfig, Outcome
+from segment_lift_ros.core.stages.filter import FilterStage
 from segment_lift_ros.nodes import _runtime
+from segment_lift_ros.nodes._runtime import Param
 
 NODE_NAME = 'displacement_filter'
 
-# name, default, description (unit, meaning), low, high. Passed to KalmanConfig by name.
+# Passed to KalmanConfig by name.
 FILTER_PARAMETERS = (
-    ('model', 'ca', "kinematic model: 'ca' constant acceleration (state y, ẏ, ÿ) or 'cv' "
-     'constant velocity (state y, ẏ)'),
-    ('measurement_noise', 5e-5, 'standard deviation of the displacement sensor noise (m)',
-     1e-7, 0.01),
-    ('process_noise', 3e-5, 'white-noise spectral density driving the model: jerk (m²/s⁵) '
-     "for model 'ca', acceleration (m²/s³) for 'cv'; larger = less lag, noisier velocity. "
-     'The default keeps the lag of a 20 mm/s start within 0.2 mm at 100 Hz; never go '
-     'below 1e-5 with sensor_period 0.1 (see core/filtering.py)', 0.0, 1e3),
-    ('gate_sigma', 6.0, 'spike gate: a sample is rejected when its innovation exceeds '
-     'gate_sigma·sqrt(S) and gate_min_abs (standard deviations, -)', 1.0, 1e3),
-    ('gate_min_abs', 0.002, 'innovations below this are never spikes (m)', 0.0, 1.2),
-    ('max_rejections', 5, 'consecutive rejected samples after which the filter '
-     're-initialises to the measurement, so a real jump is followed (samples)', 0, 1000),
-    ('sensor_period', 0.0, 'sensor sample period (s): only stamps crossing a multiple of it '
-     'are new measurements, the plant repeats the last sample in between; 0 = every '
-     'message is a new sample', 0.0, 10.0),
-    ('sample_detection', 'clock', "with sensor_period > 0, how a new sample is recognised: "
-     "'clock' = stamp crosses a multiple of sensor_period (lockstep plant, sensor sampling at "
-     "k·sensor_period); 'change' = the reading changed or sensor_period passed since the last "
-     'new sample (a sensor of unknown phase, real time)'),
-    ('initial_position', 0.0, 'estimate published before the first valid sample (m)',
-     0.0, 1.2),
-    ('initial_velocity_variance', 4e-4, 'velocity variance at (re)initialisation ((m/s)²)',
-     1e-12, 1.0),
-    ('initial_acceleration_variance', 1e-2, "acceleration variance at (re)initialisation, "
-     "model 'ca' only ((m/s²)²)", 1e-12, 100.0),
+    Param('model', 'ca', "kinematic model: 'ca' constant acceleration (state y, ẏ, ÿ) or 'cv' "
+          'constant velocity (state y, ẏ)'),
+    Param('measurement_noise', 5e-5, 'standard deviation of the displacement sensor noise',
+          'm', 1e-7, 0.01),
+    Param('process_noise', 3e-5, "white-noise spectral density driving the model: jerk for "
+          "model 'ca' (m²/s⁵), acceleration for 'cv' (m²/s³); larger = less lag, noisier "
+          'velocity. The default keeps the lag of a 20 mm/s start within 0.2 mm at 100 Hz; '
+          'never go below 1e-5 with sensor_period 0.1 (core/filtering.py)', 'm²/s⁵',
+          0.0, 1e3),
+    Param('gate_sigma', 6.0, 'spike gate: a sample is rejected when its innovation exceeds '
+          'gate_sigma·sqrt(S) and gate_min_abs (standard deviations)', '-', 1.0, 1e3),
+    Param('gate_min_abs', 0.002, 'innovations below this are never spikes', 'm', 0.0, 1.2),
+    Param('max_rejections', 5, 'consecutive rejected samples after which the filter '
+          're-initialises to the measurement, so a real jump is followed', '-', 0, 1000),
+    Param('sensor_period', 0.0, 'sensor sample period: only stamps crossing a multiple of it '
+          'are new measurements, the plant repeats the last sample in between; 0 = every '
+          'message is a new sample', 's', 0.0, 10.0),
+    Param('sample_detection', 'clock', "with sensor_period > 0, how a new sample is "
+          "recognised: 'clock' = stamp crosses a multiple of sensor_period (lockstep plant); "
+          "'change' = the reading changed or sensor_period passed since the last new sample "
+          '(a sensor of unknown phase, real time)'),
+    Param('initial_position', 0.0, 'estimate published before the first valid sample', 'm',
+          0.0, 1.2),
+    Param('initial_velocity_variance', 4e-4, 'velocity variance at (re)initialisation',
+          '(m/s)²', 1e-12, 1.0),
+    Param('initial_acceleration_variance', 1e-2, "acceleration variance at (re)initialisation,"
+          " model 'ca' only", '(m/s²)²', 1e-12, 100.0),
 )
-_FILTER_NAMES = frozenset(spec[0] for spec in FILTER_PARAMETERS)
+STATUS_PERIOD = Param('status_period', 1.0, 'period of filter/status on the node clock', 's',
+                      0.05, 60.0, read_only=True)
+_FILTER_NAMES = frozenset(p.name for p in FILTER_PARAMETERS)
 
 
 class DisplacementFilterNode(Node):
-    """Thin adapter: JointState in, ``DisplacementKalman.step``, JointState out."""
+    """Thin adapter: JointState in, ``FilterStage.step``, JointState out."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        values = _runtime.declare_many(self, FILTER_PARAMETERS)
-        status_period = _runtime.declare(
-            self, 'status_period', 1.0, 'period of filter/status on the node clock (s)',
-            0.05, 60.0, read_only=True)
-        self._filter = DisplacementKalman(KalmanConfig(**values))
-        names = ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')
-        self._per_cylinder = {name: np.zeros(2, dtype=np.int64) for name in names}
-        self._counts = dict(messages=0, published=0, invalid_messages=0, repeated_stamps=0,
-                            dropped_messages=0, time_resets=0)
-        self._reported = {**{k: 0 for k in self._counts}, **{k: 0 for k in names}}
-        self._problems_logged: set[str] = set()
-        self._last_problem = ''
-        self._last_stamp_ns: int | None = None
-        self._last_outcome = np.full(2, int(Outcome.IGNORED))
-
+        values = _runtime.declare_table(self, FILTER_PARAMETERS)
+        status_period = _runtime.declare_table(self, (STATUS_PERIOD,))['status_period']
+        self.stage = FilterStage(KalmanConfig(**values))
+        self._problems = _runtime.ProblemLog(self, hint=f'counts on {contract.FILTER_STATUS}')
+        self._counts = dict(messages=0, published=0, invalid_messages=0, dropped_messages=0)
+        self._reported: dict[str, int] = {}
         self._pub = self.create_publisher(JointState, contract.FILTERED_DISPLACEMENT,
                                           contract.LOOP_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, contract.FILTER_STATUS,
                                                  contract.LATCHED_QOS)
-        self._sub = self.create_subscription(JointState, contract.PLANT_DISPLACEMENT,
-                                             self._on_measurement, contract.LOOP_QOS)
+        self.create_subscription(JointState, contract.PLANT_DISPLACEMENT, self._on_measurement,
+                                 contract.LOOP_QOS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._timer = self.create_timer(status_period, self.publish_status)
+        self.create_timer(status_period, self.publish_status)
         self.publish_status()
         self.get_logger().info(f'filtering {contract.PLANT_DISPLACEMENT} -> '
-                               f'{contract.FILTERED_DISPLACEMENT} ({self._filter.config})')
+                               f'{contract.FILTERED_DISPLACEMENT} ({self.stage.config})')
 
     # --- parameters ----------------------------------------------------------------------
 
     def _config_with(self, parameters) -> KalmanConfig:
-        values = {name: self.get_parameter(name).value for name, *_ in FILTER_PARAMETERS}
+        values = {p.name: self.get_parameter(p.name).value for p in FILTER_PARAMETERS}
         values.update({p.name: p.value for p in parameters if p.name in values})
         return KalmanConfig(**values)
 
@@ -110,18 +106,10 @@ class DisplacementFilterNode(Node):
 
     def _apply_parameters(self, parameters) -> None:
         if any(p.name in _FILTER_NAMES for p in parameters):
-            self._filter.configure(self._config_with([]))
-            self.get_logger().info(f'filter reconfigured: {self._filter.config}')
+            self.stage.configure(self._config_with([]))
+            self.get_logger().info(f'filter reconfigured: {self.stage.config}')
 
     # --- the loop ------------------------------------------------------------------------
-
-    def _problem(self, kind: str, text: str) -> None:
-        """Remember the last problem; log each kind once."""
-        self._last_problem = f'{kind}: {text}'
-        if kind not in self._problems_logged:
-            self._problems_logged.add(kind)
-            self.get_logger().warning(f'{text} (logged once; counts on '
-                                      f'{contract.FILTER_STATUS})')
 
     def _on_measurement(self, msg: JointState) -> None:
         self._counts['messages'] += 1
@@ -131,79 +119,59 @@ class DisplacementFilterNode(Node):
                 raise ValueError(f'negative stamp {stamp_ns} ns')
         except Exception as exc:  # noqa: BLE001 - a node never crashes on a message
             self._counts['dropped_messages'] += 1
-            self._problem('bad_stamp', f'dropped a message with an unusable stamp: {exc}')
+            self._problems.report('bad_stamp', f'dropped a message with an unusable stamp: {exc}')
             return
         try:
-            position, velocity = self._filter_sample(msg, stamp_ns)
+            y, valid = self._reading(msg)
+            position, velocity = self.stage.step(stamp_ns, y, valid)
         except Exception as exc:  # noqa: BLE001 - still answer this stamp
-            self._problem('internal', f'filter step failed, publishing the estimate: {exc!r}')
-            position, velocity = self._filter.position, self._filter.velocity
+            self._problems.report('internal', f'filter step failed, publishing the estimate: '
+                                  f'{exc!r}')
+            position, velocity = self.stage.estimate()
+        for kind, text in self.stage.drain_problems():
+            self._problems.report(kind, text)
         out = contract.make_joint_state(stamp_ns, position=position, velocity=velocity)
         out.header.frame_id = msg.header.frame_id
         self._pub.publish(out)
         self._counts['published'] += 1
 
-    def _filter_sample(self, msg: JointState, stamp_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    def _reading(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
+        """(positions m, valid mask) of a raw message; a malformed one is all invalid."""
         try:
             sample = contract.read_joint_state(
-                msg, require=('position',),
-                allow_nonfinite=('position', 'velocity', 'effort'))
-            y = sample.position
-            valid = np.isfinite(y)
-            if not valid.all():
-                bad = [contract.JOINT_NAMES[i] for i in np.flatnonzero(~valid)]
-                self._problem('dropout', f'non-finite displacement of {bad} (sensor dropout): '
-                              'publishing the prediction')
+                msg, require=('position',), allow_nonfinite=('position', 'velocity', 'effort'))
         except contract.ContractError as exc:
-            y, valid = np.full(2, math.nan), np.zeros(2, dtype=bool)
             self._counts['invalid_messages'] += 1
-            self._problem('malformed', f'malformed {contract.PLANT_DISPLACEMENT}: {exc}; '
-                          'publishing the prediction')
-        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:
-            self._counts['time_resets'] += 1
-            self._problem('time_backwards', f'stamp went back from {self._last_stamp_ns} to '
-                          f'{stamp_ns} ns: filter reset')
-            self._filter.reset()
-        self._last_stamp_ns = stamp_ns
-        position, velocity, _ = self._filter.step(stamp_ns * 1e-9, y, valid)
-        self._count(self._filter.last_outcome)
-        return position, velocity
-
-    def _count(self, outcome: np.ndarray) -> None:
-        self._last_outcome = outcome.copy()
-        c = self._per_cylinder
-        c['accepted'] += was_used(outcome)
-        c['rejected'] += outcome == Outcome.REJECTED
-        c['invalid'] += outcome == Outcome.INVALID
-        c['held'] += outcome == Outcome.HELD
-        c['reinitialised'] += outcome == Outcome.REINITIALISED
-        if np.any(outcome == Outcome.REJECTED):
-            self._problem('spike', 'rejected a displacement spike')
-        if np.any(outcome == Outcome.REINITIALISED):
-            self._problem('reinitialised', f'{self._filter.config.max_rejections} consecutive '
-                          'rejections: re-initialised to the measurement (a real jump?)')
-        if np.all(outcome == Outcome.IGNORED):
-            self._counts['repeated_stamps'] += 1
+            self._problems.report('malformed', f'malformed {contract.PLANT_DISPLACEMENT}: '
+                                  f'{exc}; publishing the prediction')
+            return np.full(2, math.nan), np.zeros(2, dtype=bool)
+        valid = np.isfinite(sample.position)
+        if not valid.all():
+            bad = [contract.JOINT_NAMES[i] for i in np.flatnonzero(~valid)]
+            self._problems.report('dropout', f'non-finite displacement of {bad} (sensor '
+                                  'dropout): publishing the prediction')
+        return sample.position, valid
 
     # --- status --------------------------------------------------------------------------
 
     @property
     def counts(self) -> dict[str, int]:
         """Totals since start: messages, published, accepted, rejected, invalid, ..."""
-        totals = dict(self._counts)
-        totals.update({k: int(v.sum()) for k, v in self._per_cylinder.items()})
+        totals = dict(self._counts, repeated_stamps=self.stage.repeated_stamps,
+                      time_resets=self.stage.time_resets)
+        totals.update({k: int(v.sum()) for k, v in self.stage.per_cylinder.items()})
         return totals
 
     def publish_status(self) -> None:
         totals = self.counts
-        new = {k: totals[k] - self._reported[k] for k in totals}
+        new = {k: v - self._reported.get(k, 0) for k, v in totals.items()}
         self._reported = totals
         trouble = [f'{new[k]} {label}' for k, label in (
             ('rejected', 'rejected spikes'), ('invalid', 'invalid samples'),
             ('invalid_messages', 'malformed messages'), ('reinitialised', 're-initialisations'),
             ('dropped_messages', 'dropped messages'), ('time_resets', 'time resets'))
             if new[k] > 0]
-        dropout = bool(np.any(self._last_outcome == Outcome.INVALID))
+        dropout = bool(np.any(self.stage.last_outcome == Outcome.INVALID))
         status = DiagnosticStatus(name=self.get_fully_qualified_name(),
                                   hardware_id='segment_lift')
         if trouble or dropout:
@@ -214,14 +182,14 @@ class DisplacementFilterNode(Node):
             status.level = DiagnosticStatus.OK
             status.message = 'ok' if totals['messages'] else 'waiting for measurements'
         values = [(k, str(v)) for k, v in totals.items()]
-        for name, array in self._per_cylinder.items():
+        for name, array in self.stage.per_cylinder.items():
             values += [(f'{name}_{joint}', str(int(n)))
                        for joint, n in zip(contract.JOINT_NAMES, array)]
-        f = self._filter
+        f = self.stage.kalman
         values += [(f'position_{j}', f'{p:.6f}') for j, p in zip(contract.JOINT_NAMES, f.position)]
         values += [(f'velocity_{j}', f'{v:.6f}') for j, v in zip(contract.JOINT_NAMES, f.velocity)]
         values += [('position_std', ' '.join(f'{s:.3g}' for s in f.position_std)),
-                   ('last_problem', self._last_problem)]
+                   ('last_problem', self._problems.last)]
         status.values = [KeyValue(key=k, value=v) for k, v in values]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()

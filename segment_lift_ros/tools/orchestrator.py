@@ -22,6 +22,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .. import contract
+from ..core import script as script_steps
 from ..nodes._runtime import make_executor
 from .scenario import Scenario, load_scenario
 
@@ -30,7 +31,7 @@ class Orchestrator(Node):
     """Runs a scenario script; ``done`` turns true at the ``end`` step."""
 
     def __init__(self, scenario: Scenario, namespace: str = contract.DEFAULT_NAMESPACE,
-                 sim_time: bool = True, lead: float = 1.0) -> None:
+                 sim_time: bool = True, lead: float = script_steps.LEAD) -> None:
         super().__init__('orchestrator', namespace=namespace,
                          parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
         self.scenario = scenario
@@ -50,7 +51,8 @@ class Orchestrator(Node):
         self.services_ = {name: self.create_client(kind, name) for name, kind in
                         ((contract.SRV_ENABLE, SetBool), (contract.SRV_STOP, Trigger),
                          (contract.SRV_ESTOP, Trigger), (contract.SRV_RESET, Trigger))}
-        self.start_client = self.create_client(Trigger, 'plant/start') if sim_time else None
+        self.start_client = (self.create_client(Trigger, contract.SRV_PLANT_START) if sim_time
+                             else None)
 
     def ready(self) -> bool:
         return (self.pub_command.get_subscription_count() > 0
@@ -68,19 +70,12 @@ class Orchestrator(Node):
     def tick(self) -> None:
         """Issue every script step that is due (moves ``lead`` s early, stamped with ``at``)."""
         now = self.now()
-        while self.pending:
-            step = self.pending[0]
-            at = float(step['at'])
-            action = step['action']
-            due = at - self.lead if action == 'move' else at
-            if now < due:
-                return
-            if action == 'move' and self.state not in ('HOLDING', 'MOVING') and now < at:
-                return  # a goal is only useful once the lift is enabled: wait (until `at`)
-            self.pending.pop(0)
-            self._do(step, at)
+        enabled = self.state in ('HOLDING', 'MOVING')
+        while self.pending and script_steps.due(self.pending[0], now, enabled, self.lead):
+            step = self.pending.pop(0)
+            self._do(step)
 
-    def _do(self, step: dict, at: float) -> None:
+    def _do(self, step: dict) -> None:
         action = step['action']
         self.log.append(f'{self.now():8.2f} s  {action}')
         if action == 'end':
@@ -91,20 +86,18 @@ class Orchestrator(Node):
         elif action in ('stop', 'estop', 'reset'):
             self.services_[action].call_async(Trigger.Request())
         elif action == 'move':
-            self.pub_command.publish(self.goal(step, at))
+            self.pub_command.publish(self.goal(step))
 
     @staticmethod
-    def goal(step: dict, at: float) -> JointTrajectory:
-        """A ``command`` goal: one or more points; stamp = start time ``at`` (s)."""
+    def goal(step: dict) -> JointTrajectory:
+        """A ``command`` goal: one or more points; stamp = the step's start time ``at``."""
         msg = JointTrajectory()
-        msg.header.stamp = contract.ns_to_stamp(contract.sec_to_ns(at))
+        msg.header.stamp = contract.ns_to_stamp(script_steps.start_stamp_ns(step))
         msg.joint_names = list(contract.JOINT_NAMES)
-        points = step.get('points') or [{'positions': step['positions'],
-                                         'time_from_start': step.get('time_from_start', 0.0)}]
-        for spec in points:
+        for positions, time_from_start in zip(*script_steps.move_points(step)):
             point = JointTrajectoryPoint()
-            point.positions = [float(v) for v in spec['positions']]
-            point.time_from_start = contract.sec_to_duration(float(spec.get('time_from_start', 0.0)))
+            point.positions = positions
+            point.time_from_start = contract.sec_to_duration(time_from_start)
             msg.points.append(point)
         return msg
 

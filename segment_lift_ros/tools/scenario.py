@@ -14,9 +14,9 @@ from typing import Any
 
 import yaml
 
+from ..core.script import ACTIONS
 from ..paths import params_file, scenario_file
 
-ACTIONS = ('enable', 'disable', 'move', 'stop', 'estop', 'reset', 'end')
 
 
 @dataclass
