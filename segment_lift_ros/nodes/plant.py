@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -27,28 +28,29 @@ from . import _runtime
 from ._runtime import Param, run_node
 
 NODE_PARAMETERS = (
-    Param('mode', 'lockstep', "timing: 'lockstep' (owns /clock) or 'realtime'"),
-    Param('period', 0.01, 'control and measurement period', 's', 1e-4, 1.0),
-    Param('seed', 0, 'random seed of the sensor model', '-', 0, 2**31 - 1),
-    Param('initial_position', [0.0, 0.0], 'cylinder positions at start, [left, right]', 'm'),
-    Param('resend_timeout', 0.3, 'lockstep: resend the measurement when no valve command '
-          'arrives within this wall time', 's', 0.05, 60.0),
+    Param('mode', 'lockstep', "timing: 'lockstep' (owns /clock) or 'realtime'", read_only=True),
+    Param('period', 0.01, 'control and measurement period', 's', 1e-4, 1.0, True),
+    Param('seed', 0, 'random seed of the sensor model', '-', 0, 2**31 - 1, True),
+    Param('initial_position', [0.0, 0.0], 'positions at start, [left, right]', 'm',
+          read_only=True),
+    Param('start_paused', False, f'lockstep: step 0 waits for {contract.SRV_PLANT_START}, so '
+          'an orchestrator that joins late still sees the run from t = 0', read_only=True),
+    Param('start_subscribers', 1, f'lockstep: {contract.PLANT_DISPLACEMENT} subscribers '
+          'needed before step 0 (2 when a recorder must see t = 0)', '-', 1, 100, True),
+    Param('pace_topic', '', 'lockstep: std_msgs/Header stamps of an observer (e.g. '
+          f'{contract.RECORDER_PROGRESS}); step k waits for its acknowledgement of step '
+          "k - pace_lag, step 0 for its first message ('' = off)", read_only=True),
+    Param('pace_lag', 20, 'lockstep: steps the pace_topic observer may lag', '-', 1, 10000),
+    Param('resend_timeout', 0.3, 'lockstep: resend the measurement when its valve command is '
+          'this late (wall time)', 's', 0.05, 60.0),
     Param('end_time', 0.0, 'lockstep: stop stepping at this sim time (0 = never)', 's', 0.0, 1e9),
-    Param('start_paused', False, f'lockstep: wait for {contract.SRV_PLANT_START} before step 0 '
-          '(like a paused physics engine), so an orchestrator that joins late still sees the '
-          'scenario from t = 0'),
-    Param('start_subscribers', 1, f'lockstep: matched {contract.PLANT_DISPLACEMENT} '
-          'subscriptions needed before step 0 (2 when a recorder must see the run from t = 0)',
-          '-', 1, 100),
-    Param('pace_topic', '', "lockstep: std_msgs/Header stamps of an observer (the recorder's "
-          f'{contract.RECORDER_PROGRESS}); step k waits until it has acknowledged step '
-          "k - pace_lag, step 0 its first (latched) message ('' = off)"),
-    Param('pace_lag', 20, 'lockstep: steps an observer may lag', '-', 1, 10000),
     Param('command_timeout', 0.1, 'realtime: close the valves when the last command is older '
           'than this', 's', 0.001, 10.0),
 )
-
-SECTIONS = (('hydraulics', PlantParams), ('disturbance', Disturbances), ('sensor', SensorParams))
+# The machine is fixed at start; faults and disturbances are injected live during a run.
+SECTIONS = (('hydraulics', PlantParams, True), ('disturbance', Disturbances, False),
+            ('sensor', SensorParams, True))
+LIVE = ('resend_timeout', 'end_time', 'pace_lag', 'command_timeout')
 
 
 def _section(values: dict, prefix: str) -> dict:
@@ -61,9 +63,10 @@ class PlantNode(Node):
     def __init__(self, node_name: str = 'plant', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         values = _runtime.declare_table(self, NODE_PARAMETERS + tuple(
-            Param(*row) for prefix, cls in SECTIONS for row in parameter_rows(prefix, cls)))
-        for name in ('mode', 'period', 'seed', 'resend_timeout', 'end_time', 'start_paused',
-                     'start_subscribers', 'pace_topic', 'pace_lag', 'command_timeout'):
+            Param(*row, read_only=fixed) for prefix, cls, fixed in SECTIONS
+            for row in parameter_rows(prefix, cls)))
+        for name in ('mode', 'period', 'seed', 'start_paused', 'start_subscribers',
+                     'pace_topic') + LIVE:
             setattr(self, name, values[name])
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f'mode must be lockstep or realtime, got {self.mode!r}')
@@ -73,12 +76,12 @@ class PlantNode(Node):
         self.sensor = DisplacementSensor(SensorParams.from_dict(_section(values, 'sensor')),
                                          seed=self.seed)
         self._problems = _runtime.ProblemLog(self)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
-        def publisher(topic):
-            return self.create_publisher(JointState, topic, contract.LOOP_QOS)
-        self.pub_meas = publisher(contract.PLANT_DISPLACEMENT)
-        self.pub_true = publisher(contract.PLANT_TRUE_DISPLACEMENT)
-        self.pub_pressure = publisher(contract.PLANT_PRESSURES)
+        self.pub_meas = self._loop_publisher(contract.PLANT_DISPLACEMENT)
+        self.pub_true = self._loop_publisher(contract.PLANT_TRUE_DISPLACEMENT)
+        self.pub_pressure = self._loop_publisher(contract.PLANT_PRESSURES)
         self.sub_cmd = self.create_subscription(JointState, contract.VALVE_COMMAND,
                                                 self._on_command, contract.LOOP_QOS)
         self.current = np.zeros(2)
@@ -99,8 +102,34 @@ class PlantNode(Node):
         else:
             self._last_cmd_wall = -1e9
             self.create_timer(self.period, self._realtime_tick, clock=self._wall)
-        self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s, '
-                               f'segment {self.plant.params.segment_mass:.0f} kg)')
+        self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s)')
+
+    def _loop_publisher(self, topic: str):
+        return self.create_publisher(JointState, topic, contract.LOOP_QOS)
+
+    # -- live parameters (ROS has already refused read-only ones and scalars out of range) ---
+    def _disturbances_with(self, parameters) -> Disturbances:
+        values = {p.name: p.value for p in parameters}
+        return Disturbances.from_dict({name: values.get(f'disturbance.{name}', value)
+                                       for name, value in vars(self.plant.disturbances).items()})
+
+    def _check_parameters(self, parameters) -> SetParametersResult:
+        try:
+            self._disturbances_with(parameters)
+            return SetParametersResult(successful=True)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+
+    def _apply_parameters(self, parameters) -> None:
+        """Applied from the next step: disturbances, lockstep timing and the command timeout."""
+        names = {p.name for p in parameters}
+        if any(name.startswith('disturbance.') for name in names):
+            self.plant.set_disturbances(self._disturbances_with(parameters))
+        for p in parameters:
+            if p.name in LIVE:
+                setattr(self, p.name, p.value)
+        if 'end_time' in names and self.mode == 'lockstep':
+            self._finished = False      # resumes (resend) when the new end lies ahead
 
     # -- publishing ------------------------------------------------------------------------
     def _publish_step(self) -> None:
@@ -165,10 +194,9 @@ class PlantNode(Node):
             return
         self.plant.step(self.current, self.period)
         self.step_index += 1
-        if self._paced_out():
-            self._held_step = True     # published when the observer catches up
-            return
-        self._publish_step()
+        self._held_step = self._paced_out()     # then published when the observer catches up
+        if not self._held_step:
+            self._publish_step()
 
     def _paced_out(self) -> bool:
         return bool(self.pace_topic) and self._acknowledged < (
