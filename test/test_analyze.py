@@ -10,9 +10,9 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from segment_lift_ros import names
-from segment_lift_ros.tools import analyze, bagdata
-from segment_lift_ros.tools.bagdata import BagDataError
+from segment_lift_ros import bagio, names
+from segment_lift_ros.bagio import BagDataError
+from segment_lift_ros.tools import analyze
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -128,20 +128,8 @@ def bag(tmp_path):
     return write_bag(tmp_path / 'run_a')
 
 
-def test_topic_names_mirror_the_contract():
-    contract = pytest.importorskip('segment_lift_ros.contract')
-    assert bagdata.TOPICS['displacement'] == contract.PLANT_DISPLACEMENT
-    assert bagdata.TOPICS['filtered'] == contract.FILTERED_DISPLACEMENT
-    assert bagdata.TOPICS['pressures'] == contract.PLANT_PRESSURES
-    for key, name in (('reference', 'REFERENCE'), ('valve_command', 'VALVE_COMMAND'),
-                      ('command', 'COMMAND'), ('status', 'STATUS'),
-                      ('in_position', 'IN_POSITION')):
-        assert bagdata.TOPICS[key] == getattr(contract, name)
-    assert bagdata.JOINT_NAMES == contract.JOINT_NAMES
-
-
 def test_load_run_joins_topics_by_stamp_and_joint_name(bag):
-    run = bagdata.load_run(bag)
+    run = bagio.load_run(bag)
     r, r_dot, e = profile()
     assert run.namespace == '/lift' and run.signal == 'true' and run.join == 'exact'
     assert run.label == 'ramp_test / proposed'
@@ -156,6 +144,22 @@ def test_load_run_joins_topics_by_stamp_and_joint_name(bag):
     np.testing.assert_allclose(run.p_cap, np.tile([1e7, 3e6], (N, 1)))
     np.testing.assert_allclose(run.p_rod, np.tile([2e6, 4e6], (N, 1)))
     assert run.y_filtered is None and run.warnings == {}
+    assert set(run.series) == {names.REFERENCE, names.PLANT_DISPLACEMENT, names.VALVE_COMMAND,
+                               names.PLANT_TRUE_DISPLACEMENT, names.PLANT_PRESSURES}
+    np.testing.assert_allclose(run.series[names.VALVE_COMMAND].effort[:, 1], -0.02)
+
+
+def test_the_namespace_is_that_of_the_single_displacement_or_reference_topic():
+    from segment_lift_ros.bagio.messages import detect_namespace
+    lift = names.topic_name('/lift', names.PLANT_DISPLACEMENT)
+    crane = names.topic_name('/crane', names.PLANT_DISPLACEMENT)
+    assert detect_namespace([lift, names.CLOCK]) == '/lift'
+    assert detect_namespace([names.topic_name('/crane', names.REFERENCE)]) == '/crane'
+    assert detect_namespace([names.topic_name('/', names.REFERENCE)]) == ''
+    with pytest.raises(BagDataError, match='several namespaces'):
+        detect_namespace([lift, crane])
+    with pytest.raises(BagDataError, match='no '):
+        detect_namespace([lift], anchors=(names.FILTERED_DISPLACEMENT,))
 
 
 def test_analyze_bags_returns_the_known_metrics(bag):

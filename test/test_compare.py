@@ -346,7 +346,7 @@ def test_fault_time_is_when_the_reference_is_disabled_after_being_enabled():
 @pytest.mark.slow
 def test_lockstep_compare_records_bags_and_matches_batch(ros_env, tmp_path):
     """Two methods x one short scenario through the ROS suite: bags, report, batch numbers."""
-    from segment_lift_ros.tools.bagdata import load_run
+    from segment_lift_ros.bagio import load_run
     out = tmp_path / 'cmp'
     doc = compare.run_compare(['bench_unloaded'], ['pid', 'proposed_dz'], out, short=0.2,
                               seed=5, log=lambda *_: None)

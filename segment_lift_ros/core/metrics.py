@@ -2,7 +2,7 @@
 
 Every function takes arrays on one common timeline: ``t`` (N,) in seconds (strictly
 increasing), per-cylinder arrays (N, 2) in joint order (left, right), SI units (m, m/s, A).
-The bag reader (``tools/bagdata.py``) builds that timeline by joining topics on equal header
+The bag reader (``bagio/runs.py``) builds that timeline by joining topics on equal header
 stamps; this module knows nothing of bags or ROS.
 
 Definitions (version :data:`METRICS_VERSION`; the same text is in :data:`DEFINITIONS` and in

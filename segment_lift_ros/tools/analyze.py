@@ -4,7 +4,7 @@
                          [--label NAME ...] [--namespace NS] [--band M] [--final-window S]
                          [--move-eps M/S] [--join auto|exact|previous]
 
-Needs no ROS runtime: bags are read with ``rosbags`` (tools/bagdata.py), metrics come from
+Needs no ROS runtime: bags are read with ``rosbags`` (bagio/runs.py), metrics come from
 core/metrics.py (their definitions are in its docstring and in the JSON), figures from
 tools/plots.py. Every bag is read before anything is written, so a bad bag changes nothing.
 
@@ -23,8 +23,8 @@ from typing import Sequence
 import numpy as np
 
 from segment_lift_ros.core import metrics as M
-from segment_lift_ros.tools.bagdata import (JOIN_MODES, SIGNAL_TOPICS, BagDataError, RunData,
-                                            load_run)
+from segment_lift_ros import names
+from segment_lift_ros.bagio import JOIN_MODES, SIGNAL_TOPICS, BagDataError, RunData, load_run
 
 
 def analyze_run(run: RunData, *, band: float = M.DEFAULT_BAND,
@@ -34,7 +34,7 @@ def analyze_run(run: RunData, *, band: float = M.DEFAULT_BAND,
     """Metrics of one loaded run: (result dict, the MotionMetrics list)."""
     motions = M.run_metrics(run.t, run.r, run.r_dot, run.y, enabled=run.enabled, u=run.u,
                             band=band, final_window=final_window, eps=eps, rated=rated)
-    valve = run.series.get('valve_command')
+    valve = run.series.get(names.VALVE_COMMAND)
     if valve is not None and len(valve):
         sat = M.valve_saturation_time((valve.stamp_ns - valve.stamp_ns[0]) * 1e-9,
                                       valve.effort, rated).tolist()

@@ -123,7 +123,7 @@ def _write_scenario(sc, path: Path) -> Path:
 def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process: bool,
                   log, reanalyse: bool = False) -> dict[tuple, dict]:
     from segment_lift_ros.tools.analyze import analyze_bags
-    from segment_lift_ros.tools.bagdata import load_run
+    from segment_lift_ros.bagio import load_run
     from segment_lift_ros.tools.scenario import method_overlay
     from segment_lift_ros.tools.launcher import RunConfig, run
     done: dict[tuple, dict] = {}

@@ -119,50 +119,28 @@ def load_csv(path: Path, dt: float | None = None) -> IdentificationData:
 
 def load_bag(path: Path, dt: float, namespace: str | None = None) -> IdentificationData:
     """A rosbag2 bag: filtered displacement and valve command (rosbags reader)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    from segment_lift_ros.tools import bagdata
+    from segment_lift_ros.bagio import BagDataError, joint_series, read_topic_messages
 
     try:
-        path = bagdata.resolve_bag_path(path)
-    except bagdata.BagDataError as exc:
+        bag = read_topic_messages(path, (TOPIC_Y, TOPIC_U), namespace=namespace,
+                                  anchors=(TOPIC_Y,))
+    except BagDataError as exc:
         raise IdentifyError(str(exc)) from exc
-    records: dict[str, list] = {TOPIC_Y: [], TOPIC_U: []}
-    skips = bagdata._Skips()
-    try:
-        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-            topics = [c.topic for c in reader.connections]
-            if namespace is None:
-                found = sorted({t[:-len(TOPIC_Y) - 1] for t in topics
-                                if t.endswith('/' + TOPIC_Y)})
-                if len(found) != 1:
-                    raise IdentifyError(f'{path}: need exactly one */{TOPIC_Y} topic, found '
-                                        f'{found or "none"} (topics: {sorted(set(topics))}); '
-                                        'pick one with --namespace')
-                namespace = found[0]
-            ns = bagdata.normalize_namespace(namespace)
-            bagdata.collect_messages(reader, {f'{ns}/{TOPIC_Y}': TOPIC_Y,
-                                              f'{ns}/{TOPIC_U}': TOPIC_U}, records, skips)
-    except IdentifyError:
-        raise
-    except Exception as exc:  # rosbags raises its own errors for broken bags
-        raise IdentifyError(f'{path}: cannot read bag: {exc}') from exc
-    for key in (TOPIC_Y, TOPIC_U):
-        if not records[key]:
-            raise IdentifyError(f'{path}: no messages on {ns}/{key}')
-    ys = bagdata._joint_series(records[TOPIC_Y], names.JOINT_NAMES, TOPIC_Y, skips)
-    us = bagdata._joint_series(records[TOPIC_U], names.JOINT_NAMES, TOPIC_U, skips)
+    for topic in (TOPIC_Y, TOPIC_U):
+        if not bag.records[topic]:
+            raise IdentifyError(f'{bag.path}: no messages on {bag.topic(topic)}')
+    ys = joint_series(bag.records[TOPIC_Y], names.JOINT_NAMES, bag.topic(TOPIC_Y), bag.skips)
+    us = joint_series(bag.records[TOPIC_U], names.JOINT_NAMES, bag.topic(TOPIC_U), bag.skips)
     y_ok = np.all(np.isfinite(ys.position), axis=1)
     u_ok = np.all(np.isfinite(us.effort), axis=1)
     if y_ok.sum() < 20 or u_ok.sum() < 2:
-        raise IdentifyError(f'{path}: too few usable samples ({y_ok.sum()} displacements with '
-                            f'position, {u_ok.sum()} valve commands with effort)')
+        raise IdentifyError(f'{bag.path}: too few usable samples ({y_ok.sum()} displacements '
+                            f'with position, {u_ok.sum()} valve commands with effort)')
     t0 = min(ys.stamp_ns[y_ok][0], us.stamp_ns[u_ok][0])
     grid, u_grid, y_grid = resample((ys.stamp_ns[y_ok] - t0) * 1e-9, ys.position[y_ok],
                                     (us.stamp_ns[u_ok] - t0) * 1e-9, us.effort[u_ok], dt)
-    data = IdentificationData(grid, u_grid, y_grid, dt, str(path))
-    data.notes += [f'skipped {n} messages: {reason}' for reason, n in skips.items()]
+    data = IdentificationData(grid, u_grid, y_grid, dt, str(bag.path))
+    data.notes += [f'skipped {n} messages: {reason}' for reason, n in bag.skips.items()]
     gaps = np.diff(ys.stamp_ns[y_ok]) * 1e-9 > 1.5 * dt
     if gaps.any():
         data.notes.append(f'{int(gaps.sum())} gaps longer than 1.5 dt in {TOPIC_Y}: the '

@@ -15,9 +15,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from segment_lift_ros.bagio import RunData
 from segment_lift_ros.core.metrics import DEFAULT_BAND, RATED_CURRENT, MotionMetrics
 from segment_lift_ros.names import SIDES
-from segment_lift_ros.tools.bagdata import RunData
 
 _DPI = 100
 
