@@ -180,3 +180,53 @@ def test_batch_run_reproduces_the_lockstep_ros_run(ros_env, tmp_path):
         ok = np.all(np.isfinite(x) & np.isfinite(y), axis=1)
         assert ok.sum() >= 3190
         assert np.max(np.abs(x[ok] - y[ok])) <= 1e-12, ros_name
+
+
+def _status_faults(bag) -> list[tuple[int, str]]:
+    """(fault stamp ns, reason) of every FAULT status in the bag, read with rosbags."""
+    from rosbags.highlevel import AnyReader
+
+    from segment_lift_ros import names
+    faults = []
+    with AnyReader([bag]) as reader:
+        topic = names.topic_name(names.DEFAULT_NAMESPACE, names.STATUS)
+        connections = [c for c in reader.connections if c.topic == topic]
+        for connection, _, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, connection.msgtype)
+            for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
+                if values.get('state') == 'FAULT':
+                    faults.append((int(values['fault_stamp_ns']), values['fault']))
+    return faults
+
+
+@pytest.mark.slow
+def test_batch_and_lockstep_fault_at_the_same_sample_on_a_sync_overrun(ros_env, tmp_path):
+    """The batch loop runs the lift manager's interlocks: a synchronisation limit (0.1 mm)
+    that the loaded lift overruns trips FAULT at the same measurement in both, and both then
+    close the valves at once and identically."""
+    from segment_lift_ros.core.batch import BatchRun
+    from segment_lift_ros.tools.launcher import RunConfig, run
+    from segment_lift_ros.tools.scenario import load_scenario, run_params
+
+    scenario = load_scenario('bench_loaded')
+    overrides = {'lift_manager': {'sync_fault_limit': 1e-4}}
+    content = run_params(scenario, {**overrides, 'plant': {'seed': 5}})
+    batch = BatchRun({k[4:]: v['ros__parameters'] for k, v in content.items()},
+                     scenario.script, scenario.duration)
+    arrays = batch.run()
+    assert len(batch.faults) == 1
+    fault = batch.faults[0]
+    assert 'apart, more than sync_fault_limit 0.1 mm' in fault.reason
+    k = int(np.flatnonzero(np.round(arrays['t'] * 1e9).astype(np.int64) == fault.stamp_ns)[0])
+    assert 1.0 < arrays['t'][k] < 30.0                   # during the lift, not at start
+    assert np.all(arrays['u'][:k] != 0.0, axis=1).any()  # the valves worked before it ...
+    assert np.all(arrays['u'][k:] == 0.0)                # ... and are closed from it on
+
+    bag = tmp_path / 'ros'
+    run(RunConfig(scenario=scenario, single_process=True, bag_dir=bag, seed=5,
+                  overrides=overrides))
+    faults = _status_faults(bag)
+    assert faults, 'the lockstep run never reported FAULT'
+    assert {stamp for stamp, _ in faults} == {fault.stamp_ns}
+    assert faults[0][1] == fault.reason
