@@ -306,11 +306,6 @@ class DisplacementKalman:
         return np.sqrt(self.state.P[:, 0, 0])
 
     @property
-    def velocity_std(self) -> np.ndarray:
-        """Standard deviation of the velocity estimate (m/s)."""
-        return np.sqrt(self.state.P[:, 1, 1])
-
-    @property
     def counts(self) -> FilterCounts:
         return self.state.counts
 

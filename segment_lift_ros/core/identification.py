@@ -146,15 +146,6 @@ class ArxStructure:
         d = theta[-1] if self.estimate_d else 0.0
         return np.array([a[0], a[1], a[2], theta[self.na], d])
 
-    def from_model_vector(self, model: Sequence[float]) -> np.ndarray:
-        """Inverse of :meth:`to_model_vector` (drops what the structure does not hold)."""
-        model = np.asarray(model, dtype=float)
-        theta = list(model[:self.na]) + [model[3]]
-        if self.estimate_d:
-            theta.append(model[4])
-        return np.asarray(theta)
-
-
 class RegressorBuffer:
     """Builds φ(k) from a stream of ``(y(k), u(k−1))`` pairs for one cylinder.
 

@@ -54,11 +54,6 @@ class LiftStateMachine:
         self.state = LiftState.IDLE
         self.fault_reason = ''
 
-    def reset_machine(self) -> None:
-        """Back to the power-on state (IDLE, no fault)."""
-        self.state = LiftState.IDLE
-        self.fault_reason = ''
-
     @property
     def enabled(self) -> bool:
         """True in HOLDING and MOVING: the lift has motion authority."""

@@ -106,8 +106,9 @@ class ValveMixer:
 
     u_eff = u_ctrl + u_sync (deviation coupling, optional); i = C(u_eff) if dead-zone
     compensation is on (``deadzone.DeadZoneCompensator``); i saturated to ±rated.
-    Each controller's observer is told its own demand only (closed_loop.py explains why), so
-    without compensation the dead zone is part of the disturbance the ESO absorbs (as in the
+    Each controller's observer is told its own demand only (``stages.ControllerStage``): told
+    the total, the SMC cancelled the coupling and the two loops oscillated against each other.
+    So without compensation the dead zone is part of the disturbance the ESO absorbs (as in the
     paper).
     """
 

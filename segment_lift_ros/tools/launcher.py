@@ -167,29 +167,6 @@ class Suite:
         finally:
             probe.destroy_node()
 
-    def wait_for_recorder(self, timeout: float = 20.0) -> None:
-        """Block until the recorder subscribes every loop topic, so the bag starts at t = 0."""
-        import rclpy
-        ns = self.config.namespace.rstrip('/')
-        topics = [f'{ns}/{t}' for t in RECORDED_LOOP_TOPICS] + [contract.CLOCK]
-        if self.config.mode != 'lockstep':
-            topics.remove(contract.CLOCK)
-        probe = rclpy.create_node('launcher_recorder_probe')
-        try:
-            deadline = time.monotonic() + timeout
-            while True:
-                missing = [t for t in topics
-                           if not any(info.node_name == 'recorder'
-                                      for info in probe.get_subscriptions_info_by_topic(t))]
-                if not missing:
-                    return
-                if self.check_alive() or time.monotonic() > deadline:
-                    raise RuntimeError(f'recorder is not subscribed to {missing}\n'
-                                       + self.log_tail())
-                time.sleep(0.1)
-        finally:
-            probe.destroy_node()
-
     def log_tail(self, lines: int = 15) -> str:
         out = []
         for path in sorted(self.log_dir.glob('*.log')):
