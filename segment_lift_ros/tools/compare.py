@@ -39,9 +39,9 @@ from typing import Any, Sequence
 import yaml
 
 from segment_lift_ros.core import metrics as M
+from segment_lift_ros.core.evaluation import DIVERGED_ERROR, DIVERGED_SYNC, worst_case
 from segment_lift_ros.core.methods import METHODS
 from segment_lift_ros.tools.batch import resolve_scenario
-from segment_lift_ros.tools.tune import DIVERGED_ERROR, DIVERGED_SYNC
 
 SCENARIOS = ('paper_sim', 'bench_unloaded', 'bench_loaded', 'compound_unloaded',
              'compound_loaded', 'slow_sensor', 'heavy_full_stroke')
@@ -81,6 +81,7 @@ TARGETS: dict[str, dict[str, float]] = {
     'slow_sensor': {'e_ss': 1.0e-3, 'sync': 1.0e-3, 'final': 0.3e-3, 'settling': 5.0},
 }
 TARGET_METHOD = 'proposed_dz'
+_LIMITS = f'|e| > {DIVERGED_ERROR * 1e3:g} mm or sync > {DIVERGED_SYNC * 1e3:g} mm'
 
 
 # --- running ------------------------------------------------------------------------------
@@ -188,11 +189,9 @@ def fault_time(run) -> float | None:
 
 
 def _row(result: dict) -> dict[str, Any]:
+    """A report row (mm, s) of one analysed run; ``diverged`` by core.evaluation."""
     s = result['summary']
-    peak = [v for v in s['peak_error'] if v is not None and math.isfinite(v)]
-    diverged = bool((peak and max(peak) > DIVERGED_ERROR)
-                    or not math.isfinite(s['sync_max']) or s['sync_max'] > DIVERGED_SYNC)
-    return {'fault_at': result.get('fault_at'), 'diverged': diverged,
+    return {'fault_at': result.get('fault_at'), 'diverged': worst_case(result)['diverged'],
             'e_ss': [_mm(v) for v in s['steady_state_error']],
             'sync_max': _mm(s['sync_max']), 'sync_rms': _mm(s['sync_rms']),
             'final': [_mm(v) for v in s['final_error']],
@@ -314,7 +313,7 @@ def _completed(row: dict) -> str:
     if row.get('fault_at') is not None:
         return f'FAULT at {row["fault_at"]:.2f} s (reference disabled)'
     if row.get('diverged'):
-        return 'diverged (|e| > 30 mm or sync > 10 mm)'
+        return f'diverged ({_LIMITS})'
     return 'yes'
 
 
@@ -347,7 +346,7 @@ def render_markdown(doc: dict[str, Any]) -> str:
               'hold; settling = first time from the motion start after which |e| ≤ 2 mm. By '
               'these definitions e_ss cannot exceed 2 mm; the paper reads its figures off '
               'its plots, so its settling times are not the same measure. A lockstep run whose '
-              'lift manager FAULTs (|e| > 30 mm or sync > 10 mm interlocks) ends its motion '
+              f'lift manager FAULTs ({_LIMITS} interlocks) ends its motion '
               'there: its metrics cover the motion up to the fault only ("completed" column). '
               'Batch runs have no interlocks; such runs show as diverged.', '']
 

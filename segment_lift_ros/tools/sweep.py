@@ -46,6 +46,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from segment_lift_ros.core.evaluation import DIVERGED_ERROR, DIVERGED_SYNC, worst_case
 from segment_lift_ros.core.hydraulics import Disturbances, PlantParams
 from segment_lift_ros.core.sensor import SensorParams
 from segment_lift_ros.tools.scenario import Scenario
@@ -140,7 +141,6 @@ def draw_overrides(draw: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]
 
 
 def _draw_metrics(result: dict[str, Any]) -> dict[str, Any]:
-    from segment_lift_ros.tools.tune import worst_case
     w = worst_case(result)
     s = result['summary']
     return {'e_ss_mm': 1e3 * max(w['e_ss']), 'e_ss_left_mm': 1e3 * w['e_ss'][0],
@@ -232,7 +232,8 @@ def render_markdown(doc: dict[str, Any]) -> str:
                                     for k, v in doc['ranges'].items()) + '.', '',
              'e_ss and final are the worse cylinder\'s; an unsettled cylinder counts its peak '
              f'error as e_ss ({doc["unsettled_draws"]} draw(s) unsettled; '
-             f'{doc["diverged_draws"]} diverged: peak > 30 mm or sync > 10 mm).', '',
+             f'{doc["diverged_draws"]} diverged: peak > {DIVERGED_ERROR * 1e3:g} mm or sync > '
+             f'{DIVERGED_SYNC * 1e3:g} mm).', '',
              format_table(doc), '', 'Targets (issue, all draws):', '']
     for key, t in doc['targets'].items():
         lines.append(f'- p95 {key} = {t["p95"]:.3f} ≤ {t["limit"]:g}: '

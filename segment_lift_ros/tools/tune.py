@@ -82,13 +82,13 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
+from segment_lift_ros.core.evaluation import (DIVERGED_ERROR, DIVERGED_SYNC, is_number,
+                                              worst_case)
 from segment_lift_ros.core.methods import DEFAULTS, METHODS
 from segment_lift_ros.tools.analyze import jsonable
 from segment_lift_ros.tools.batch import resolve_scenario
 from segment_lift_ros.tools.scenario import Scenario, load_scenario
 
-DIVERGED_ERROR = 0.030      # m, |e| beyond which a run counts as diverged
-DIVERGED_SYNC = 0.010       # m, |y_L − y_R| beyond which a run counts as diverged
 DIVERGED_PENALTY = 1000.0   # added to J (mm units)
 SETTLING_ALLOWANCE = 3.0    # s, settling beyond this costs 0.2 per s
 SETTLING_WEIGHT = 0.2       # per s
@@ -99,7 +99,8 @@ COST_DEFINITION = (
     'J = max(e_ss_L, e_ss_R) + sync_max + 2*max(final_L, final_R) + 0.2*max(0, settling - 3 s) '
     '+ 1000*[diverged] (mm, s; worst case over motions; mean over the evaluation seeds). '
     'Unsettled cylinder: e_ss := peak error, settling := motion length; no hold: final := peak '
-    'error. Diverged: peak |e| > 30 mm or sync_max > 10 mm or non-finite displacement.')
+    f'error. Diverged: peak |e| > {DIVERGED_ERROR * 1e3:g} mm or sync_max > '
+    f'{DIVERGED_SYNC * 1e3:g} mm or non-finite displacement.')
 
 
 @dataclass(frozen=True)
@@ -165,40 +166,11 @@ SEARCH_SPACES['proposed_dz'] = SEARCH_SPACES['proposed']
 
 # --- cost ---------------------------------------------------------------------------------
 
-def _finite(value) -> bool:
-    return value is not None and isinstance(value, (int, float)) and math.isfinite(value)
-
-
-def worst_case(result: dict[str, Any]) -> dict[str, Any]:
-    """Per-cylinder figures of one analysed run with the cost's substitutions (SI units).
-
-    A cylinder that never settles counts its peak error as e_ss (``unsettled``) and the
-    motion's length as its settling time; a missing final error counts the peak error; a run
-    without motions has infinite peak and sync. ``diverged``: peak > DIVERGED_ERROR, sync >
-    DIVERGED_SYNC or anything non-finite. Shared by :func:`cost` and the sweep.
-    """
-    summary = result['summary']
-    motions = result.get('motions') or []
-    peak = [float(v) for v in summary['peak_error']] if motions else [math.inf, math.inf]
-    e_ss, settle, final, unsettled = [], [], [], False
-    length = max([m['t_end'] - m['t_start'] for m in motions] or [math.inf])
-    for j in range(2):
-        value = summary['steady_state_error'][j] if motions else math.nan
-        unsettled = unsettled or not _finite(value)
-        e_ss.append(value if _finite(value) else peak[j])
-        value = summary['settling_time'][j] if motions else math.nan
-        settle.append(value if _finite(value) else length)
-        value = summary['final_error'][j] if motions else math.nan
-        final.append(value if _finite(value) else peak[j])
-    sync = float(summary['sync_max']) if motions else math.inf
-    diverged = (not all(math.isfinite(p) for p in peak) or max(peak) > DIVERGED_ERROR
-                or not math.isfinite(sync) or sync > DIVERGED_SYNC)
-    return {'e_ss': e_ss, 'settling': settle, 'final': final, 'peak': peak, 'sync': sync,
-            'unsettled': unsettled, 'diverged': bool(diverged), 'motions': len(motions)}
-
-
 def cost(result: dict[str, Any]) -> tuple[float, dict[str, Any]]:
-    """J of one analysed run (``batch_metrics`` / ``analyze_bags`` dict); (J, parts in mm, s)."""
+    """J of one analysed run (``batch_metrics`` / ``analyze_bags`` dict); (J, parts in mm, s).
+
+    The figures are :func:`core.evaluation.worst_case`'s (its substitutions and divergence
+    rule)."""
     w = worst_case(result)
     parts = {'e_ss_mm': 1e3 * max(w['e_ss']), 'sync_max_mm': 1e3 * w['sync'],
              'final_mm': 1e3 * max(w['final']), 'settling_s': max(w['settling']),
@@ -235,10 +207,10 @@ def _metrics_of(result: dict[str, Any]) -> dict[str, Any]:
     s = result['summary']
 
     def mm(v):
-        return round(1e3 * v, 4) if _finite(v) else None
+        return round(1e3 * v, 4) if is_number(v) else None
 
     def sec(v):
-        return round(v, 3) if _finite(v) else None
+        return round(v, 3) if is_number(v) else None
 
     return {'e_ss_left_mm': mm(s['steady_state_error'][0]),
             'e_ss_right_mm': mm(s['steady_state_error'][1]),
