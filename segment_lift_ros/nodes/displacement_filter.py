@@ -25,44 +25,11 @@ from sensor_msgs.msg import JointState
 
 from segment_lift_ros import contract
 from segment_lift_ros.core.filtering import KalmanConfig, Outcome
-from segment_lift_ros.core.stages.filter import FilterStage
+from segment_lift_ros.core.stages.filter import FILTER_PARAMETERS, STATUS_PERIOD, FilterStage
 from segment_lift_ros.nodes import _runtime
-from segment_lift_ros.nodes._runtime import Param
 
 NODE_NAME = 'displacement_filter'
 
-# Passed to KalmanConfig by name.
-FILTER_PARAMETERS = (
-    Param('model', 'ca', "kinematic model: 'ca' constant acceleration (state y, ẏ, ÿ) or 'cv' "
-          'constant velocity (state y, ẏ)'),
-    Param('measurement_noise', 5e-5, 'standard deviation of the displacement sensor noise',
-          'm', 1e-7, 0.01),
-    Param('process_noise', 3e-5, "white-noise spectral density driving the model: jerk for "
-          "model 'ca' (m²/s⁵), acceleration for 'cv' (m²/s³); larger = less lag, noisier "
-          'velocity. The default keeps the lag of a 20 mm/s start within 0.2 mm at 100 Hz; '
-          'never go below 1e-5 with sensor_period 0.1 (core/filtering.py)', 'm²/s⁵',
-          0.0, 1e3),
-    Param('gate_sigma', 6.0, 'spike gate: a sample is rejected when its innovation exceeds '
-          'gate_sigma·sqrt(S) and gate_min_abs (standard deviations)', '-', 1.0, 1e3),
-    Param('gate_min_abs', 0.002, 'innovations below this are never spikes', 'm', 0.0, 1.2),
-    Param('max_rejections', 5, 'consecutive rejected samples after which the filter '
-          're-initialises to the measurement, so a real jump is followed', '-', 0, 1000),
-    Param('sensor_period', 0.0, 'sensor sample period: only stamps crossing a multiple of it '
-          'are new measurements, the plant repeats the last sample in between; 0 = every '
-          'message is a new sample', 's', 0.0, 10.0),
-    Param('sample_detection', 'clock', "with sensor_period > 0, how a new sample is "
-          "recognised: 'clock' = stamp crosses a multiple of sensor_period (lockstep plant); "
-          "'change' = the reading changed or sensor_period passed since the last new sample "
-          '(a sensor of unknown phase, real time)'),
-    Param('initial_position', 0.0, 'estimate published before the first valid sample', 'm',
-          0.0, 1.2),
-    Param('initial_velocity_variance', 4e-4, 'velocity variance at (re)initialisation',
-          '(m/s)²', 1e-12, 1.0),
-    Param('initial_acceleration_variance', 1e-2, "acceleration variance at (re)initialisation,"
-          " model 'ca' only", '(m/s²)²', 1e-12, 100.0),
-)
-STATUS_PERIOD = Param('status_period', 1.0, 'period of filter/status on the node clock', 's',
-                      0.05, 60.0, read_only=True)
 _FILTER_NAMES = frozenset(p.name for p in FILTER_PARAMETERS)
 
 

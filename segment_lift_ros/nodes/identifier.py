@@ -24,64 +24,12 @@ from std_msgs.msg import Float64MultiArray
 from segment_lift_ros import contract
 from segment_lift_ros.core.identification import METHODS, ArxStructure, EstimatorConfig
 from segment_lift_ros.core.model_conversion import ValidityLimits
-from segment_lift_ros.core.stages.identifier import IdentifierStage, PublishRules
+from segment_lift_ros.core.stages.identifier import (ESTIMATOR_PARAMETERS, PUBLISH_PARAMETERS,
+                                                    IdentifierStage, PublishRules)
 from segment_lift_ros.nodes import _runtime
-from segment_lift_ros.nodes._runtime import Param
 
 NODE_NAME = 'identifier'
 
-ESTIMATOR_PARAMETERS = (
-    Param('method', 'improved', "estimator: 'rls' (RLS with forgetting factor), 'bcrls' "
-          "(bias-compensated) or 'improved' (the paper's moving-window-mean BCRLS-FF)",
-          read_only=True),
-    Param('forgetting_factor', 0.999, 'forgetting factor λ; memory 1/(1-λ) samples', '-',
-          0.9, 1.0, read_only=True),
-    Param('window', 20, 'moving-window mean length of the improved method (samples)', '-',
-          1, 1000, read_only=True),
-    Param('na', 3, 'output lags of the model (samples); eq. 7 has 3', '-', 1, 10,
-          read_only=True),
-    Param('nb', 1, 'input taps of the model; eq. 7 has 1', '-', 1, 10, read_only=True),
-    Param('delay', 1, 'input delay (samples); eq. 7 has 1', '-', 1, 50, read_only=True),
-    Param('estimate_d', True, 'estimate the constant disturbance d of eq. 7 (m per sample)',
-          read_only=True),
-    Param('p0', 1e10, 'initial covariance P(0) = p0·I (regressor input in units of u_scale)',
-          '-', 1e-3, 1e12, read_only=True),
-    Param('u_scale', 0.04, 'input scaling of the regressor; the rated valve current', 'A',
-          1e-6, 10.0, read_only=True),
-    Param('outlier_threshold', 0.0, 'reject a sample whose innovation exceeds this many '
-          'running innovation RMS; 0 = off (the filter node already rejects spikes)', '-',
-          0.0, 100.0, read_only=True),
-    Param('min_input_std', 1e-4, 'learning pauses while the valve current standard deviation '
-          'over excitation_window is below this; 0 = always learn', 'A', 0.0, 0.04,
-          read_only=True),
-    Param('excitation_window', 100, 'samples over which the input excitation is measured',
-          '-', 1, 100000, read_only=True),
-    Param('dead_zone_left', 0.0, 'valve dead zone removed from the left command before '
-          'identification: sign(u)·max(|u|-dz, 0), so b1 is per ampere beyond the dead zone '
-          'as velocity_gain; 0 = identify on the command itself', 'A', 0.0, 0.04,
-          read_only=True),
-    Param('dead_zone_right', 0.0, 'the same for the right valve', 'A', 0.0, 0.04,
-          read_only=True),
-)
-# Publishing and validity rules: applied live.
-PUBLISH_PARAMETERS = (
-    Param('min_samples', 500, 'learnt samples before a model may be published', '-',
-          0, 10_000_000),
-    Param('publish_period', 1.0, 'period of the validity check, model and status '
-          '(measurement time)', 's', 0.01, 3600.0),
-    Param('sample_period', 0.01, 'sample period of filtered/displacement; gaps longer than '
-          '1.5 periods restart the regressors', 's', 1e-4, 10.0),
-    Param('fit_window', 500, 'samples of the free-run fit check', '-', 20, 1_000_000),
-    Param('min_fit', 0.5, 'smallest free-run simulation fit 1-|y-ŷ|/|y-mean y| to publish',
-          '-', -1e6, 1.0),
-    Param('max_pole_radius', 0.999, 'largest |z| of a non-integrating pole', '-', 0.0, 1.0),
-    Param('integrator_tol', 0.05, '|ln z|/dt below which a pole is the integrator', 'rad/s',
-          0.0, 100.0),
-    Param('min_b1', 0.0, 'smallest b1 to publish; positive current lifts', 'm/(A·sample)',
-          0.0, 1e6),
-    Param('min_damping', 0.0, 'smallest damping ratio of a complex pole pair of the '
-          'continuous model to publish; 0 = no limit', '-', 0.0, 1.0),
-)
 
 
 class IdentifierNode(Node):

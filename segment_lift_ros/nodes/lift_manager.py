@@ -27,48 +27,13 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
-from ..core.stages.supervisor import LiftSupervisor, SupervisorConfig
+from ..core.stages.supervisor import PARAMETERS, LiftSupervisor, SupervisorConfig
 from . import _runtime
-from ._runtime import Param
 
 NODE_NAME = 'lift_manager'
 HARDWARE_ID = 'segment_lift'
 LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
-PARAMETERS = (
-    Param('stroke', 1.2, 'cylinder stroke; positions are in [0, stroke]', 'm', 0.01, 10.0),
-    Param('soft_margin', 0.002, 'commanded positions keep this far from both end stops', 'm',
-          0.0, 0.1),
-    Param('speed_limit', 0.1, 'fastest allowed reference speed of either cylinder; faster '
-          'commands are refused', 'm/s', 1e-4, 1.0),
-    Param('default_speed', 0.007, 'speed of a single-point command with time_from_start 0, '
-          '<= speed_limit', 'm/s', 1e-4, 1.0),
-    Param('max_acceleration', 0.05, 'reference acceleration limit per cylinder', 'm/s^2',
-          1e-4, 10.0),
-    Param('max_jerk', 0.5, 'reference jerk limit per cylinder', 'm/s^3', 1e-3, 100.0),
-    Param('control_period', 0.01, 'control period; a command stamped more than one period in '
-          'the past starts at once', 's', 1e-4, 1.0),
-    Param('max_goal_skew', 0.01, 'largest |left - right| allowed in a commanded point', 'm',
-          0.0, 0.1),
-    Param('max_start_delay', 3600.0, 'a command starting further in the future is refused as '
-          'a stamp from the wrong clock', 's', 1.0, 1e6),
-    Param('in_position_tolerance', 0.0005, 'in_position: both |y - goal| within this', 'm',
-          1e-6, 0.1),
-    Param('in_position_time', 0.2, 'in_position: tolerance held for at least this long', 's',
-          0.0, 60.0),
-    Param('sync_fault_limit', 0.01, 'FAULT when |y_left - y_right| exceeds this while '
-          'enabled', 'm', 1e-4, 0.2),
-    Param('tracking_fault_limit', 0.03, 'FAULT when |r - y| of either cylinder exceeds this '
-          'while enabled', 'm', 1e-4, 0.5),
-    Param('measurement_timeout', 0.5, 'FAULT when no filtered measurement arrived for this '
-          'long while enabled (node clock); a wall-clock watchdog only flags it', 's',
-          0.01, 60.0, read_only=True),
-    Param('status_period', 1.0, 'period of the periodic status on the node clock, at most '
-          '1 s', 's', 0.01, 1.0, read_only=True),
-    Param('enable_on_start', False, 'simulation convenience: enable (HOLDING) at the first '
-          'measurement, so a lockstep run does not depend on when a service call lands; a '
-          'machine keeps false and is enabled by its orchestrator', read_only=True),
-)
 
 
 class LiftManagerNode(Node):
