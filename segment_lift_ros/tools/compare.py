@@ -232,6 +232,26 @@ def build_report(results: dict[tuple, dict], *, mode: str, short: float | None,
                  plots: dict[str, list[str]] | None = None,
                  config_dir: str | Path | None = None) -> dict[str, Any]:
     """The report document from ``{(scenario, method): analysis result}``."""
+    per_scenario = {name: _scenario_report(name, results, methods, (plots or {}).get(name, []))
+                    for name in scenarios}
+    return {
+        'generated': dt.datetime.now().astimezone().isoformat(timespec='seconds'),
+        'mode': mode, 'short': short, 'seed': seed,
+        'methods': list(methods), 'scenarios': list(scenarios),
+        'tuned': _tuned_files(methods, config_dir),
+        'units': 'mm and s in rows/targets; SI in runs',
+        'metrics_version': M.METRICS_VERSION, 'definitions': M.DEFINITIONS,
+        'targets': {k: {'e_ss_mm': 1e3 * v['e_ss'], 'sync_mm': 1e3 * v['sync'],
+                        'final_mm': 1e3 * v['final'], 'settling_s': v['settling']}
+                    for k, v in TARGETS.items()},
+        'target_method': TARGET_METHOD,
+        'per_scenario': per_scenario,
+        'runs': [results[(s, m)] for s in scenarios for m in methods if (s, m) in results],
+    }
+
+
+def _tuned_files(methods: Sequence[str], config_dir: str | Path | None) -> dict[str, dict]:
+    """Per method: its ``tuned/<method>.yaml`` (file, best cost, budget, scenario, date)."""
     from segment_lift_ros.paths import config_dir as shipped
     tuned_dir = Path(config_dir) if config_dir is not None else shipped()
     tuned = {}
@@ -244,50 +264,35 @@ def build_report(results: dict[tuple, dict], *, mode: str, short: float | None,
                              'date': proc.get('date')}
         else:
             tuned[method] = {'file': None}
-    per_scenario = {}
-    for name in scenarios:
-        rows = {m: _row(results[(name, m)]) for m in methods if (name, m) in results}
-        paper = PAPER.get(name)
-        ratios = {}
-        for base in BASELINES:
-            for prop in PROPOSED:
-                if base in rows and prop in rows:
-                    ratios[f'{base}/{prop}'] = _ratio(rows[base]['sync_max'],
-                                                      rows[prop]['sync_max'])
-        paper_ratios = {}
-        if paper:
-            pm = paper['methods']
-            for base in BASELINES:
-                if base in pm and 'proposed' in pm:
-                    paper_ratios[f'{base}/proposed'] = pm[base]['sync'] / pm['proposed']['sync']
-        targets = None
-        if name in TARGETS and TARGET_METHOD in rows:
-            targets = check_targets(rows[TARGET_METHOD], TARGETS[name])
-        per_scenario[name] = {
-            'rows': rows,
-            'paper': paper,
-            'sync_ratios': ratios,
-            'paper_sync_ratios': paper_ratios,
-            'targets': targets,
-            'targets_met': None if targets is None else all(t['met'] for t in targets.values()),
-            'plots': (plots or {}).get(name, []),
-            'runs': {m: {k: results[(name, m)].get(k) for k in
-                         ('sim_time', 'wall_time', 'sim_per_wall', 'bag', 'refusals')}
-                     for m in methods if (name, m) in results},
-        }
+    return tuned
+
+
+def _scenario_report(name: str, results: dict[tuple, dict], methods: Sequence[str],
+                     plots: list[str]) -> dict[str, Any]:
+    """One scenario's rows, paper figures, sync ratios, targets and run details."""
+    rows = {m: _row(results[(name, m)]) for m in methods if (name, m) in results}
+    paper = PAPER.get(name)
+    ratios = {f'{base}/{prop}': _ratio(rows[base]['sync_max'], rows[prop]['sync_max'])
+              for base in BASELINES for prop in PROPOSED if base in rows and prop in rows}
+    paper_ratios = {}
+    if paper:
+        pm = paper['methods']
+        paper_ratios = {f'{base}/proposed': pm[base]['sync'] / pm['proposed']['sync']
+                        for base in BASELINES if base in pm and 'proposed' in pm}
+    targets = None
+    if name in TARGETS and TARGET_METHOD in rows:
+        targets = check_targets(rows[TARGET_METHOD], TARGETS[name])
     return {
-        'generated': dt.datetime.now().astimezone().isoformat(timespec='seconds'),
-        'mode': mode, 'short': short, 'seed': seed,
-        'methods': list(methods), 'scenarios': list(scenarios),
-        'tuned': tuned,
-        'units': 'mm and s in rows/targets; SI in runs',
-        'metrics_version': M.METRICS_VERSION, 'definitions': M.DEFINITIONS,
-        'targets': {k: {'e_ss_mm': 1e3 * v['e_ss'], 'sync_mm': 1e3 * v['sync'],
-                        'final_mm': 1e3 * v['final'], 'settling_s': v['settling']}
-                    for k, v in TARGETS.items()},
-        'target_method': TARGET_METHOD,
-        'per_scenario': per_scenario,
-        'runs': [results[(s, m)] for s in scenarios for m in methods if (s, m) in results],
+        'rows': rows,
+        'paper': paper,
+        'sync_ratios': ratios,
+        'paper_sync_ratios': paper_ratios,
+        'targets': targets,
+        'targets_met': None if targets is None else all(t['met'] for t in targets.values()),
+        'plots': plots,
+        'runs': {m: {k: results[(name, m)].get(k) for k in
+                     ('sim_time', 'wall_time', 'sim_per_wall', 'bag', 'refusals')}
+                 for m in methods if (name, m) in results},
     }
 
 
@@ -319,6 +324,15 @@ def _completed(row: dict) -> str:
 
 def render_markdown(doc: dict[str, Any]) -> str:
     """The Markdown report of a document from :func:`build_report`."""
+    lines = _md_introduction(doc) + _md_targets(doc)
+    for name, sc in doc['per_scenario'].items():
+        lines += _md_scenario(name, sc, doc['target_method'])
+    lines += _md_runs(doc['runs'])
+    return '\n'.join(lines) + '\n'
+
+
+def _md_introduction(doc: dict[str, Any]) -> list[str]:
+    """Title, how the runs were made, the tuned gains and the metric definitions."""
     lines = [f'# segment-lift compare — {doc["mode"]}', '']
     how = ('lockstep ROS runs (launcher.run, one bag per run, analysed with analyze_bags)'
            if doc['mode'] == 'lockstep' else
@@ -349,80 +363,101 @@ def render_markdown(doc: dict[str, Any]) -> str:
               f'lift manager FAULTs ({_LIMITS} interlocks) ends its motion '
               'there: its metrics cover the motion up to the fault only ("completed" column). '
               'Batch runs have no interlocks; such runs show as diverged.', '']
+    return lines
 
-    lines += [f'## Targets of {doc["target_method"]}', '',
-              '| scenario | e_ss L mm | e_ss R mm | sync mm | final mm | settling s | completed '
-              '| all met |',
-              '|---|---|---|---|---|---|---|---|']
+
+def _md_targets(doc: dict[str, Any]) -> list[str]:
+    """The table of the target method's targets, one row per scenario that has targets."""
+    method = doc['target_method']
+    lines = [f'## Targets of {method}', '',
+             '| scenario | e_ss L mm | e_ss R mm | sync mm | final mm | settling s | completed '
+             '| all met |',
+             '|---|---|---|---|---|---|---|---|']
+
+    def cell(c, digits=3):
+        mark = 'met' if c['met'] else 'NOT met'
+        return f'{_f(c["reached"], digits)} ({mark}, ≤ {c["limit"]:g})'
+
     for name, sc in doc['per_scenario'].items():
         t = sc['targets']
         if t is None:
             continue
-
-        def cell(c, digits=3):
-            mark = 'met' if c['met'] else 'NOT met'
-            return f'{_f(c["reached"], digits)} ({mark}, ≤ {c["limit"]:g})'
-
         lines.append(f'| {name} | {cell(t["e_ss_left"])} | {cell(t["e_ss_right"])} | '
                      f'{cell(t["sync_max"])} | {cell(t["final"])} | {cell(t["settling"], 2)} | '
-                     f'{_completed(sc["rows"][doc["target_method"]])} | '
+                     f'{_completed(sc["rows"][method])} | '
                      f'{"yes" if sc["targets_met"] else "**no**"} |')
     lines.append('')
+    return lines
 
-    for name, sc in doc['per_scenario'].items():
-        paper = sc['paper']
-        source = paper['source'] if paper else 'no paper figure'
-        lines += [f'## {name} — {source}', '']
-        lines += ['| method | e_ss L / R mm | sync max mm | sync RMS mm | final L / R mm | '
-                  'settling L / R s | completed | paper e_ss L / R mm | paper sync mm | '
-                  'paper settling s |',
-                  '|---|---|---|---|---|---|---|---|---|---|']
-        for method, row in sc['rows'].items():
-            pm = (paper or {}).get('methods', {}).get(PAPER_METHOD[method]) if paper else None
-            p_ess = _pair(pm['e_ss'], 2) if pm else '—'
-            p_sync = _f(pm['sync'], 2) if pm else '—'
-            p_set = _f(pm.get('settling'), 0) if pm else '—'
-            lines.append(f'| {method} | {_pair(row["e_ss"])} | {_f(row["sync_max"])} | '
-                         f'{_f(row["sync_rms"])} | {_pair(row["final"])} | '
-                         f'{_pair(row["settling"], 2)} | {_completed(row)} | {p_ess} | {p_sync} | '
-                         f'{p_set} |')
-        lines.append('')
-        if sc['sync_ratios']:
-            def flag(key):
-                incomplete = [m for m in key.split('/') if _completed(sc['rows'][m]) != 'yes']
-                return f' (* {", ".join(incomplete)} did not complete)' if incomplete else ''
 
-            parts = [f'{k} = {_f(v, 2)}{flag(k)}' for k, v in sc['sync_ratios'].items()]
-            lines.append('Synchronisation error ratio baseline / proposed (sync max): '
-                         + ', '.join(parts) + '.')
-            if sc['paper_sync_ratios']:
-                lines.append('Paper: ' + ', '.join(f'{k} = {_f(v, 2)}'
-                                                    for k, v in sc['paper_sync_ratios'].items())
-                             + '.')
-            lines.append('')
-        if sc['targets'] is not None:
-            missed = [_missed(k, c, sc['rows'][doc['target_method']])
-                      for k, c in sc['targets'].items() if not c['met']]
-            lines.append(f'Targets of {doc["target_method"]}: '
-                         + ('all met.' if not missed else 'not met — ' + '; '.join(missed) + '.'))
-            lines.append('')
-        for method, run in sc['runs'].items():
-            if run.get('refusals'):
-                lines.append(f'{method}: refused commands: {"; ".join(run["refusals"])}')
-        for path in sc['plots']:
-            rel = Path(path).name
-            lines.append(f'![{name} {rel}](plots/{rel})')
+def _md_scenario(name: str, sc: dict[str, Any], target_method: str) -> list[str]:
+    """One scenario's section: rows next to the paper's, ratios, targets, refusals, plots."""
+    paper = sc['paper']
+    source = paper['source'] if paper else 'no paper figure'
+    lines = [f'## {name} — {source}', '']
+    lines += ['| method | e_ss L / R mm | sync max mm | sync RMS mm | final L / R mm | '
+              'settling L / R s | completed | paper e_ss L / R mm | paper sync mm | '
+              'paper settling s |',
+              '|---|---|---|---|---|---|---|---|---|---|']
+    for method, row in sc['rows'].items():
+        pm = (paper or {}).get('methods', {}).get(PAPER_METHOD[method]) if paper else None
+        p_ess = _pair(pm['e_ss'], 2) if pm else '—'
+        p_sync = _f(pm['sync'], 2) if pm else '—'
+        p_set = _f(pm.get('settling'), 0) if pm else '—'
+        lines.append(f'| {method} | {_pair(row["e_ss"])} | {_f(row["sync_max"])} | '
+                     f'{_f(row["sync_rms"])} | {_pair(row["final"])} | '
+                     f'{_pair(row["settling"], 2)} | {_completed(row)} | {p_ess} | {p_sync} | '
+                     f'{p_set} |')
+    lines.append('')
+    lines += _md_sync_ratios(sc)
+    if sc['targets'] is not None:
+        missed = [_missed(k, c, sc['rows'][target_method])
+                  for k, c in sc['targets'].items() if not c['met']]
+        lines.append(f'Targets of {target_method}: '
+                     + ('all met.' if not missed else 'not met — ' + '; '.join(missed) + '.'))
         lines.append('')
-    total_sim = sum((r.get('sim_time') or 0) for r in doc['runs'])
-    walls = [r.get('wall_time') for r in doc['runs']]
-    lines += ['## Runs', '']
+    for method, run in sc['runs'].items():
+        if run.get('refusals'):
+            lines.append(f'{method}: refused commands: {"; ".join(run["refusals"])}')
+    for path in sc['plots']:
+        rel = Path(path).name
+        lines.append(f'![{name} {rel}](plots/{rel})')
+    lines.append('')
+    return lines
+
+
+def _md_sync_ratios(sc: dict[str, Any]) -> list[str]:
+    """The baseline / proposed sync ratios (a run that did not complete is flagged) and the
+    paper's."""
+    if not sc['sync_ratios']:
+        return []
+
+    def flag(key):
+        incomplete = [m for m in key.split('/') if _completed(sc['rows'][m]) != 'yes']
+        return f' (* {", ".join(incomplete)} did not complete)' if incomplete else ''
+
+    parts = [f'{k} = {_f(v, 2)}{flag(k)}' for k, v in sc['sync_ratios'].items()]
+    lines = ['Synchronisation error ratio baseline / proposed (sync max): '
+             + ', '.join(parts) + '.']
+    if sc['paper_sync_ratios']:
+        lines.append('Paper: ' + ', '.join(f'{k} = {_f(v, 2)}'
+                                            for k, v in sc['paper_sync_ratios'].items()) + '.')
+    lines.append('')
+    return lines
+
+
+def _md_runs(runs: list[dict[str, Any]]) -> list[str]:
+    """Number of runs, simulated and wall time."""
+    total_sim = sum((r.get('sim_time') or 0) for r in runs)
+    walls = [r.get('wall_time') for r in runs]
+    lines = ['## Runs', '']
     if any(w is None for w in walls):
-        lines += [f'{len(doc["runs"])} runs, {total_sim:.0f} s simulated; re-analysed from '
+        lines += [f'{len(runs)} runs, {total_sim:.0f} s simulated; re-analysed from '
                   'existing bags (wall time not measured).', '']
     else:
-        lines += [f'{len(doc["runs"])} runs, {total_sim:.0f} s simulated, {sum(walls):.0f} s '
+        lines += [f'{len(runs)} runs, {total_sim:.0f} s simulated, {sum(walls):.0f} s '
                   'wall summed over runs.', '']
-    return '\n'.join(lines) + '\n'
+    return lines
 
 
 def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = METHODS,

@@ -54,26 +54,40 @@ def _mark_motions(ax, motions: Sequence[MotionMetrics]) -> None:
 def plot_run(run: RunData, motions: Sequence[MotionMetrics], out_dir: str | Path,
              stem: str | None = None, band: float = DEFAULT_BAND,
              rated: float = RATED_CURRENT) -> list[Path]:
-    """Write the per-run PNGs into ``out_dir`` as ``<stem>_<kind>.png``; return the paths."""
+    """Write the per-run PNGs into ``out_dir`` as ``<stem>_<kind>.png``; return the paths.
+
+    Kinds: displacement, error, sync, and valve / pressure when the run recorded them."""
     out_dir = Path(out_dir)
     stem = stem or slug(run.label)
-    t, paths = run.t, []
+    figures = [('displacement', _displacement_figure(run, motions)),
+               ('error', _error_figure(run, motions, band)),
+               ('sync', _sync_figure(run, motions))]
+    if run.u is not None:
+        figures.append(('valve', _valve_figure(run, motions, rated)))
+    if run.p_cap is not None and run.p_rod is not None:
+        figures.append(('pressure', _pressure_figure(run)))
+    return [_save(fig, out_dir / f'{stem}_{kind}.png') for kind, fig in figures]
 
+
+def _displacement_figure(run: RunData, motions: Sequence[MotionMetrics]) -> Figure:
     fig, axes = _figure(2, f'{run.label}: displacement ({run.signal}) vs reference')
     for j, ax in enumerate(axes):
-        ax.plot(t, run.r[:, j] * 1e3, 'k--', lw=1.0, label='reference r')
+        ax.plot(run.t, run.r[:, j] * 1e3, 'k--', lw=1.0, label='reference r')
         if run.signal != 'raw' and run.y_raw is not None:
-            ax.plot(t, run.y_raw[:, j] * 1e3, color='0.65', lw=0.6, label='raw')
-        ax.plot(t, run.y[:, j] * 1e3, lw=1.2, label=f'y ({run.signal})')
+            ax.plot(run.t, run.y_raw[:, j] * 1e3, color='0.65', lw=0.6, label='raw')
+        ax.plot(run.t, run.y[:, j] * 1e3, lw=1.2, label=f'y ({run.signal})')
         ax.set_ylabel(f'{SIDES[j]} (mm)')
         _mark_motions(ax, motions)
         ax.legend(loc='best', fontsize=8)
-    paths.append(_save(fig, out_dir / f'{stem}_displacement.png'))
+    return fig
 
+
+def _error_figure(run: RunData, motions: Sequence[MotionMetrics], band: float) -> Figure:
+    """Tracking error with the settling band and each motion's settling instant."""
     fig, axes = _figure(2, f'{run.label}: tracking error e = r - y')
     e = run.r - run.y
     for j, ax in enumerate(axes):
-        ax.plot(t, e[:, j] * 1e3, lw=1.0, label=f'e {SIDES[j]}')
+        ax.plot(run.t, e[:, j] * 1e3, lw=1.0, label=f'e {SIDES[j]}')
         for sign in (-1, 1):
             ax.axhline(sign * band * 1e3, color='tab:red', lw=0.8, ls='--')
         for mo in motions:
@@ -82,39 +96,44 @@ def plot_run(run: RunData, motions: Sequence[MotionMetrics], out_dir: str | Path
         _mark_motions(ax, motions)
         ax.set_ylabel('error (mm)')
         ax.legend(loc='best', fontsize=8)
-    paths.append(_save(fig, out_dir / f'{stem}_error.png'))
+    return fig
 
+
+def _sync_figure(run: RunData, motions: Sequence[MotionMetrics]) -> Figure:
+    """Raw and reference-relative synchronisation error."""
     fig, axes = _figure(1, f'{run.label}: synchronisation error')
     ax = axes[0]
-    ax.plot(t, (run.y[:, 0] - run.y[:, 1]) * 1e3, lw=1.0, label='y_L - y_R')
+    ax.plot(run.t, (run.y[:, 0] - run.y[:, 1]) * 1e3, lw=1.0, label='y_L - y_R')
     rel = (run.y[:, 0] - run.y[:, 1]) - (run.r[:, 0] - run.r[:, 1])
-    ax.plot(t, rel * 1e3, lw=0.8, ls='--', label='(y_L - y_R) - (r_L - r_R)')
+    ax.plot(run.t, rel * 1e3, lw=0.8, ls='--', label='(y_L - y_R) - (r_L - r_R)')
     ax.set_ylabel('sync error (mm)')
     _mark_motions(ax, motions)
     ax.legend(loc='best', fontsize=8)
-    paths.append(_save(fig, out_dir / f'{stem}_sync.png'))
+    return fig
 
-    if run.u is not None:
-        fig, axes = _figure(1, f'{run.label}: valve current')
-        ax = axes[0]
-        for j in range(2):
-            ax.step(t, run.u[:, j] * 1e3, where='post', lw=1.0, label=SIDES[j])
-        for sign in (-1, 1):
-            ax.axhline(sign * rated * 1e3, color='tab:red', lw=0.8, ls='--')
-        ax.set_ylabel('current (mA)')
-        _mark_motions(ax, motions)
+
+def _valve_figure(run: RunData, motions: Sequence[MotionMetrics], rated: float) -> Figure:
+    """Valve currents (held between commands) against the rated current."""
+    fig, axes = _figure(1, f'{run.label}: valve current')
+    ax = axes[0]
+    for j in range(2):
+        ax.step(run.t, run.u[:, j] * 1e3, where='post', lw=1.0, label=SIDES[j])
+    for sign in (-1, 1):
+        ax.axhline(sign * rated * 1e3, color='tab:red', lw=0.8, ls='--')
+    ax.set_ylabel('current (mA)')
+    _mark_motions(ax, motions)
+    ax.legend(loc='best', fontsize=8)
+    return fig
+
+
+def _pressure_figure(run: RunData) -> Figure:
+    fig, axes = _figure(2, f'{run.label}: chamber pressures')
+    for j, ax in enumerate(axes):
+        ax.plot(run.t, run.p_cap[:, j] * 1e-6, lw=1.0, label='cap')
+        ax.plot(run.t, run.p_rod[:, j] * 1e-6, lw=1.0, label='rod')
+        ax.set_ylabel(f'{SIDES[j]} (MPa)')
         ax.legend(loc='best', fontsize=8)
-        paths.append(_save(fig, out_dir / f'{stem}_valve.png'))
-
-    if run.p_cap is not None and run.p_rod is not None:
-        fig, axes = _figure(2, f'{run.label}: chamber pressures')
-        for j, ax in enumerate(axes):
-            ax.plot(t, run.p_cap[:, j] * 1e-6, lw=1.0, label='cap')
-            ax.plot(t, run.p_rod[:, j] * 1e-6, lw=1.0, label='rod')
-            ax.set_ylabel(f'{SIDES[j]} (MPa)')
-            ax.legend(loc='best', fontsize=8)
-        paths.append(_save(fig, out_dir / f'{stem}_pressure.png'))
-    return paths
+    return fig
 
 
 def legend_labels(runs: Sequence[RunData]) -> list[str]:
