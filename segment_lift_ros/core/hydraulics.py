@@ -36,6 +36,7 @@ The sensor (noise, quantisation, spikes, dropout, slow sampling) lives in ``core
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -262,21 +263,58 @@ class Disturbances:
 
 
 # ---- the numerical kernel ---------------------------------------------------------------
-# State vector per cylinder i (row i of a 2 x NS array):
+# State of cylinder i: row i of a 2 x NS array.
 S_Y, S_V, S_PROD, S_PCAP, S_SPOOL, S_CBV = range(6)
 NS = 6
-# Per-cylinder parameter rows (2 x NC):
-(C_QRATED, C_TAU, C_DZ, C_LINT, C_LEXT, C_MASS, C_B, C_FC, C_FS, C_FL, C_VIBF,
- C_STUCK, C_GRAVITY) = range(13)
-NC = 13
-# Global parameters (NG):
-(G_IRATED, G_COMPDP, G_MODP, G_AROD, G_ACAP, G_STROKE, G_VHOSE, G_BETA, G_PS, G_PT, G_PRELIEF,
- G_CBVCRACK, G_CBVRATIO, G_CBVSPAN, G_CBVTAU, G_CBVK, G_M11, G_M12, G_M22, G_KFRAME, G_CFRAME,
- G_VSTRIB, G_VSMOOTH, G_PUMP, G_VIBW, G_DPLIN) = range(26)
-NG = 26
+
+# The kernel's parameters: one Cylinder row per cylinder and one Shared row, packed as float
+# arrays in field order (cheap to pass) and read back into these tuples once per call, so the
+# sub-step loop hands its helpers plain values (array arguments cost reference counting).
+Cylinder = namedtuple('Cylinder', [
+    'q_rated',      # m³/s valve flow at rated current
+    'tau',          # s spool time constant (× slow-valve factor)
+    'dead_zone',    # - spool overlap, fraction of full travel
+    'c_int',        # m³/(s·Pa) cross-piston leakage (× leakage factor)
+    'c_ext',        # m³/(s·Pa) external leakage of each chamber (× leakage factor)
+    'mass',         # kg piston, rod and grab
+    'damping',      # N·s/m viscous damping
+    'f_coulomb',    # N
+    'f_static',     # N (at least f_coulomb)
+    'f_load',       # N load interference force
+    'f_vib',        # N vibration force amplitude
+    'stuck',        # - 1 = spool frozen
+    'gravity',      # N weight carried: segment share and moving mass
+])
+Shared = namedtuple('Shared', [
+    'i_rated', 'comp_dp', 'mo_dp',               # A, Pa, Pa: valve
+    'a_rod', 'a_cap', 'stroke', 'v_hose', 'beta',  # m², m², m, m³, Pa: cylinders and oil
+    'ps', 'pt', 'p_relief',                      # Pa: supply (after any drop), tank, shock valves
+    'cbv_crack', 'cbv_ratio', 'cbv_span', 'cbv_tau', 'cbv_k',  # Pa, -, Pa, s, m³/(s·√Pa)
+    'm11', 'm12', 'm22',                         # kg: the segment's mass matrix
+    'k_frame', 'c_frame',                        # N/m, N·s/m: frame racking
+    'v_strib', 'v_smooth',                       # m/s: friction
+    'pump', 'vib_w', 'dp_lin',                   # m³/s, rad/s, Pa
+])
+C_VIB = Cylinder._fields.index('f_vib')
 
 
 @njit(cache=True)
+def _cylinder(cyl, i):
+    """Row ``i`` of the packed cylinder parameters as a ``Cylinder``."""
+    r = cyl[i]
+    return Cylinder(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11],
+                    r[12])
+
+
+@njit(cache=True)
+def _shared(g):
+    """The packed shared parameters as a ``Shared``."""
+    return Shared(g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9], g[10], g[11],
+                  g[12], g[13], g[14], g[15], g[16], g[17], g[18], g[19], g[20], g[21], g[22],
+                  g[23], g[24], g[25])
+
+
+@njit(cache=True, inline='always')
 def _sqrt_signed(dp, dp_lin):
     """√|Δp|·sign(Δp), linear for |Δp| < dp_lin (laminar region; keeps the flow Lipschitz)."""
     if dp >= dp_lin:
@@ -286,7 +324,118 @@ def _sqrt_signed(dp, dp_lin):
     return dp / math.sqrt(dp_lin)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
+def _lag(x, target, h, tau):
+    """First-order lag ``tau`` (s) of ``x`` toward a constant ``target`` over ``h`` s, exact."""
+    return target + (x - target) * math.exp(-h / tau)
+
+
+@njit(cache=True, inline='always')
+def _opening(x, dz):
+    """Signed valve opening (-1..1) of the normalised spool position ``x``: the overlap ``dz``
+    (fraction of full travel) is the dead zone, the rest maps linearly onto the full opening."""
+    if x > dz:
+        return (x - dz) / (1.0 - dz)
+    if x < -dz:
+        return (x + dz) / (1.0 - dz)
+    return 0.0
+
+
+@njit(cache=True, inline='always')
+def _compensation(margin, k):
+    """Meter-in flow factor of the pressure compensator: 1 while the supply margin (Pa) over
+    the fed chamber exceeds its setting ``comp_dp``, then the orifice law √(margin/comp_dp)."""
+    if margin < k.comp_dp:
+        return _sqrt_signed(margin, k.dp_lin) / math.sqrt(k.comp_dp)
+    return 1.0
+
+
+@njit(cache=True, inline='always')
+def _extend_flows(opening, q_rated, p_rod, p_cap, k):
+    """Lifting (opening ≥ 0): P -> rod chamber through the compensated edge (the balance valve's
+    check valve lets no flow back), cap chamber -> T through the plain orifice edge that passes
+    ``q_rated`` at ``mo_dp``. Returns the flows (m³/s) into the rod and the cap chamber."""
+    q_in = q_rated * opening * _compensation(k.ps - p_rod, k)
+    q_out = q_rated * opening * _sqrt_signed(p_cap - k.pt, k.dp_lin) / math.sqrt(k.mo_dp)
+    return (q_in if q_in > 0.0 else 0.0), -q_out
+
+
+@njit(cache=True, inline='always')
+def _balance_valve_target(p_rod, p_cap, k):
+    """Opening (0..1) the balance valve's poppet settles at: the pilot p_rod + ratio·p_cap
+    above the crack setting, over the span (Pa) from cracked to fully open."""
+    target = (p_rod + k.cbv_ratio * p_cap - k.cbv_crack) / k.cbv_span
+    if target < 0.0:
+        return 0.0
+    if target > 1.0:
+        return 1.0
+    return target
+
+
+@njit(cache=True, inline='always')
+def _retract_flows(opening, q_rated, p_rod, p_cap, cbv, k):
+    """Lowering (opening < 0): P -> cap chamber through the compensated edge, rod chamber ->
+    balance valve (opening ``cbv``) -> meter-out edge -> T, the two orifices in series
+    (k_eq = 1/√(1/k_valve² + 1/k_cbv²), flow k_eq·√Δp). Returns the flows (m³/s) into the rod
+    and the cap chamber."""
+    q_in = -q_rated * opening * _compensation(k.ps - p_cap, k)
+    k_valve = -q_rated * opening / math.sqrt(k.mo_dp)
+    k_cbv = k.cbv_k * cbv
+    q_out = 0.0
+    if k_cbv > 1e-12 and k_valve > 1e-12:
+        k_eq = 1.0 / math.sqrt(1.0 / k_valve ** 2 + 1.0 / k_cbv ** 2)
+        q_out = k_eq * _sqrt_signed(p_rod - k.pt, k.dp_lin)
+        if q_out < 0.0:
+            q_out = 0.0
+    return -q_out, (q_in if q_in > 0.0 else 0.0)
+
+
+@njit(cache=True, inline='always')
+def _valve(spool, cbv, p_rod, p_cap, current, h, c, k):
+    """Valve and balance valve of one cylinder over a sub-step ``h`` (s) with ``current`` (A):
+    spool lag toward the saturated command (frozen when stuck), balance-valve poppet lag (it
+    closes while lifting), edge flows. Returns the new spool and poppet openings, the flows
+    (m³/s) into the rod and the cap chamber and the meter-in flow drawn from the pump."""
+    cmd = min(max(current / k.i_rated, -1.0), 1.0)
+    if c.stuck < 0.5:
+        spool = _lag(spool, cmd, h, c.tau)
+    opening = _opening(spool, c.dead_zone)
+    if opening >= 0.0:
+        q_rod, q_cap = _extend_flows(opening, c.q_rated, p_rod, p_cap, k)
+        return spool, cbv * math.exp(-h / k.cbv_tau), q_rod, q_cap, q_rod
+    cbv = _lag(cbv, _balance_valve_target(p_rod, p_cap, k), h, k.cbv_tau)
+    q_rod, q_cap = _retract_flows(opening, c.q_rated, p_rod, p_cap, cbv, k)
+    return spool, cbv, q_rod, q_cap, q_cap
+
+
+@njit(cache=True, inline='always')
+def _pump_scale(demand, extra_flow, k):
+    """Factor (0..1) on every meter-in flow when the valves' ``demand`` (m³/s) exceeds the pump
+    flow left after ``extra_flow`` (m³/s, other motions): the pump's flow sharing."""
+    available = k.pump - extra_flow
+    if available < 0.0:
+        available = 0.0
+    if demand > available and demand > 0.0:
+        return available / demand
+    return 1.0
+
+
+@njit(cache=True, inline='always')
+def _chamber_pressures(y, v, p_rod, p_cap, q_rod, q_cap, h, c, k):
+    """Both chamber pressures (Pa) of one cylinder after ``h`` s (explicit Euler):
+    ṗ = β_e / V · (Q ∓ A ẏ ∓ Q_int − C_ext p) with V = hose volume + swept volume and the
+    cross-piston leakage Q_int = C_int (p_rod − p_cap); clipped to [2·10⁴ Pa cavitation floor,
+    shock valve setting]."""
+    v_rod = k.v_hose + k.a_rod * y
+    v_cap = k.v_hose + k.a_cap * (k.stroke - y)
+    q_int = c.c_int * (p_rod - p_cap)
+    dp_rod = k.beta / v_rod * (q_rod - k.a_rod * v - q_int - c.c_ext * p_rod)
+    dp_cap = k.beta / v_cap * (q_cap + k.a_cap * v + q_int - c.c_ext * p_cap)
+    return (min(max(p_rod + h * dp_rod, 2.0e4), k.p_relief),
+            min(max(p_cap + h * dp_cap, 2.0e4), k.p_relief))
+
+
+@njit(cache=True, inline='always')
 def _friction(v, fc, fs, v_strib, v_smooth):
     """Stribeck friction force (N) and its slope dF/dv (N·s/m), regularised at v = 0."""
     level = fc + (fs - fc) * math.exp(-(v / v_strib) ** 2)
@@ -297,152 +446,91 @@ def _friction(v, fc, fs, v_strib, v_smooth):
     return force, slope
 
 
+@njit(cache=True, inline='always')
+def _cylinder_force(v, p_rod, p_cap, vib_phase, c, k):
+    """Net force (N) on one cylinder: pressures, gravity, load interference F_L, viscous
+    damping, Stribeck friction and vibration; and its slope −dF/dv (N·s/m) for the implicit
+    velocity update."""
+    f_fric, df = _friction(v, c.f_coulomb, c.f_static, k.v_strib, k.v_smooth)
+    force = (k.a_rod * p_rod - k.a_cap * p_cap - c.gravity - c.f_load - c.damping * v - f_fric
+             + c.f_vib * vib_phase)
+    return force, c.damping + df
+
+
+@njit(cache=True, inline='always')
+def _velocity_change(rack, rack_v, f0, f1, s0, s1, h, c0, c1, k):
+    """Velocity changes (m/s) of both cylinders over ``h`` s, linearly implicit:
+    (M + h·D) Δv = h·F with M the coupled mass matrix (segment heave and pitch plus each
+    cylinder's moving mass), D the force slopes ``s0``, ``s1`` and the frame damping, F the
+    cylinder forces ``f0``, ``f1`` less the frame's racking force k·``rack`` + c·``rack_v``."""
+    f_frame = k.k_frame * rack + k.c_frame * rack_v
+    f0 -= f_frame
+    f1 += f_frame
+    m11 = k.m11 + c0.mass + h * (s0 + k.c_frame)
+    m22 = k.m22 + c1.mass + h * (s1 + k.c_frame)
+    m12 = k.m12 - h * k.c_frame
+    det = m11 * m22 - m12 * m12
+    return h * (m22 * f0 - m12 * f1) / det, h * (m11 * f1 - m12 * f0) / det
+
+
+@njit(cache=True, inline='always')
+def _end_stops(y, v, stroke):
+    """Position (m) and velocity (m/s) held at the end stops 0 and ``stroke``: a cylinder at a
+    stop keeps no velocity into it."""
+    if y <= 0.0:
+        return 0.0, (0.0 if v < 0.0 else v)
+    if y >= stroke:
+        return stroke, (0.0 if v > 0.0 else v)
+    return y, v
+
+
 @njit(cache=True)
 def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_flow):
     """Integrate ``state`` (2 x NS, modified in place) over ``duration`` s with ``current`` (A).
 
+    ``cyl`` (2 x len(Cylinder)) and ``glob`` (len(Shared)) are the parameters in field order;
     ``extra_flow`` (m³/s) is pump flow drawn by other motions over this interval; ``out_flow``
-    (length 2) receives the mean meter-in flow of each valve. Returns the end time.
+    (length 2) receives the mean meter-in flow of each valve. Returns the end time. A sub-step:
+    valves, pump flow sharing, chamber pressures, then the velocities with the new pressures
+    and the positions with the new velocities.
     """
     n = max(1, int(round(duration / dt_sub)))
     h = duration / n
-    irated = glob[G_IRATED]
-    a_rod = glob[G_AROD]
-    a_cap = glob[G_ACAP]
-    beta = glob[G_BETA]
-    ps = glob[G_PS]
-    pt = glob[G_PT]
-    dp_lin = glob[G_DPLIN]
-    out_flow[0] = 0.0
-    out_flow[1] = 0.0
+    k = _shared(glob)
+    cs = (_cylinder(cyl, 0), _cylinder(cyl, 1))
     q_rod = np.zeros(2)
     q_cap = np.zeros(2)
-    force = np.zeros(2)
-    slope = np.zeros(2)
+    out_flow[:] = 0.0
     t = t0
     for _ in range(n):
-        # valve spools and flows
         demand = 0.0
         for i in range(2):
-            cmd = current[i] / irated
-            if cmd > 1.0:
-                cmd = 1.0
-            elif cmd < -1.0:
-                cmd = -1.0
-            if cyl[i, C_STUCK] < 0.5:
-                state[i, S_SPOOL] = cmd + (state[i, S_SPOOL] - cmd) * math.exp(-h / cyl[i, C_TAU])
-            x = state[i, S_SPOOL]
-            dz = cyl[i, C_DZ]
-            opening = 0.0
-            if x > dz:
-                opening = (x - dz) / (1.0 - dz)
-            elif x < -dz:
-                opening = (x + dz) / (1.0 - dz)
-            q_rated = cyl[i, C_QRATED]
-            p_rod = state[i, S_PROD]
-            p_cap = state[i, S_PCAP]
-            if opening >= 0.0:
-                # lift: P -> rod chamber (compensated), cap chamber -> T (orifice)
-                margin = ps - p_rod
-                comp = 1.0
-                if margin < glob[G_COMPDP]:
-                    comp = _sqrt_signed(margin, dp_lin) / math.sqrt(glob[G_COMPDP])
-                q_in = q_rated * opening * comp
-                q_out = (q_rated * opening * _sqrt_signed(p_cap - pt, dp_lin)
-                         / math.sqrt(glob[G_MODP]))
-                q_rod[i] = q_in if q_in > 0.0 else 0.0   # check valve of the balance valve
-                q_cap[i] = -q_out
-                demand += q_rod[i]
-            else:
-                # lower: P -> cap chamber (compensated), rod -> balance valve -> valve -> T
-                margin = ps - p_cap
-                comp = 1.0
-                if margin < glob[G_COMPDP]:
-                    comp = _sqrt_signed(margin, dp_lin) / math.sqrt(glob[G_COMPDP])
-                q_in = -q_rated * opening * comp
-                pilot = p_rod + glob[G_CBVRATIO] * p_cap - glob[G_CBVCRACK]
-                target = pilot / glob[G_CBVSPAN]
-                if target < 0.0:
-                    target = 0.0
-                elif target > 1.0:
-                    target = 1.0
-                state[i, S_CBV] = (target + (state[i, S_CBV] - target)
-                                   * math.exp(-h / glob[G_CBVTAU]))
-                k_valve = -q_rated * opening / math.sqrt(glob[G_MODP])
-                k_cbv = glob[G_CBVK] * state[i, S_CBV]
-                if k_cbv > 1e-12 and k_valve > 1e-12:
-                    k_eq = 1.0 / math.sqrt(1.0 / k_valve ** 2 + 1.0 / k_cbv ** 2)
-                    q_out = k_eq * _sqrt_signed(p_rod - pt, dp_lin)
-                else:
-                    q_out = 0.0
-                if q_out < 0.0:
-                    q_out = 0.0
-                q_cap[i] = q_in if q_in > 0.0 else 0.0
-                q_rod[i] = -q_out
-                demand += q_cap[i]
-            if opening >= 0.0:
-                state[i, S_CBV] = state[i, S_CBV] * math.exp(-h / glob[G_CBVTAU])
-        # pump flow sharing
-        available = glob[G_PUMP] - extra_flow
-        if available < 0.0:
-            available = 0.0
-        scale = 1.0
-        if demand > available and demand > 0.0:
-            scale = available / demand
-        # pressures
+            state[i, S_SPOOL], state[i, S_CBV], q_rod[i], q_cap[i], q_in = _valve(
+                state[i, S_SPOOL], state[i, S_CBV], state[i, S_PROD], state[i, S_PCAP],
+                current[i], h, cs[i], k)
+            demand += q_in
+        scale = _pump_scale(demand, extra_flow, k)
         for i in range(2):
             if q_rod[i] > 0.0:
                 q_rod[i] *= scale
             if q_cap[i] > 0.0:
                 q_cap[i] *= scale
             out_flow[i] += (q_rod[i] if q_rod[i] > 0.0 else q_cap[i]) / n
-            y = state[i, S_Y]
-            v = state[i, S_V]
-            p_rod = state[i, S_PROD]
-            p_cap = state[i, S_PCAP]
-            v_rod = glob[G_VHOSE] + a_rod * y
-            v_cap = glob[G_VHOSE] + a_cap * (glob[G_STROKE] - y)
-            q_int = cyl[i, C_LINT] * (p_rod - p_cap)
-            dp_rod = beta / v_rod * (q_rod[i] - a_rod * v - q_int - cyl[i, C_LEXT] * p_rod)
-            dp_cap = beta / v_cap * (q_cap[i] + a_cap * v + q_int - cyl[i, C_LEXT] * p_cap)
-            p_rod += h * dp_rod
-            p_cap += h * dp_cap
-            p_rod = min(max(p_rod, 2.0e4), glob[G_PRELIEF])
-            p_cap = min(max(p_cap, 2.0e4), glob[G_PRELIEF])
-            state[i, S_PROD] = p_rod
-            state[i, S_PCAP] = p_cap
-        # forces (new pressures), friction slope for the implicit velocity update
-        vib_phase = math.sin(glob[G_VIBW] * t)
-        for i in range(2):
-            v = state[i, S_V]
-            f_fric, df = _friction(v, cyl[i, C_FC], cyl[i, C_FS], glob[G_VSTRIB], glob[G_VSMOOTH])
-            force[i] = (a_rod * state[i, S_PROD] - a_cap * state[i, S_PCAP] - cyl[i, C_GRAVITY]
-                        - cyl[i, C_FL] - cyl[i, C_B] * v - f_fric + cyl[i, C_VIBF] * vib_phase)
-            slope[i] = cyl[i, C_B] + df
-        rack = state[0, S_Y] - state[1, S_Y]
-        rack_v = state[0, S_V] - state[1, S_V]
-        f_frame = glob[G_KFRAME] * rack + glob[G_CFRAME] * rack_v
-        force[0] -= f_frame
-        force[1] += f_frame
-        # (M + h·D) Δv = h·F, M the coupled mass matrix, D the friction/viscous/frame slopes
-        m11 = glob[G_M11] + cyl[0, C_MASS] + h * (slope[0] + glob[G_CFRAME])
-        m22 = glob[G_M22] + cyl[1, C_MASS] + h * (slope[1] + glob[G_CFRAME])
-        m12 = glob[G_M12] - h * glob[G_CFRAME]
-        det = m11 * m22 - m12 * m12
-        dv0 = h * (m22 * force[0] - m12 * force[1]) / det
-        dv1 = h * (m11 * force[1] - m12 * force[0]) / det
+            state[i, S_PROD], state[i, S_PCAP] = _chamber_pressures(
+                state[i, S_Y], state[i, S_V], state[i, S_PROD], state[i, S_PCAP], q_rod[i],
+                q_cap[i], h, cs[i], k)
+        vib_phase = math.sin(k.vib_w * t)
+        f0, s0 = _cylinder_force(state[0, S_V], state[0, S_PROD], state[0, S_PCAP], vib_phase,
+                                 cs[0], k)
+        f1, s1 = _cylinder_force(state[1, S_V], state[1, S_PROD], state[1, S_PCAP], vib_phase,
+                                 cs[1], k)
+        dv0, dv1 = _velocity_change(state[0, S_Y] - state[1, S_Y], state[0, S_V] - state[1, S_V],
+                                    f0, f1, s0, s1, h, cs[0], cs[1], k)
         state[0, S_V] += dv0
         state[1, S_V] += dv1
         for i in range(2):
-            state[i, S_Y] += h * state[i, S_V]
-            if state[i, S_Y] <= 0.0:
-                state[i, S_Y] = 0.0
-                if state[i, S_V] < 0.0:
-                    state[i, S_V] = 0.0
-            elif state[i, S_Y] >= glob[G_STROKE]:
-                state[i, S_Y] = glob[G_STROKE]
-                if state[i, S_V] > 0.0:
-                    state[i, S_V] = 0.0
+            state[i, S_Y], state[i, S_V] = _end_stops(state[i, S_Y] + h * state[i, S_V],
+                                                      state[i, S_V], k.stroke)
         t += h
     return t
 
@@ -479,56 +567,43 @@ class DualCylinderPlant:
         self.reset()
 
     def _pack(self) -> None:
+        """The kernel's parameter rows (``Cylinder`` per cylinder, ``Shared``) from the
+        parameters and the disturbances."""
         p, d = self.params, self.disturbances
         share = p.load_share()
-        cyl = np.zeros((2, NC))
-        for i in range(2):
-            cyl[i, C_QRATED] = p.rated_flow[i]
-            cyl[i, C_TAU] = p.spool_tau[i] * d.valve_slow_factor[i]
-            cyl[i, C_DZ] = p.dead_zone[i]
-            cyl[i, C_LINT] = p.internal_leakage[i] * d.leakage_factor[i]
-            cyl[i, C_LEXT] = p.external_leakage[i] * d.leakage_factor[i]
-            cyl[i, C_MASS] = p.moving_mass[i]
-            cyl[i, C_B] = p.viscous_damping[i]
-            cyl[i, C_FC] = p.coulomb_friction[i]
-            cyl[i, C_FS] = max(p.static_friction[i], p.coulomb_friction[i])
-            cyl[i, C_FL] = p.load_force[i]
-            cyl[i, C_VIBF] = d.vibration_force[i]
-            cyl[i, C_STUCK] = d.valve_stuck[i]
-            cyl[i, C_GRAVITY] = (p.segment_mass * share[i] + p.moving_mass[i]) * G
+        self._cyl = np.array([Cylinder(
+            q_rated=p.rated_flow[i],
+            tau=p.spool_tau[i] * d.valve_slow_factor[i],
+            dead_zone=p.dead_zone[i],
+            c_int=p.internal_leakage[i] * d.leakage_factor[i],
+            c_ext=p.external_leakage[i] * d.leakage_factor[i],
+            mass=p.moving_mass[i],
+            damping=p.viscous_damping[i],
+            f_coulomb=p.coulomb_friction[i],
+            f_static=max(p.static_friction[i], p.coulomb_friction[i]),
+            f_load=p.load_force[i],
+            f_vib=d.vibration_force[i],
+            stuck=d.valve_stuck[i],
+            gravity=(p.segment_mass * share[i] + p.moving_mass[i]) * G) for i in range(2)],
+            dtype=float)
         # Rigid segment on two supports at ±l/2: CoM height z = w_L y_L + w_R y_R,
         # pitch θ = (y_R − y_L)/l; T = ½M ż² + ½J θ̇² gives the mass matrix below.
         length = p.cylinder_spacing
         inertia = p.segment_mass * p.segment_length ** 2 / 12.0
         w = share
-        glob = np.zeros(NG)
-        glob[G_IRATED] = p.rated_current
-        glob[G_COMPDP] = p.comp_dp
-        glob[G_MODP] = p.meter_out_dp
-        glob[G_AROD] = p.area_rod
-        glob[G_ACAP] = p.area_cap
-        glob[G_STROKE] = p.stroke
-        glob[G_VHOSE] = p.hose_volume
-        glob[G_BETA] = p.bulk_modulus
-        glob[G_PS] = p.supply_pressure * (1.0 - d.supply_drop)
-        glob[G_PT] = p.tank_pressure
-        glob[G_PRELIEF] = p.relief_pressure
-        glob[G_CBVCRACK] = p.cbv_crack
-        glob[G_CBVRATIO] = p.cbv_pilot_ratio
-        glob[G_CBVSPAN] = p.cbv_span
-        glob[G_CBVTAU] = p.cbv_tau
-        glob[G_CBVK] = p.cbv_flow / math.sqrt(p.cbv_dp)
-        glob[G_M11] = p.segment_mass * w[0] ** 2 + inertia / length ** 2
-        glob[G_M22] = p.segment_mass * w[1] ** 2 + inertia / length ** 2
-        glob[G_M12] = p.segment_mass * w[0] * w[1] - inertia / length ** 2
-        glob[G_KFRAME] = p.frame_stiffness
-        glob[G_CFRAME] = p.frame_damping
-        glob[G_VSTRIB] = p.stribeck_velocity
-        glob[G_VSMOOTH] = p.friction_smoothing
-        glob[G_PUMP] = p.pump_flow
-        glob[G_VIBW] = 2.0 * math.pi * d.vibration_frequency
-        glob[G_DPLIN] = 2.0e4
-        self._cyl, self._glob = cyl, glob
+        self._glob = np.array(Shared(
+            i_rated=p.rated_current, comp_dp=p.comp_dp, mo_dp=p.meter_out_dp,
+            a_rod=p.area_rod, a_cap=p.area_cap, stroke=p.stroke, v_hose=p.hose_volume,
+            beta=p.bulk_modulus, ps=p.supply_pressure * (1.0 - d.supply_drop),
+            pt=p.tank_pressure, p_relief=p.relief_pressure,
+            cbv_crack=p.cbv_crack, cbv_ratio=p.cbv_pilot_ratio, cbv_span=p.cbv_span,
+            cbv_tau=p.cbv_tau, cbv_k=p.cbv_flow / math.sqrt(p.cbv_dp),
+            m11=p.segment_mass * w[0] ** 2 + inertia / length ** 2,
+            m12=p.segment_mass * w[0] * w[1] - inertia / length ** 2,
+            m22=p.segment_mass * w[1] ** 2 + inertia / length ** 2,
+            k_frame=p.frame_stiffness, c_frame=p.frame_damping,
+            v_strib=p.stribeck_velocity, v_smooth=p.friction_smoothing, pump=p.pump_flow,
+            vib_w=2.0 * math.pi * d.vibration_frequency, dp_lin=2.0e4), dtype=float)
 
     def set_disturbances(self, disturbances: Disturbances) -> None:
         """Switch disturbances/faults on or off mid-run (state is kept)."""
@@ -540,7 +615,8 @@ class DualCylinderPlant:
         """Chamber pressures (Pa) that hold the load at rest with the cap chamber at tank."""
         p = self.params
         p_cap = np.full(2, p.tank_pressure)
-        load = self._cyl[:, C_GRAVITY] + self._cyl[:, C_FL]
+        c = [Cylinder(*row) for row in self._cyl]
+        load = np.array([c[i].gravity + c[i].f_load for i in range(2)])
         p_rod = (load + p.area_cap * p_cap) / p.area_rod
         return p_rod, p_cap
 
@@ -565,7 +641,7 @@ class DualCylinderPlant:
         extra = d.translate_flow if d.translating(self.t) else 0.0
         if d.translate_vibration > 0:
             vib = d.translate_vibration if d.translating(self.t) else 0.0
-            self._cyl[:, C_VIBF] = np.asarray(d.vibration_force) + vib
+            self._cyl[:, C_VIB] = np.asarray(d.vibration_force) + vib
         self.t = integrate(self._state, self._cyl, self._glob, current, self.t, float(dt),
                            self.params.dt_sub, float(extra), self._flow)
         return self.state
