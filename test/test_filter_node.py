@@ -1,4 +1,5 @@
-"""displacement_filter node in-process: one output per input, same stamp, whatever the input."""
+"""displacement_filter node in-process: one output per step, same stamp; malformed messages and
+refused stamps get none."""
 from __future__ import annotations
 
 import math
@@ -27,7 +28,9 @@ def suite(ros_env):
     rclpy.init()
     nodes = []
     try:
-        node = DisplacementFilterNode(namespace=NAMESPACE)
+        # Stamps from 0 here, the node on the wall clock: no clock check (core tests cover it).
+        node = DisplacementFilterNode(namespace=NAMESPACE, parameter_overrides=[
+            Parameter('stamp_clock_window', value=0.0)])
         probe = rclpy.create_node('filter_probe', namespace=NAMESPACE)
         nodes += [node, probe]
         outputs, statuses = [], []
@@ -66,9 +69,10 @@ def measurement(k: int, stamp_ns: int | None = None) -> JointState:
                                      effort=[1.0e4, 1.1e4])
 
 
-def test_every_input_gets_exactly_one_output_with_its_stamp_even_if_malformed(suite):
+def test_every_step_gets_exactly_one_output_with_its_stamp_and_malformed_messages_none(suite):
     n_messages = 40
     inputs = [measurement(k) for k in range(n_messages)]
+    malformed = {10, 20, 25}
     inputs[10].name = ['left_cylinder', 'middle_cylinder']           # wrong joint name
     inputs[15].position = [math.nan, inputs[15].position[1]]        # left sensor dropout
     inputs[20].position = [0.1]                                      # wrong length
@@ -79,12 +83,16 @@ def test_every_input_gets_exactly_one_output_with_its_stamp_even_if_malformed(su
     outputs = suite['outputs']
     for k, msg in enumerate(inputs):
         suite['pub'].publish(msg)
+        if k in malformed:
+            continue
         # Lockstep: the plant waits for the answer to this stamp before the next step.
-        assert suite['spin_until'](lambda: len(outputs) > k), f'no output for message {k}'
+        answered = k + 1 - sum(1 for m in malformed if m < k)
+        assert suite['spin_until'](lambda: len(outputs) >= answered), f'no output for {k}'
     # No extra outputs trickle in afterwards.
-    suite['spin_until'](lambda: len(outputs) > n_messages, timeout=0.3)
-    assert len(outputs) == n_messages
-    for k, (msg, out) in enumerate(zip(inputs, outputs)):
+    suite['spin_until'](lambda: len(outputs) > n_messages - len(malformed), timeout=0.3)
+    kept = [(k, msg) for k, msg in enumerate(inputs) if k not in malformed]
+    assert len(outputs) == len(kept)
+    for (k, msg), out in zip(kept, outputs):
         assert contract.stamp_to_ns(out.header.stamp) == contract.stamp_to_ns(msg.header.stamp)
         sample = contract.read_joint_state(out, require=('position', 'velocity'))
         t = k * DT_NS * 1e-9
@@ -93,15 +101,16 @@ def test_every_input_gets_exactly_one_output_with_its_stamp_even_if_malformed(su
 
     node = suite['node']
     counts = node.counts
-    assert counts['messages'] == counts['published'] == n_messages
-    assert counts['invalid_messages'] == 3                 # names, length, no names
-    assert node.stage.per_cylinder['invalid'].tolist() == [5, 4]  # 3 malformed + dropout + inf
+    assert counts['messages'] == n_messages
+    assert counts['published'] == n_messages - 3
+    assert counts['invalid_messages'] == 3                 # names, length, no names: refused
+    assert node.stage.per_cylinder['invalid'].tolist() == [2, 1]  # dropout + inf
     assert node.stage.per_cylinder['rejected'].tolist() == [1, 0]
     assert counts['dropped_messages'] == 0
 
     # The node is alive: it still answers, and reports the counts on filter/status.
     suite['pub'].publish(measurement(n_messages))
-    assert suite['spin_until'](lambda: len(outputs) == n_messages + 1)
+    assert suite['spin_until'](lambda: len(outputs) == n_messages - 2)
     node.publish_status()
     statuses = suite['statuses']
 
@@ -112,21 +121,24 @@ def test_every_input_gets_exactly_one_output_with_its_stamp_even_if_malformed(su
 
     assert suite['spin_until'](lambda: latest_counts().get('messages') == str(n_messages + 1))
     values = latest_counts()
-    assert values['rejected'] == '1' and values['invalid'] == '9'
+    assert values['rejected'] == '1' and values['invalid'] == '3'
     assert values['invalid_messages'] == '3'
 
 
-def test_repeated_and_backward_stamps_still_answer_and_backward_resets(suite):
+def test_repeated_stamps_answer_and_backward_extra_and_far_stamps_are_refused(suite):
     outputs = suite['outputs']
-    stamps = [0, DT_NS, 2 * DT_NS, 2 * DT_NS, DT_NS, 2 * DT_NS]
-    for i, stamp in enumerate(stamps):
-        msg = measurement(stamp // DT_NS, stamp_ns=stamp)
-        suite['pub'].publish(msg)
-        assert suite['spin_until'](lambda: len(outputs) > i)
-    assert [contract.stamp_to_ns(o.header.stamp) for o in outputs] == stamps
+    sent = [0, DT_NS, 2 * DT_NS, 2 * DT_NS, DT_NS, 2 * DT_NS + DT_NS // 4, 10**15, 3 * DT_NS]
+    for stamp in sent:
+        suite['pub'].publish(measurement(stamp // DT_NS, stamp_ns=stamp))
+    suite['spin_until'](lambda: len(outputs) >= 5)
+    suite['spin_until'](lambda: len(outputs) > 5, timeout=0.3)
+    # a resend is answered again; backward, 2.5 ms-early and +11 days stamps get nothing
+    assert [contract.stamp_to_ns(o.header.stamp) for o in outputs] == [
+        0, DT_NS, 2 * DT_NS, 2 * DT_NS, 3 * DT_NS]
     counts = suite['node'].counts
     assert counts['repeated_stamps'] == 1
-    assert counts['time_resets'] == 1
+    assert counts['refused_stamps'] == 3
+    assert counts['time_resets'] == 0
 
 
 def test_parameters_are_described_validated_and_applied_live(ros_env):

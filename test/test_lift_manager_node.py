@@ -49,8 +49,12 @@ class Loop:
     """Fake lockstep loop around one LiftManagerNode in the same process."""
 
     def __init__(self):
+        # No controllers or synchroniser here: their liveness is not watched; the first
+        # measurement may beat the first /clock: no clock check (core tests cover both).
         self.manager = LiftManagerNode(
-            namespace=NS, parameter_overrides=[Parameter('use_sim_time', value=True)])
+            namespace=NS, parameter_overrides=[Parameter('use_sim_time', value=True),
+                                               Parameter('output_timeout_periods', value=0),
+                                               Parameter('stamp_clock_window', value=0.0)])
         self.probe = Node('lift_manager_probe', namespace=NS)
         self.clock_pub = self.probe.create_publisher(Clock, '/clock', 10)
         self.measurement_pub = self.probe.create_publisher(

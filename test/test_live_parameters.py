@@ -88,7 +88,7 @@ def test_synchroniser_dead_zone_set_live_changes_the_next_valve_current(ros):
 
 def test_lift_manager_limit_set_live_applies_to_the_next_command(ros):
     from segment_lift_ros.nodes.lift_manager import LiftManagerNode
-    node = LiftManagerNode()
+    node = LiftManagerNode(parameter_overrides=[Parameter('stamp_clock_window', value=0.0)])
     try:
         measurement = contract.make_joint_state(0, [0.1, 0.1], [0.0, 0.0])
         node._on_measurement(measurement)

@@ -99,13 +99,15 @@ class ClosedLoop:
         t = stamp_ns * 1e-9                  # exactly as the nodes convert their stamps
         state = self.plant.state
         y_meas = self.sensor.read(t, state.position)
-        position, velocity = self.filter.step(stamp_ns, y_meas, np.isfinite(y_meas))
-        ref = (self.supervisor.step(stamp_ns, position) if reference is None
+        position, velocity = self.filter.step(stamp_ns, y_meas, np.isfinite(y_meas), stamp_ns)
+        ref = (self.supervisor.step(stamp_ns, position, stamp_ns) if reference is None
                else reference(t, position))
         demand = np.array([stage.step(position[i], velocity[i],
                                       None if ref is None else (ref[0][i], ref[1][i], ref[2][i]))
                            for i, stage in enumerate(self.sides)])
         current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand)
+        for name in ('left', 'right', 'valve'):     # the outputs the lift manager watches
+            self.supervisor.output(name, stamp_ns)
         if log is not None:
             self._record(log, t, state, y_meas, position, velocity, ref, current)
         self.plant.step(current, self.period)

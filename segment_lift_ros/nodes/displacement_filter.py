@@ -4,9 +4,10 @@ Adapter of :class:`core.stages.filter.FilterStage` (algorithm: ``core.filtering`
 Subscribes ``plant/displacement`` (raw positions), publishes ``filtered/displacement``
 (position and velocity) — **exactly one output per input, with the input's header stamp**:
 the lockstep loop waits for the valve command derived from each measurement, so a missing
-output would stall it. An input that cannot be used (NaN/inf = sensor dropout, wrong or
-missing joint names, wrong lengths) yields the filter's prediction for that stamp; only a
-message whose stamp itself cannot be read is dropped. Tuning parameters set live apply from
+output would stall it. A reading that cannot be used (NaN/inf = sensor dropout) yields the
+filter's prediction for that stamp; a malformed message (wrong or missing joint names, wrong
+lengths) or a stamp the stamp gate refuses (``core.stages.stamps``: extras between periods,
+jumps beyond the window, backward stamps) gets no output and is counted. Tuning parameters set live apply from
 the next sample.
 
 ``filter/status`` (DiagnosticArray, transient-local) reports every ``status_period`` of the
@@ -14,8 +15,6 @@ node clock: counts of accepted samples, rejected spikes, invalid samples and mes
 re-initialisations, and the last problem.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,7 +24,9 @@ from sensor_msgs.msg import JointState
 
 from segment_lift_ros import contract
 from segment_lift_ros.core.filtering import KalmanConfig, Outcome
-from segment_lift_ros.core.stages.filter import FILTER_PARAMETERS, STATUS_PERIOD, FilterStage
+from segment_lift_ros.core.stages.filter import (FILTER_PARAMETERS, PERIOD, STATUS_PERIOD,
+                                                FilterStage)
+from segment_lift_ros.core.stages.stamps import GATE_PARAMETERS, window_from
 from segment_lift_ros.nodes import _runtime
 
 NODE_NAME = 'displacement_filter'
@@ -39,8 +40,8 @@ class DisplacementFilterNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         values = _runtime.declare_table(self, FILTER_PARAMETERS)
-        status_period = _runtime.declare_table(self, (STATUS_PERIOD,))['status_period']
-        self.stage = FilterStage(KalmanConfig(**values))
+        fixed = _runtime.declare_table(self, (STATUS_PERIOD, PERIOD) + GATE_PARAMETERS)
+        self.stage = FilterStage(KalmanConfig(**values), window_from(fixed, fixed['period']))
         self._problems = _runtime.ProblemLog(self, hint=f'counts on {contract.FILTER_STATUS}')
         self._counts = dict(messages=0, published=0, invalid_messages=0, dropped_messages=0)
         self._reported: dict[str, int] = {}
@@ -52,7 +53,7 @@ class DisplacementFilterNode(Node):
                                  contract.LOOP_QOS)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.create_timer(status_period, self.publish_status)
+        self.create_timer(fixed['status_period'], self.publish_status)
         self.publish_status()
         self.get_logger().info(f'filtering {contract.PLANT_DISPLACEMENT} -> '
                                f'{contract.FILTERED_DISPLACEMENT} ({self.stage.config})')
@@ -88,30 +89,36 @@ class DisplacementFilterNode(Node):
             self._counts['dropped_messages'] += 1
             self._problems.report('bad_stamp', f'dropped a message with an unusable stamp: {exc}')
             return
+        reading = self._reading(msg)
+        if reading is None:
+            return
         try:
-            y, valid = self._reading(msg)
-            position, velocity = self.stage.step(stamp_ns, y, valid)
+            estimate = self.stage.step(stamp_ns, *reading, self.get_clock().now().nanoseconds)
         except Exception as exc:  # noqa: BLE001 - still answer this stamp
             self._problems.report('internal', f'filter step failed, publishing the estimate: '
                                   f'{exc!r}')
-            position, velocity = self.stage.estimate()
+            estimate = self.stage.estimate()
         for kind, text in self.stage.drain_problems():
             self._problems.report(kind, text)
+        if estimate is None:
+            return                      # a refused stamp: not a step of the loop
+        position, velocity = estimate
         out = contract.make_joint_state(stamp_ns, position=position, velocity=velocity)
         out.header.frame_id = msg.header.frame_id
         self._pub.publish(out)
         self._counts['published'] += 1
 
-    def _reading(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
-        """(positions m, valid mask) of a raw message; a malformed one is all invalid."""
+    def _reading(self, msg: JointState) -> tuple[np.ndarray, np.ndarray] | None:
+        """(positions m, valid mask) of a raw message; None for a malformed one (refused:
+        not a step). Non-finite readings are a sensor dropout: the prediction answers."""
         try:
             sample = contract.read_joint_state(
                 msg, require=('position',), allow_nonfinite=('position', 'velocity', 'effort'))
         except contract.ContractError as exc:
             self._counts['invalid_messages'] += 1
-            self._problems.report('malformed', f'malformed {contract.PLANT_DISPLACEMENT}: '
-                                  f'{exc}; publishing the prediction')
-            return np.full(2, math.nan), np.zeros(2, dtype=bool)
+            self._problems.report('malformed', f'refused a malformed '
+                                  f'{contract.PLANT_DISPLACEMENT}: {exc}')
+            return None
         valid = np.isfinite(sample.position)
         if not valid.all():
             bad = [contract.JOINT_NAMES[i] for i in np.flatnonzero(~valid)]
@@ -125,7 +132,8 @@ class DisplacementFilterNode(Node):
     def counts(self) -> dict[str, int]:
         """Totals since start: messages, published, accepted, rejected, invalid, ..."""
         totals = dict(self._counts, repeated_stamps=self.stage.repeated_stamps,
-                      time_resets=self.stage.time_resets)
+                      time_resets=self.stage.time_resets,
+                      refused_stamps=self.stage.gate.refused_total)
         totals.update({k: int(v.sum()) for k, v in self.stage.per_cylinder.items()})
         return totals
 
@@ -136,7 +144,8 @@ class DisplacementFilterNode(Node):
         trouble = [f'{new[k]} {label}' for k, label in (
             ('rejected', 'rejected spikes'), ('invalid', 'invalid samples'),
             ('invalid_messages', 'malformed messages'), ('reinitialised', 're-initialisations'),
-            ('dropped_messages', 'dropped messages'), ('time_resets', 'time resets'))
+            ('dropped_messages', 'dropped messages'), ('time_resets', 'time resets'),
+            ('refused_stamps', 'refused stamps'))
             if new[k] > 0]
         dropout = bool(np.any(self.stage.last_outcome == Outcome.INVALID))
         status = DiagnosticStatus(name=self.get_fully_qualified_name(),

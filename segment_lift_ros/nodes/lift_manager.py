@@ -28,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..core.stages.supervisor import PARAMETERS, LiftSupervisor, SupervisorConfig
+from ..core.stages.timing import LoopTiming
 from . import _runtime
 
 NODE_NAME = 'lift_manager'
@@ -61,6 +62,14 @@ class LiftManagerNode(Node):
                                  self._on_measurement, contract.LOOP_QOS)
         self.create_subscription(JointTrajectory, contract.COMMAND, self._on_command,
                                  contract.LOOP_QOS)
+        # The loop outputs, watched for liveness and timed from the measurement.
+        self._timing = LoopTiming()
+        for name, topic in (('left', contract.effort_topic('left')),
+                            ('right', contract.effort_topic('right')),
+                            ('valve', contract.VALVE_COMMAND)):
+            self.create_subscription(JointState, topic,
+                                     lambda msg, n=name: self._on_output(n, msg),
+                                     contract.LOOP_QOS)
         self.create_service(SetBool, contract.SRV_ENABLE, self._on_enable)
         for name, request in ((contract.SRV_STOP, self.supervisor.stop),
                               (contract.SRV_ESTOP, self.supervisor.estop),
@@ -95,10 +104,15 @@ class LiftManagerNode(Node):
             self._flush()
             return
         try:
-            reference = self.supervisor.step(stamp_ns, sample.position)
+            reference = self.supervisor.step(stamp_ns, sample.position,
+                                             self.get_clock().now().nanoseconds)
         except Exception as err:  # noqa: BLE001 - never die in the loop; fail safe
             reference = None
             self.supervisor.fault(f'internal error: {err!r}')
+        if self.supervisor.last_verdict.refused:
+            self._flush()               # a refused stamp is not a step: nothing published
+            return
+        self._timing.measured(stamp_ns)
         if reference is None:
             self._reference_pub.publish(contract.make_disabled_reference(stamp_ns))
         else:
@@ -117,8 +131,8 @@ class LiftManagerNode(Node):
     def _flush(self) -> None:
         """Log the supervisor's events, publish in_position and a changed status."""
         for event in self.supervisor.drain_events():
-            if event.kind == 'refusal':
-                self._problems.report('refusal', event.text)
+            if event.kind in ('refusal', 'stamp'):
+                self._problems.report(event.kind, event.text)
             else:
                 _runtime.log_at(self.get_logger(), event.level, event.text)
         if self.supervisor.in_position != self._in_position:
@@ -132,6 +146,12 @@ class LiftManagerNode(Node):
         stamp = self.supervisor.latest_stamp_ns
         if not self.supervisor.machine.enabled and stamp is not None:
             self._reference_pub.publish(contract.make_disabled_reference(stamp))
+
+    def _on_output(self, name: str, msg: JointState) -> None:
+        stamp_ns = contract.stamp_to_ns(msg.header.stamp)
+        self.supervisor.output(name, stamp_ns)
+        if name == 'valve':
+            self._timing.answered(stamp_ns)
 
     # --- timers ----------------------------------------------------------------------------
 
@@ -191,7 +211,8 @@ class LiftManagerNode(Node):
 
     def _publish_status(self) -> None:
         level, message, values = self.supervisor.status(
-            {'measurement_stalled_wall': str(self._wall_stalled).lower()})
+            {'measurement_stalled_wall': str(self._wall_stalled).lower(),
+             **self._timing.summary()})
         status = DiagnosticStatus(name=NODE_NAME, hardware_id=HARDWARE_ID, level=LEVELS[level],
                                   message=message)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

@@ -17,9 +17,11 @@ from std_msgs.msg import Float64MultiArray
 from .. import contract
 from ..core import methods
 from ..core.stages.controller import ControllerStage
+from ..core.stages.stamps import GATE_PARAMETERS, window_from
 from . import _runtime
 from ._runtime import Param, run_node
-from ._stamps import LoopInputs, StampJoiner
+from ..core.stages.joiner import StampJoiner
+from ._stamps import LoopInputs
 
 PARAMETERS = (
     Param('side', 'left', 'which cylinder this controller drives: left|right', read_only=True),
@@ -39,12 +41,14 @@ class SMCControllerNode(Node):
         self.side = contract.check_side(self.options['side'])
         self.index = contract.side_index(self.side)
         self.params = _runtime.declare_table(self, methods.parameter_table())
+        gate = _runtime.declare_table(self, GATE_PARAMETERS)
         self.stage = ControllerStage(self.params, self.side)
         self._problems = _runtime.ProblemLog(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(JointState, contract.effort_topic(self.side),
                                          contract.LOOP_QOS)
-        self.joiner = StampJoiner(('filtered', 'reference'), self._compute, self.pub.publish)
+        self.joiner = StampJoiner(('filtered', 'reference'), self._compute, self.pub.publish,
+                                  window_from(gate, self.params['period']), self._now_ns)
         self.inputs = LoopInputs(self, self.joiner, self._problems,
                                  require=('position', 'velocity'))
         self.create_subscription(Float64MultiArray, contract.model_topic(self.side),
@@ -54,6 +58,9 @@ class SMCControllerNode(Node):
     @property
     def controller(self):
         return self.stage.controller
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
 
     def _compute(self, stamp: int, inputs: dict) -> JointState:
         sample, ref = inputs['filtered'], inputs['reference']

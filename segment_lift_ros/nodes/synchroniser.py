@@ -16,16 +16,19 @@ from sensor_msgs.msg import JointState
 
 from .. import contract
 from ..core import methods
+from ..core.stages.stamps import GATE_PARAMETERS, window_from
 from ..core.stages.valve import ValveStage
 from . import _runtime
 from ._runtime import run_node
-from ._stamps import LoopInputs, StampJoiner
+from ..core.stages.joiner import StampJoiner
+from ._stamps import LoopInputs
 
 
 class SynchroniserNode(Node):
     def __init__(self, node_name: str = 'synchroniser', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self.params = _runtime.declare_table(self, methods.parameter_table())
+        gate = _runtime.declare_table(self, GATE_PARAMETERS)
         self.stage = ValveStage(self.params)
         self._problems = _runtime.ProblemLog(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -33,7 +36,8 @@ class SynchroniserNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, contract.SYNCHRONISER_STATUS,
                                                 contract.LATCHED_QOS)
         self.joiner = StampJoiner(('filtered', 'reference', 'left', 'right'), self._compute,
-                                  self.pub.publish)
+                                  self.pub.publish, window_from(gate, self.params['period']),
+                                  self._now_ns)
         self.inputs = LoopInputs(self, self.joiner, self._problems)
         for side in contract.SIDES:
             self.create_subscription(JointState, contract.effort_topic(side),
@@ -52,6 +56,9 @@ class SynchroniserNode(Node):
             self._problems.report(side, f'{side} control effort ignored: {err}')
             return
         self.joiner.add(side, stamp, current)
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
 
     def _compute(self, stamp: int, inputs: dict) -> JointState:
         sample, reference = inputs['filtered'], inputs['reference']

@@ -1,15 +1,18 @@
 """The displacement filter's step: raw readings of one stamp in, filtered estimate out.
 
 Wraps ``core.filtering.DisplacementKalman`` with what the ``displacement_filter`` node does
-around it: a stamp earlier than the previous one (a restarted plant or bag) restarts the
-filter, a reading that cannot be used (NaN/inf, a malformed message) yields the prediction
-for that stamp, and every outcome is counted. One output per input stamp.
+around it: every stamp passes the stamp gate (``stamps.StampGate``: one step per period of
+the measurement clock; extras, far-future and backward stamps are refused and counted; a
+lasting restart of the time base re-anchors the gate and restarts the filter), a reading that
+cannot be used (NaN/inf: a sensor dropout) yields the prediction for that stamp, and every
+outcome is counted. One output per accepted or repeated stamp, none for a refused one.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..filtering import DisplacementKalman, KalmanConfig, Outcome, was_used
+from .stamps import StampGate, StampWindow, Verdict
 from ...parameters import Param
 
 COUNTED_OUTCOMES = ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')
@@ -18,8 +21,10 @@ COUNTED_OUTCOMES = ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')
 class FilterStage:
     """``step(stamp_ns, y, valid) -> (position m, velocity m/s)`` for both cylinders."""
 
-    def __init__(self, config: KalmanConfig | None = None) -> None:
+    def __init__(self, config: KalmanConfig | None = None,
+                 window: StampWindow | None = None) -> None:
         self.kalman = DisplacementKalman(config)
+        self.gate = StampGate(window or StampWindow())
         self.per_cylinder = {name: np.zeros(2, dtype=np.int64) for name in COUNTED_OUTCOMES}
         self.time_resets = 0
         self.repeated_stamps = 0
@@ -35,13 +40,20 @@ class FilterStage:
         """New tuning from the next step (the state is kept when the model order is)."""
         self.kalman.configure(config)
 
-    def step(self, stamp_ns: int, y: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray,
-                                                                         np.ndarray]:
-        """Filter the readings ``y`` (m, NaN where missing) stamped ``stamp_ns``."""
-        if self.last_stamp_ns is not None and stamp_ns < self.last_stamp_ns:
+    def step(self, stamp_ns: int, y: np.ndarray, valid: np.ndarray,
+             now_ns: int | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """Filter the readings ``y`` (m, NaN where missing) stamped ``stamp_ns``, the node
+        clock reading ``now_ns`` (None: no clock check). None for a refused stamp."""
+        verdict = self.gate.check(stamp_ns, now_ns)
+        if verdict.refused:
+            self.problems.append((f'stamp_{verdict.value}', f'refused a measurement stamped '
+                                  f'{stamp_ns} ns ({verdict.value}; last step '
+                                  f'{self.gate.last_ns} ns)'))
+            return None
+        if verdict is Verdict.RELOCKED and self.last_stamp_ns is not None:
             self.time_resets += 1
-            self.problems.append(('time_backwards', f'stamp went back from '
-                                  f'{self.last_stamp_ns} to {stamp_ns} ns: filter reset'))
+            self.problems.append(('time_base', f'measurement time base restarted at {stamp_ns} '
+                                  f'ns (last step {self.last_stamp_ns} ns): filter reset'))
             self.kalman.reset()
         self.last_stamp_ns = stamp_ns
         position, velocity, _ = self.kalman.step(stamp_ns * 1e-9, y, valid)
@@ -107,3 +119,5 @@ FILTER_PARAMETERS = (
 
 STATUS_PERIOD = Param('status_period', 1.0, 'period of filter/status on the node clock', 's',
                       0.05, 60.0, read_only=True)
+PERIOD = Param('period', 0.01, 'measurement period of plant/displacement (the stamp gate\'s '
+               'step)', 's', 1e-4, 1.0, read_only=True)

@@ -29,10 +29,16 @@ import numpy as np
 from ..command_validation import CommandRequest, ValidationConfig, validate_command
 from ..lift_state import LATCHED_STATES, LiftState, LiftStateMachine, Transition
 from ..trajectory import PlanningError, ReferenceTrajectory, TrajectoryPlanner
+from .stamps import GATE_PARAMETERS, StampGate, StampWindow, Verdict
 from ...parameters import Param
 
 SIDE_NAMES: tuple[str, str] = ('left', 'right')
 Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
+# The loop outputs the supervisor watches: both controllers' demands and the valve command.
+LOOP_OUTPUTS: tuple[str, ...] = ('left', 'right', 'valve')
+# Bounds checked before any work on a command (a 10⁵-point message is refused at once).
+MAX_COMMAND_POINTS = 1000
+MAX_JOINTS = 8
 
 # Status levels (diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR).
 OK, WARN, ERROR = 0, 1, 2
@@ -49,7 +55,10 @@ class SupervisorConfig:
     tracking_fault_limit: float = 0.03      # m, FAULT when |r - y| exceeds it, enabled
     measurement_timeout: float = 0.5        # s, FAULT when no measurement for this long
     position_slack: float = 0.005           # m, a position this far outside [0, stroke]
+    output_timeout_periods: int = 3         # FAULT when a loop output is this many periods
+                                            # behind the measurement while enabled; 0 = off
     enable_on_start: bool = False           # enable (HOLDING) at the first measurement
+    stamps: StampWindow = field(default_factory=StampWindow)
 
     def __post_init__(self) -> None:
         for name in ('in_position_tolerance', 'sync_fault_limit', 'tracking_fault_limit',
@@ -61,18 +70,22 @@ class SupervisorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0, got {value}')
+        if self.output_timeout_periods < 0:
+            raise ValueError('output_timeout_periods must be >= 0')
 
     @classmethod
     def from_flat(cls, values: dict[str, Any]) -> 'SupervisorConfig':
         """From a flat parameter dict (the lift_manager's params section); unknown keys are
         ignored, missing ones take the defaults."""
+        from .stamps import window_from
         validation = {f.name: float(values[f.name]) for f in fields(ValidationConfig)
                       if f.name in values}
-        own = {f.name: values[f.name] for f in fields(cls)
-               if f.name != 'validation' and f.name in values}
-        for name in own:
-            own[name] = bool(own[name]) if name == 'enable_on_start' else float(own[name])
-        return cls(validation=ValidationConfig(**validation), **own)
+        kinds = {'enable_on_start': bool, 'output_timeout_periods': int}
+        own = {f.name: kinds.get(f.name, float)(values[f.name]) for f in fields(cls)
+               if f.name not in ('validation', 'stamps') and f.name in values}
+        config = ValidationConfig(**validation)
+        return cls(validation=config, stamps=window_from(values, config.control_period),
+                   **own)
 
 
 @dataclass(frozen=True)
@@ -85,6 +98,15 @@ class Event:
     stamp_ns: int | None = None
     kind: str = ''
     reason: str = ''
+
+
+def _oversized(joint_names: Sequence[str], positions: Sequence) -> str:
+    """A refusal reason for a command too large to look at, before any other work."""
+    if len(joint_names) > MAX_JOINTS:
+        return f'command has {len(joint_names)} joint names (at most {MAX_JOINTS} looked at)'
+    if len(positions) > MAX_COMMAND_POINTS:
+        return f'command has {len(positions)} points (at most {MAX_COMMAND_POINTS})'
+    return ''
 
 
 def _fmt(value: float) -> str:
@@ -115,7 +137,12 @@ class LiftSupervisor:
         self.in_position = False
         self._in_tolerance_since_ns: int | None = None
         self._enable_pending = False
+        self._last_reference: Reference | None = None
+        self.last_verdict = Verdict.NEW
+        self._outputs: dict[str, int] = {}
+        self._watch_from_ns: int | None = None
         self.configure(config or SupervisorConfig())
+        self.gate = StampGate(self.config.stamps)
         self._enable_pending = self.config.enable_on_start
 
     # --- configuration --------------------------------------------------------------------
@@ -131,8 +158,8 @@ class LiftSupervisor:
         validation = {f.name: float(values[f.name]) for f in fields(ValidationConfig)
                       if f.name in values}
         own = {k: float(v) for k, v in values.items()
-               if k in {f.name for f in fields(SupervisorConfig)} - {'validation',
-                                                                       'enable_on_start'}}
+               if k in {f.name for f in fields(SupervisorConfig)} - {
+                   'validation', 'stamps', 'enable_on_start', 'output_timeout_periods'}}
         return replace(self.config, validation=replace(self.config.validation, **validation),
                        **own)
 
@@ -166,6 +193,9 @@ class LiftSupervisor:
         self.events.append(Event(level, text, self._latest_stamp_ns, kind, reason))
 
     def _after(self, transition: Transition) -> Transition:
+        if transition.changed and transition.previous not in (LiftState.HOLDING,
+                                                              LiftState.MOVING):
+            self._watch_from_ns = self._latest_stamp_ns   # outputs are watched from here
         if transition.changed:
             self._log('info', f'{transition.previous} -> {transition.state}: '
                       f'{transition.message}')
@@ -197,9 +227,55 @@ class LiftSupervisor:
 
     # --- the loop --------------------------------------------------------------------------
 
-    def step(self, stamp_ns: int, position: np.ndarray) -> Reference | None:
-        """One filtered measurement (stamp ns, position m): the reference at that stamp, or
-        None for no motion authority."""
+    def step(self, stamp_ns: int, position: np.ndarray,
+             now_ns: int | None = None) -> Reference | None:
+        """One filtered measurement (stamp ns, position m; ``now_ns`` the node clock): the
+        reference at that stamp, or None for no motion authority. A stamp the gate refuses
+        (``last_verdict.refused``) changes nothing and returns None; a repeated stamp
+        returns the reference already given for it."""
+        self.last_verdict = verdict = self.gate.check(stamp_ns, now_ns)
+        if verdict.refused:
+            self._log('warn', f'refused a measurement stamped {stamp_ns} ns ({verdict.value}; '
+                      f'last step {self.gate.last_ns} ns)', 'stamp', verdict.value)
+            return None
+        if verdict is Verdict.REPEAT:
+            return self._last_reference
+        if verdict is Verdict.RELOCKED and self._latest_stamp_ns is not None:
+            text = f'measurement time base restarted ({self._latest_stamp_ns} -> {stamp_ns} ns)'
+            self._outputs.clear()
+            if self.machine.enabled:
+                self.fault(text)                    # the plan's time base is gone: latch
+            else:
+                self._log('warn', text, 'stamp', 'relocked')
+                self._epoch_ns = None
+        reference = self._step(stamp_ns, position)
+        self._last_reference = reference
+        return reference
+
+    def output(self, name: str, stamp_ns: int) -> None:
+        """A loop output ('left', 'right' demand or 'valve' command) answered ``stamp_ns``.
+        Only a stamp of a measurement already seen counts (an output cannot answer the
+        future: a forged far-future stamp cannot mask a dead node)."""
+        latest = self._latest_stamp_ns
+        if latest is not None and stamp_ns <= latest and stamp_ns > self._outputs.get(name, -1):
+            self._outputs[name] = stamp_ns
+
+    def _liveness_fault(self, stamp_ns: int) -> str:
+        """The loop output furthest behind the measurement, if beyond the timeout."""
+        periods = self.config.output_timeout_periods
+        if periods <= 0:
+            return ''
+        limit = int(round(periods * self.config.validation.control_period * 1e9))
+        for name in LOOP_OUTPUTS:
+            seen = max(self._outputs.get(name, -1), self._watch_from_ns or 0)
+            if stamp_ns - seen > limit:
+                behind = (stamp_ns - seen) / (self.config.validation.control_period * 1e9)
+                what = 'valve_command' if name == 'valve' else f'{name}/control_effort'
+                return (f'no {what} for {behind:.0f} periods (more than '
+                        f'output_timeout_periods {periods}): a loop node is not answering')
+        return ''
+
+    def _step(self, stamp_ns: int, position: np.ndarray) -> Reference | None:
         if self._epoch_ns is None:
             self._epoch_ns = stamp_ns
         t = self.time_of(stamp_ns)
@@ -219,7 +295,8 @@ class LiftSupervisor:
                 self._after(self.machine.motion_done())
             reference = self._trajectory.sample(t)
             self._tracking_error = reference[0] - y
-            fault = fault or self._sync_fault() or self._tracking_fault()
+            fault = (fault or self._sync_fault() or self._tracking_fault()
+                     or self._liveness_fault(stamp_ns))
         else:
             self._tracking_error = np.full(2, np.nan)
         if fault and self.machine.state not in LATCHED_STATES:
@@ -289,7 +366,7 @@ class LiftSupervisor:
                 time_from_start: Sequence[float], start_stamp_ns: int = 0) -> bool:
         """A ``command`` goal (message fields as arrays; stamp 0 = start at once). Returns
         True if accepted; a refusal is counted, logged and changes nothing."""
-        reason = self.machine.check_command()
+        reason = self.machine.check_command() or _oversized(joint_names, positions)
         if reason:
             self._refuse(reason)
             return False
@@ -399,6 +476,7 @@ class LiftSupervisor:
             'goal_left': _fmt(goal[0]),
             'goal_right': _fmt(goal[1]),
             'in_position': str(self.in_position).lower(),
+            'refused_stamps': str(self.gate.refused_total),
         }
         values.update(extra or {})
         return level, message, values
@@ -435,7 +513,10 @@ PARAMETERS = (
           0.01, 60.0, read_only=True),
     Param('status_period', 1.0, 'period of the periodic status on the node clock, at most '
           '1 s', 's', 0.01, 1.0, read_only=True),
+    Param('output_timeout_periods', 3, 'FAULT when a controller\'s control_effort or the '
+          'valve_command is this many control periods behind the measurement while enabled '
+          '(a dead or stalled loop node); 0 = off', '-', 0, 1000, read_only=True),
     Param('enable_on_start', False, 'simulation convenience: enable (HOLDING) at the first '
           'measurement, so a lockstep run does not depend on when a service call lands; a '
           'machine keeps false and is enabled by its orchestrator', read_only=True),
-)
+) + GATE_PARAMETERS
