@@ -220,3 +220,56 @@ def test_recorder_with_sim_time_logs_the_last_clock_and_filters_topics(tmp_path,
     exact = sum(log == publish for log, publish, _ in records)
     assert exact >= 0.8 * steps
     assert meta.starting_time_ns < 10**9  # sim time, not the wall clock
+
+
+@pytest.fixture
+def recorder_node(tmp_path, ros_env):
+    """A recorder node in this process (own context, never spun): its parameters only."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from segment_lift_ros.nodes.recorder import RecorderNode
+    context = rclpy.Context()
+    context.init()
+    node = RecorderNode(context=context, namespace='/lift', parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path / 'bag'))])
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+
+
+def test_every_recorder_parameter_has_a_unit_a_range_and_all_but_flush_period_are_fixed():
+    from segment_lift_ros.nodes.recorder import PARAMETERS
+    for p in PARAMETERS:
+        numeric = isinstance(p.default, (int, float)) and not isinstance(p.default, bool)
+        assert isinstance(p.unit, str) and (p.unit != '') == numeric, p.name
+        assert (p.low is not None and p.high is not None) == numeric, p.name
+        assert p.read_only == (p.name != 'flush_period'), p.name
+
+
+def test_setting_a_fixed_recorder_parameter_is_refused(recorder_node, tmp_path):
+    from rclpy.parameter import Parameter
+    for name, value in (('output_dir', str(tmp_path / 'elsewhere')), ('queue_depth', 5),
+                        ('exclude_regex', 'clock'), ('compression', 'lz4')):
+        before = recorder_node.get_parameter(name).value
+        (result,) = recorder_node.set_parameters([Parameter(name, value=value)])
+        assert not result.successful and 'read-only' in result.reason, (name, result.reason)
+        assert recorder_node.get_parameter(name).value == before
+    assert recorder_node.describe_parameter('output_dir').read_only
+    assert not (tmp_path / 'elsewhere').exists()
+
+
+def test_flush_period_set_live_reaches_the_bag_writer(recorder_node):
+    from rclpy.parameter import Parameter
+    (result,) = recorder_node.set_parameters([Parameter('flush_period', value=0.25)])
+    assert result.successful
+    assert recorder_node._writer.flush_period == 0.25 == recorder_node._writer.bag.flush_period
+    (result,) = recorder_node.set_parameters([Parameter('flush_period', value=0.0)])
+    assert not result.successful                   # below the range [0.01, 3600] s
+    assert recorder_node._writer.bag.flush_period == 0.25
+    from segment_lift_ros.nodes.recorder import PARAMETERS
+    row = next(p for p in PARAMETERS if p.name == 'flush_period')
+    description = recorder_node.describe_parameter('flush_period')
+    assert description.description == row.text and not description.read_only

@@ -11,6 +11,7 @@ tool are the ROS adapters.
 * :mod:`.writer`    — :class:`BagWriter`: chunked, periodically flushed, split by size/duration
 * :mod:`.reader`    — raw message iteration over a bag (seeking, or tolerant of a dead writer)
 * :mod:`.recover`   — rewrite truncated MCAP files and regenerate ``metadata.yaml``
+* :mod:`.recording` — what a live recording takes, its run data, the writer thread
 * :mod:`.messages`  — deserialized messages of chosen topics, the run's namespace (rosbags)
 * :mod:`.series`    — one JointState / reference topic as arrays in stamp order
 * :mod:`.runs`      — :func:`load_run`: a recorded lift run joined on one timeline

@@ -21,7 +21,8 @@ uncompressed size of the pending chunk, so a file stays below the limit) or when
 log time is ``split_duration_s`` past the file's first message. Each file repeats the schemas,
 channels and run-configuration metadata, so every file is readable on its own.
 
-Not thread-safe: one thread owns a writer (the recorder node gives it its own thread).
+Not thread-safe: one thread owns a writer (:class:`.recording.RecordingWriter` gives it its
+own thread); only :attr:`BagWriter.flush_period` may be changed from another thread.
 """
 from __future__ import annotations
 
@@ -175,6 +176,18 @@ class BagWriter:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def flush_period(self) -> float:
+        """s; a pending chunk is written at least this often. May be set from another
+        thread while writing (one float assignment); takes effect at the next check."""
+        return self._flush_period
+
+    @flush_period.setter
+    def flush_period(self, seconds: float) -> None:
+        if not seconds > 0:
+            raise ValueError(f'flush_period must be > 0 s, got {seconds}')
+        self._flush_period = float(seconds)
 
     def add_topic(self, name: str, type_name: str, *, offered_qos_profiles: str = '',
                   type_description_hash: str | None = None,
