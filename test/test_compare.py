@@ -305,7 +305,7 @@ def test_batch_report_puts_project_figures_next_to_the_papers(tmp_path):
             assert open(path, 'rb').read(8) == PNG_MAGIC
         names = {p.split('/')[-1] for p in sc['plots']}
         assert {f'{name}_tracking.png', f'{name}_sync.png'} <= names
-    # the paper's figures (DESIGN §6) beside the project's, and the paper's ratios
+    # the paper's figures (docs/design.md §6) beside the project's, and the paper's ratios
     assert 'paper e_ss L / R mm' in md
     assert '38.70 / 32.20' in md and '6.46' in md           # paper simulation, PID
     assert '0.23 / 1.66' in md                              # paper bench loaded, proposed

@@ -1,4 +1,4 @@
-"""Tracking and synchronisation metrics of a lift run (DESIGN §6), numpy only.
+"""Tracking and synchronisation metrics of a lift run (docs/design.md §6), numpy only.
 
 Every function takes arrays on one common timeline: ``t`` (N,) in seconds (strictly
 increasing), per-cylinder arrays (N, 2) in joint order (left, right), SI units (m, m/s, A).

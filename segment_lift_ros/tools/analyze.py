@@ -1,4 +1,4 @@
-"""``segment-lift analyze``: metrics table, JSON and plots from one or more bags (DESIGN §6).
+"""``segment-lift analyze``: metrics table, JSON and plots of bags (docs/design.md §6).
 
     segment-lift analyze BAG... [--json FILE] [--plots DIR] [--signal true|raw|filtered]
                          [--label NAME ...] [--namespace NS] [--band M] [--final-window S]

@@ -32,7 +32,7 @@ from segment_lift_ros.core.identification import (METHODS, ArxStructure, Estimat
 from segment_lift_ros.core.model_conversion import ContinuousModel, continuous_to_discrete
 
 SECTIONS = ('arx', 'estimators', 'pipeline', 'compare')
-BENCH_FS = 10.0          # the bench samples the displacement every 0.1 s (DESIGN §4)
+BENCH_FS = 10.0          # the bench samples the displacement every 0.1 s (docs/design.md §4)
 
 
 def cylinder_model(omega: float, velocity_gain: float, damping: float = 0.7,

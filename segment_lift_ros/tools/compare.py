@@ -14,11 +14,11 @@ bit-identical numbers for the same seed) and analyses the arrays with the same c
 0.25: script times, duration and travel; ``tools.batch.shorten``) for tests — the metric
 definitions stay the same, but the targets are meant for the full scenarios.
 
-Writes ``OUT/report.md`` (per scenario: the project's figures next to the paper's (DESIGN §6),
-the baseline-to-proposed synchronisation ratios, and each proposed_dz target met / not met
-with the figure reached), ``OUT/report.json`` (the same plus every run's full analysis) and
-``OUT/plots/<scenario>_tracking.png`` / ``_sync.png`` (methods overlaid, like the paper's
-Figures 8/9, 12–17, 18–21).
+Writes ``OUT/report.md`` (per scenario: the project's figures next to the paper's
+(docs/design.md §6), the baseline-to-proposed synchronisation ratios, and each proposed_dz
+target met / not met with the figure reached), ``OUT/report.json`` (the same plus every run's
+full analysis) and ``OUT/plots/<scenario>_tracking.png`` / ``_sync.png`` (methods overlaid,
+like the paper's Figures 8/9, 12–17, 18–21).
 
 Python API: :func:`run_compare` (runs + report, returns the JSON document),
 :func:`build_report` (results -> document), :func:`render_markdown`, :data:`PAPER`,
@@ -49,7 +49,7 @@ DEFAULT_SHORT = 0.25
 BASELINES = ('pid', 'smc')
 PROPOSED = ('proposed', 'proposed_dz')
 
-# DESIGN §6 (the paper's figures; mm and s). Paper method per project method: the paper's
+# docs/design.md §6 (the paper's figures; mm and s). Paper method per project method: the paper's
 # "proposed" is compared with both project variants (proposed_dz adds the dead-zone
 # compensation the paper did not have).
 PAPER: dict[str, dict[str, Any]] = {
@@ -177,8 +177,9 @@ def _mm(value) -> float | None:
 
 
 def fault_time(run) -> float | None:
-    """Time (s) the reference was disabled after having been enabled (lift manager FAULT or
-    disable during the run), or None. Batch runs have no interlocks, so never fault."""
+    """Time (s) the reference was disabled after having been enabled (a FAULT of the lift
+    manager, or of the lift supervisor in a batch run, or a disable during the run), or
+    None."""
     import numpy as np
     enabled = np.asarray(run.enabled, dtype=bool)
     on = np.flatnonzero(enabled)
@@ -214,7 +215,7 @@ def check_targets(row: dict, target: dict[str, float]) -> dict[str, dict[str, An
     }
     out = {k: {'reached': v, 'limit': limit, 'met': v is not None and v <= limit}
            for k, (v, limit) in checks.items()}
-    # the motion must complete: no lift-manager FAULT (lockstep), no divergence (batch)
+    # the motion must complete: no lift-manager FAULT, no divergence
     fault = row.get('fault_at')
     out['completed'] = {'reached': fault, 'limit': None,
                         'met': fault is None and not row.get('diverged', False)}
@@ -359,10 +360,11 @@ def _md_introduction(doc: dict[str, Any]) -> list[str]:
               'max |y_L − y_R| over the motion; final = mean |e| over the last 0.5 s of the '
               'hold; settling = first time from the motion start after which |e| ≤ 2 mm. By '
               'these definitions e_ss cannot exceed 2 mm; the paper reads its figures off '
-              'its plots, so its settling times are not the same measure. A lockstep run whose '
-              f'lift manager FAULTs ({_LIMITS} interlocks) ends its motion '
-              'there: its metrics cover the motion up to the fault only ("completed" column). '
-              'Batch runs have no interlocks; such runs show as diverged.', '']
+              'its plots, so its settling times are not the same measure. A run whose lift '
+              f'manager FAULTs ({_LIMITS} interlocks; batch runs have the same lift '
+              'supervisor) ends its motion there: its metrics cover the motion up to the '
+              'fault only ("completed" column); a run beyond those limits without a FAULT '
+              'shows as diverged.', '']
     return lines
 
 

@@ -63,7 +63,7 @@ honestly, same procedure and budget on the nominal scenario):
 which ``scenario.method_overlay`` reads.
 
 Python API: :func:`tune` (returns a :class:`TuneResult`), :func:`cost`,
-:func:`evaluate_gains`, :data:`SEARCH_SPACES`, :func:`tuned_document`.
+:data:`SEARCH_SPACES`, :func:`tuned_document`.
 """
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -243,15 +243,6 @@ def _job(args: tuple) -> dict[str, Any]:
     j_value, parts = cost(result)
     return {'seed': seed, 'cost': j_value, 'parts': parts, 'metrics': _metrics_of(result),
             'wall_time': result['wall_time'], 'sim_time': result['sim_time']}
-
-
-def evaluate_gains(method: str, gains: dict[str, float], scenario: Scenario | str = 'bench_loaded',
-                   seeds: Sequence[int] = (1,), pool=None) -> dict[str, Any]:
-    """Cost of one candidate: mean J over ``seeds`` (and the per-seed results)."""
-    sc = resolve_scenario(scenario)
-    jobs = [(sc, method, dict(gains), int(s)) for s in seeds]
-    runs = list(pool.map(_job, jobs)) if pool is not None else [_job(j) for j in jobs]
-    return {'cost': float(np.mean([r['cost'] for r in runs])), 'runs': runs}
 
 
 # --- the procedure ------------------------------------------------------------------------
