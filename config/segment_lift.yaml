@@ -13,7 +13,13 @@
     hydraulics:               # paper Table 1 defaults; see core/hydraulics.py
       segment_mass: 3300.0    # kg, both cylinders
       com_offset: 0.0         # m toward the right cylinder
-      dead_zone: [0.08, 0.08] # fraction of rated current
+      dead_zone: [0.08, 0.08] # fraction of rated current, both directions
+      # A machine that differs from the nominal one (these values: the nominal plant)
+      valve_delay: [0.0, 0.0]               # s from valve command to spool
+      valve_gain_extend: [1.0, 1.0]         # factor on rated flow, lifting
+      valve_gain_retract: [1.0, 1.0]        # factor on rated flow, lowering
+      dead_zone_extend_factor: [1.0, 1.0]   # factor on dead_zone, lifting
+      dead_zone_retract_factor: [1.0, 1.0]  # factor on dead_zone, lowering
     sensor:
       noise_std: 5.0e-5       # m
       quantum: 1.0e-5         # m

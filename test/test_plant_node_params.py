@@ -151,8 +151,9 @@ def test_end_time_raised_live_resumes_a_finished_lockstep_run(loop):
 
 def test_the_machine_and_the_timing_mode_are_read_only(node):
     for name, value in (('hydraulics.segment_mass', 1000.0), ('hydraulics.dead_zone', [0.1, 0.1]),
-                        ('sensor.noise_std', 1e-4), ('period', 0.02), ('mode', 'realtime'),
-                        ('seed', 7), ('initial_position', [0.1, 0.1])):
+                        ('hydraulics.valve_delay', [0.01, 0.01]), ('sensor.noise_std', 1e-4),
+                        ('period', 0.02), ('mode', 'realtime'), ('seed', 7),
+                        ('initial_position', [0.1, 0.1])):
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and 'read-only' in result.reason, name
     assert node.plant.params.segment_mass == 3300.0 and node.sensor.params.noise_std == 5e-5

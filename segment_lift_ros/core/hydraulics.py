@@ -7,10 +7,12 @@ segment, the **cap chamber** (``A_cap`` = A_p = 132.665 cm², area ratio k = 1.6
 
 Modelled per cylinder:
 
-* proportional valve: first-order spool lag (time constant ``spool_tau``), current saturation at
-  the rated current, spool overlap = dead zone (fraction of rated current), pressure-compensated
-  meter-in edge (flow ∝ opening while the supply margin exceeds ``comp_dp``, √Δp below it),
-  plain orifice meter-out edge (flow ∝ opening·√(Δp/Δp_rated)), flow regularised near Δp = 0;
+* proportional valve: transport delay from command to spool (``valve_delay``, whole sub-steps),
+  first-order spool lag (time constant ``spool_tau``), current saturation at the rated current,
+  spool overlap = dead zone (fraction of rated current; ``dead_zone`` × a factor per direction),
+  pressure-compensated meter-in edge (flow ∝ opening while the supply margin exceeds
+  ``comp_dp``, √Δp below it), plain orifice meter-out edge (flow ∝ opening·√(Δp/Δp_rated)),
+  flow regularised near Δp = 0; the rated flow times a gain per direction (``valve_gain_*``);
 * balance (counterbalance) valve on the lifting chamber: free flow in through its check valve,
   flow out only when the pilot (cap pressure × ``cbv_pilot_ratio``) plus load pressure exceeds
   the setting ``cbv_crack``; its poppet opening lags with ``cbv_tau``; in series with the main
@@ -130,6 +132,19 @@ class PlantParams:
                                          'spool first-order lag time constant')
     dead_zone: list[float] = param_field(_pair(0.08), '-', 0.0, 0.5,
                                          'spool overlap as a fraction of rated current')
+    # The plant family: a machine that differs from the nominal one (defaults = nominal)
+    valve_delay: list[float] = param_field(_pair(0.0), 's', 0.0, 0.05,
+                                           'transport delay from valve command to spool, in '
+                                           'whole sub-steps dt_sub')
+    valve_gain_extend: list[float] = param_field(_pair(1.0), '-', 0.1, 3.0,
+                                                 'factor on rated flow while extending (lifting)')
+    valve_gain_retract: list[float] = param_field(_pair(1.0), '-', 0.1, 3.0,
+                                                  'factor on rated flow while retracting '
+                                                  '(lowering)')
+    dead_zone_extend_factor: list[float] = param_field(_pair(1.0), '-', 0.0, 4.0,
+                                                       'factor on dead_zone while extending')
+    dead_zone_retract_factor: list[float] = param_field(_pair(1.0), '-', 0.0, 4.0,
+                                                        'factor on dead_zone while retracting')
     # Cylinder
     piston_diameter: float = param_field(0.130, 'm', 0.02, 0.5, 'piston diameter')
     rod_diameter: float = param_field(0.080, 'm', 0.01, 0.45, 'rod diameter (< piston diameter)')
@@ -212,6 +227,19 @@ class PlantParams:
             raise ValueError('rod diameter must be smaller than the piston diameter')
         if abs(self.com_offset) >= self.cylinder_spacing / 2:
             raise ValueError('centre of mass must lie between the cylinders')
+        for direction in ('extend', 'retract'):
+            if max(self.dead_zones(direction)) >= 1.0:
+                raise ValueError(f'dead_zone × dead_zone_{direction}_factor must be < 1, got '
+                                 f'{self.dead_zones(direction)}')
+
+    def dead_zones(self, direction: str) -> list[float]:
+        """[left, right] dead zone (fraction of rated current) when extending or retracting."""
+        factors = getattr(self, f'dead_zone_{direction}_factor')
+        return [dz * f for dz, f in zip(self.dead_zone, factors)]
+
+    def delay_steps(self) -> list[int]:
+        """[left, right] valve transport delay in whole sub-steps ``dt_sub``."""
+        return [int(round(d / self.dt_sub)) for d in self.valve_delay]
 
     def load_share(self) -> np.ndarray:
         """Fraction of the segment weight on [left, right] (static, from the CoM offset)."""
@@ -271,9 +299,12 @@ NS = 6
 # arrays in field order (cheap to pass) and read back into these tuples once per call, so the
 # sub-step loop hands its helpers plain values (array arguments cost reference counting).
 Cylinder = namedtuple('Cylinder', [
-    'q_rated',      # m³/s valve flow at rated current
+    'q_extend',     # m³/s valve flow at rated current, extending (× valve gain)
+    'q_retract',    # m³/s valve flow at rated current, retracting (× valve gain)
     'tau',          # s spool time constant (× slow-valve factor)
-    'dead_zone',    # - spool overlap, fraction of full travel
+    'dz_extend',    # - spool overlap while extending, fraction of full travel
+    'dz_retract',   # - spool overlap while retracting
+    'delay',        # sub-steps of transport delay from command to spool
     'c_int',        # m³/(s·Pa) cross-piston leakage (× leakage factor)
     'c_ext',        # m³/(s·Pa) external leakage of each chamber (× leakage factor)
     'mass',         # kg piston, rod and grab
@@ -303,7 +334,7 @@ def _cylinder(cyl, i):
     """Row ``i`` of the packed cylinder parameters as a ``Cylinder``."""
     r = cyl[i]
     return Cylinder(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11],
-                    r[12])
+                    r[12], r[13], r[14], r[15])
 
 
 @njit(cache=True)
@@ -331,13 +362,14 @@ def _lag(x, target, h, tau):
 
 
 @njit(cache=True, inline='always')
-def _opening(x, dz):
-    """Signed valve opening (-1..1) of the normalised spool position ``x``: the overlap ``dz``
-    (fraction of full travel) is the dead zone, the rest maps linearly onto the full opening."""
-    if x > dz:
-        return (x - dz) / (1.0 - dz)
-    if x < -dz:
-        return (x + dz) / (1.0 - dz)
+def _opening(x, dz_extend, dz_retract):
+    """Signed valve opening (-1..1) of the normalised spool position ``x``: the overlap of each
+    direction (fraction of full travel) is its dead zone, the rest of the travel maps linearly
+    onto the full opening."""
+    if x > dz_extend:
+        return (x - dz_extend) / (1.0 - dz_extend)
+    if x < -dz_retract:
+        return (x + dz_retract) / (1.0 - dz_retract)
     return 0.0
 
 
@@ -399,12 +431,12 @@ def _valve(spool, cbv, p_rod, p_cap, current, h, c, k):
     cmd = min(max(current / k.i_rated, -1.0), 1.0)
     if c.stuck < 0.5:
         spool = _lag(spool, cmd, h, c.tau)
-    opening = _opening(spool, c.dead_zone)
+    opening = _opening(spool, c.dz_extend, c.dz_retract)
     if opening >= 0.0:
-        q_rod, q_cap = _extend_flows(opening, c.q_rated, p_rod, p_cap, k)
+        q_rod, q_cap = _extend_flows(opening, c.q_extend, p_rod, p_cap, k)
         return spool, cbv * math.exp(-h / k.cbv_tau), q_rod, q_cap, q_rod
     cbv = _lag(cbv, _balance_valve_target(p_rod, p_cap, k), h, k.cbv_tau)
-    q_rod, q_cap = _retract_flows(opening, c.q_rated, p_rod, p_cap, cbv, k)
+    q_rod, q_cap = _retract_flows(opening, c.q_retract, p_rod, p_cap, cbv, k)
     return spool, cbv, q_rod, q_cap, q_cap
 
 
@@ -485,14 +517,17 @@ def _end_stops(y, v, stroke):
 
 
 @njit(cache=True)
-def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_flow):
+def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_flow,
+              delay_line, delay_pos):
     """Integrate ``state`` (2 x NS, modified in place) over ``duration`` s with ``current`` (A).
 
     ``cyl`` (2 x len(Cylinder)) and ``glob`` (len(Shared)) are the parameters in field order;
     ``extra_flow`` (m³/s) is pump flow drawn by other motions over this interval; ``out_flow``
-    (length 2) receives the mean meter-in flow of each valve. Returns the end time. A sub-step:
-    valves, pump flow sharing, chamber pressures, then the velocities with the new pressures
-    and the positions with the new velocities.
+    (length 2) receives the mean meter-in flow of each valve. ``delay_line`` (2 x at least the
+    longest delay) and ``delay_pos`` (2 integers) are the ring buffers of the commands in
+    transit to the spools, modified in place. Returns the end time. A sub-step: transport
+    delay, valves, pump flow sharing, chamber pressures, then the velocities with the new
+    pressures and the positions with the new velocities.
     """
     n = max(1, int(round(duration / dt_sub)))
     h = duration / n
@@ -505,9 +540,15 @@ def integrate(state, cyl, glob, current, t0, duration, dt_sub, extra_flow, out_f
     for _ in range(n):
         demand = 0.0
         for i in range(2):
+            command = current[i]
+            n_delay = int(cs[i].delay)
+            if n_delay > 0:     # the command of n_delay sub-steps ago reaches the spool now
+                j = delay_pos[i]
+                command, delay_line[i, j] = delay_line[i, j], command
+                delay_pos[i] = (j + 1) % n_delay
             state[i, S_SPOOL], state[i, S_CBV], q_rod[i], q_cap[i], q_in = _valve(
                 state[i, S_SPOOL], state[i, S_CBV], state[i, S_PROD], state[i, S_PCAP],
-                current[i], h, cs[i], k)
+                command, h, cs[i], k)
             demand += q_in
         scale = _pump_scale(demand, extra_flow, k)
         for i in range(2):
@@ -562,6 +603,9 @@ class DualCylinderPlant:
         check_ranges(self.disturbances, 'disturbance')
         self._state = np.zeros((2, NS))
         self._flow = np.zeros(2)
+        # Commands in transit to the spools (valve_delay): one ring buffer per valve.
+        self._delay_line = np.zeros((2, max(1, *self.params.delay_steps())))
+        self._delay_pos = np.zeros(2, dtype=np.int64)
         self.t = 0.0
         self._pack()
         self.reset()
@@ -571,10 +615,15 @@ class DualCylinderPlant:
         parameters and the disturbances."""
         p, d = self.params, self.disturbances
         share = p.load_share()
+        dz_extend, dz_retract, delay = (p.dead_zones('extend'), p.dead_zones('retract'),
+                                        p.delay_steps())
         self._cyl = np.array([Cylinder(
-            q_rated=p.rated_flow[i],
+            q_extend=p.rated_flow[i] * p.valve_gain_extend[i],
+            q_retract=p.rated_flow[i] * p.valve_gain_retract[i],
             tau=p.spool_tau[i] * d.valve_slow_factor[i],
-            dead_zone=p.dead_zone[i],
+            dz_extend=dz_extend[i],
+            dz_retract=dz_retract[i],
+            delay=delay[i],
             c_int=p.internal_leakage[i] * d.leakage_factor[i],
             c_ext=p.external_leakage[i] * d.leakage_factor[i],
             mass=p.moving_mass[i],
@@ -630,6 +679,8 @@ class DualCylinderPlant:
         self._state[:, S_PROD] = p_rod
         self._state[:, S_PCAP] = p_cap
         self._flow[:] = 0.0
+        self._delay_line[:] = 0.0          # closed valves commanded before t
+        self._delay_pos[:] = 0
         self.t = float(t)
 
     def step(self, current: np.ndarray | tuple[float, float], dt: float) -> PlantState:
@@ -643,7 +694,8 @@ class DualCylinderPlant:
             vib = d.translate_vibration if d.translating(self.t) else 0.0
             self._cyl[:, C_VIB] = np.asarray(d.vibration_force) + vib
         self.t = integrate(self._state, self._cyl, self._glob, current, self.t, float(dt),
-                           self.params.dt_sub, float(extra), self._flow)
+                           self.params.dt_sub, float(extra), self._flow, self._delay_line,
+                           self._delay_pos)
         return self.state
 
     @property
