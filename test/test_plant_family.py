@@ -11,9 +11,9 @@ from segment_lift_ros.core.hydraulics import LPM, Disturbances, DualCylinderPlan
 
 H = PlantParams().dt_sub        # s, the sub-step: the resolution of the transport delay
 
-# Final state (y, v, p_rod, p_cap, spool, cbv of both cylinders, then both mean valve flows)
-# after 2 s of three runs, recorded with the plant before the family parameters existed (and
-# bit-identical to the plant before its kernel was split into functions).
+# The nominal plant's final state (y, v, p_rod, p_cap, spool, cbv of both cylinders, then both
+# mean valve flows) after 2 s of three runs, as float.hex: the family parameters at their
+# defaults reproduce it bit for bit.
 GOLDEN = {
     'lift_and_lower': (
         '0x1.2b19f8d0bc2b9p-2', '-0x1.0b14aa1b4e8f5p-4', '0x1.5cd2bc21687d6p+22',

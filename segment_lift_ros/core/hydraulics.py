@@ -1,4 +1,4 @@
-"""Nonlinear dual-cylinder electro-hydraulic lift plant (DESIGN §4).
+"""Nonlinear dual-cylinder electro-hydraulic lift plant (docs/design.md §4).
 
 Each cylinder (index 0 = left, 1 = right) is a differential cylinder hanging from the erector:
 the **rod chamber** (area ``A_rod`` = A_0 = 82.425 cm²) is the lifting chamber and carries the
