@@ -29,6 +29,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .names import (CLOCK, COMMAND, DEFAULT_NAMESPACE, FILTER_STATUS,  # noqa: F401
                     FILTERED_DISPLACEMENT, IDENTIFICATION_STATUS, IN_POSITION, JOINT_NAMES,
+                    MAX_JOINTS,
                     MODEL_FIELDS, PLANT_DISPLACEMENT, PLANT_PRESSURES, PLANT_TRUE_DISPLACEMENT,
                     PRESSURE_JOINTS, RECORDER_PROGRESS, REFERENCE, SIDES, SRV_ENABLE,
                     SRV_ESTOP, SRV_PLANT_START, SRV_RESET, SRV_STOP, STATE, STATUS,
@@ -125,6 +126,10 @@ def read_joint_state(msg: JointState, names: Sequence[str] = JOINT_NAMES,
     missing required fields or non-finite values. Fields named in ``allow_nonfinite`` are
     returned with their NaN/inf entries (a sensor dropout of one cylinder) instead.
     """
+    sizes = (len(msg.name), len(msg.position), len(msg.velocity), len(msg.effort))
+    if max(sizes) > MAX_JOINTS:
+        raise ContractError(f'message too large: {max(sizes)} elements (at most '
+                            f'{MAX_JOINTS} joints)')
     msg_names = list(msg.name)
     if len(set(msg_names)) != len(msg_names):
         raise ContractError(f'duplicate joint names {msg_names}')
@@ -186,12 +191,15 @@ def make_disabled_reference(stamp_ns: int) -> JointTrajectory:
 def read_reference(msg: JointTrajectory) -> Reference | None:
     """Return the reference, or None for a disabled (no-point) reference."""
     stamp_ns = stamp_to_ns(msg.header.stamp)
+    if len(msg.points) > 1 or len(msg.joint_names) > MAX_JOINTS:
+        raise ContractError(f'reference must have at most one point and {MAX_JOINTS} '
+                            f'joint names, got {len(msg.points)} and {len(msg.joint_names)}')
     if len(msg.points) == 0:
         return None
-    names = list(msg.joint_names)
-    if sorted(names) != sorted(JOINT_NAMES) or len(names) != 2:
-        raise ContractError(f'reference joint names must be {JOINT_NAMES}, got {names}')
-    order = [names.index(n) for n in JOINT_NAMES]
+    joints = list(msg.joint_names)
+    if sorted(joints) != sorted(JOINT_NAMES) or len(joints) != 2:
+        raise ContractError(f'reference joint names must be {JOINT_NAMES}, got {joints}')
+    order = [joints.index(n) for n in JOINT_NAMES]
     point = msg.points[0]
     arrays = []
     for field in ('positions', 'velocities', 'accelerations'):
@@ -223,6 +231,8 @@ def make_model(theta: Sequence[float]) -> Float64MultiArray:
 
 
 def read_model(msg: Float64MultiArray) -> np.ndarray:
+    if len(msg.data) != len(MODEL_FIELDS):
+        raise ContractError(f'model must hold {MODEL_FIELDS}, got {len(msg.data)} values')
     data = np.asarray(msg.data, dtype=float)
     if data.shape != (len(MODEL_FIELDS),):
         raise ContractError(f'model must hold {MODEL_FIELDS}, got {data.size} values')

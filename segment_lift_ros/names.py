@@ -15,6 +15,8 @@ DEFAULT_NAMESPACE = '/lift'
 JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
 SIDES: tuple[str, str] = ('left', 'right')
 MODEL_FIELDS: tuple[str, ...] = ('a1', 'a2', 'a3', 'b1', 'd')
+# The largest joint count any contract message may carry (checked before any other work).
+MAX_JOINTS = 8
 PRESSURE_JOINTS: tuple[str, ...] = ('left_cylinder_cap', 'left_cylinder_rod',
                                     'right_cylinder_cap', 'right_cylinder_rod')
 

@@ -105,7 +105,8 @@ class ClosedLoop:
         demand = np.array([stage.step(position[i], velocity[i],
                                       None if ref is None else (ref[0][i], ref[1][i], ref[2][i]))
                            for i, stage in enumerate(self.sides)])
-        current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand)
+        current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand,
+                                  ref is not None and not (np.any(ref[1]) or np.any(ref[2])))
         for name in ('left', 'right', 'valve'):     # the outputs the lift manager watches
             self.supervisor.output(name, stamp_ns)
         if log is not None:

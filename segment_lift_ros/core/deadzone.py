@@ -20,7 +20,9 @@ A holding cylinder's demand dithers around zero; the smooth inverse then throws 
 from +w to −w every period (a ±3 mA square wave on the coil at 8 % dead zone). With the
 remembered side the command stays at the edge the load needs and only crosses the overlap for
 a real reversal; the price is that a reversal smaller than h is not delivered (h = 20 µA is
-0.05 % of the rated current). The paper could not handle the
+0.05 % of the rated current). ``hold_hysteresis`` applies the remembered side only while the
+reference is at rest (a hold), where a demand that dithers around zero would otherwise
+chatter the coil, and keeps the smooth inverse (no undelivered reversals) during motion. The paper could not handle the
 dead zone; here it is identified (``identify_dead_zone``) and compensated.
 """
 from __future__ import annotations
@@ -46,26 +48,31 @@ class DeadZoneCompensator:
     rated: float = 0.040       # A
     smoothing: float = 2.0e-6  # δ, A
     hysteresis: float = 0.0    # h, A (> 0: remembered overlap side instead of tanh)
+    hold_hysteresis: float = 0.0  # h while the reference is at rest (a hold), A
 
     def __post_init__(self) -> None:
         self.width = np.asarray(self.width, dtype=float).reshape(-1)
         if np.any(self.width < 0) or np.any(self.width >= self.rated):
             raise ValueError(f'dead-zone width must lie in [0, rated), got {self.width}')
-        if self.hysteresis < 0 or self.smoothing <= 0:
+        if self.hysteresis < 0 or self.hold_hysteresis < 0 or self.smoothing <= 0:
             raise ValueError('hysteresis must be >= 0 and smoothing > 0')
         self.reset()
 
     def reset(self) -> None:
         self._side = np.zeros_like(self.width)
 
-    def compensate(self, effective: np.ndarray) -> np.ndarray:
-        """C(u): valve current (A) to command so the valve delivers ``effective`` (A)."""
+    def compensate(self, effective: np.ndarray, holding: bool = False) -> np.ndarray:
+        """C(u): valve current (A) to command so the valve delivers ``effective`` (A);
+        ``holding`` (the reference at rest) selects ``hold_hysteresis``."""
         u = np.asarray(effective, dtype=float)
-        if self.hysteresis > 0:
-            self._side = np.where(u > self.hysteresis, 1.0,
-                                  np.where(u < -self.hysteresis, -1.0, self._side))
+        h = self.hold_hysteresis if holding and self.hold_hysteresis > 0 else self.hysteresis
+        smooth = np.tanh(u / self.smoothing)
+        if h > 0:
+            self._side = np.where(u > h, 1.0, np.where(u < -h, -1.0, self._side))
             return u * (1.0 - self.width / self.rated) + self.width * self._side
-        return u * (1.0 - self.width / self.rated) + self.width * np.tanh(u / self.smoothing)
+        # In motion the side follows the demand, so a hold starts on the side it ended on.
+        self._side = np.where(u > 0, 1.0, np.where(u < 0, -1.0, self._side))
+        return u * (1.0 - self.width / self.rated) + self.width * smooth
 
 
 def identify_dead_zone(current: np.ndarray, velocity: np.ndarray, threshold: float = 5e-4,

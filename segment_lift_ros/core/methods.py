@@ -53,7 +53,7 @@ DEFAULTS: dict[str, Any] = {
     'sync_eta_d': 0.0, 'sync_limit': 0.008,
     # dead zone (identified width, A) and compensation smoothing
     'dead_zone_left': 0.0032, 'dead_zone_right': 0.0032, 'dead_zone_smoothing': 2.0e-6,
-    'dead_zone_hysteresis': 0.0,
+    'dead_zone_hysteresis': 0.0, 'dead_zone_hold_hysteresis': 0.0,
     # identification excitation added to the valve demand (synchroniser; 0 A = off)
     'excitation_amplitude': 0.0, 'excitation_bit_period': 0.05, 'excitation_start': 0.0,
     'excitation_stop': 0.0, 'excitation_seed': 0,
@@ -178,7 +178,8 @@ def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
         compensator = DeadZoneCompensator(
             np.array([float(_get(p, 'dead_zone', 'left')), float(_get(p, 'dead_zone', 'right'))]),
             rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']),
-            hysteresis=float(p['dead_zone_hysteresis']))
+            hysteresis=float(p['dead_zone_hysteresis']),
+            hold_hysteresis=float(p['dead_zone_hold_hysteresis']))
     excitation = ()
     if float(p['excitation_amplitude']) > 0:
         excitation = tuple(PRBS(float(p['excitation_amplitude']), float(p['excitation_bit_period']),
@@ -232,6 +233,10 @@ PARAMETER_DOC: dict[str, tuple[str, str, float | None, float | None]] = {
     'excitation_seed': ('PRBS seed', '-', 0, 2**31 - 1),
     'dead_zone_hysteresis': ('dead-zone compensation: remembered overlap side, switched beyond '
                              '±h; 0 = smooth tanh inverse', 'A', 0.0, 1.0),
+    'dead_zone_hold_hysteresis': ('dead-zone compensation while the reference is at rest '
+                                  '(holding): remembered overlap side, switched beyond ±h, so '
+                                  'a dithering hold demand does not chatter the coil; 0 = as '
+                                  'in motion', 'A', 0.0, 1.0),
 }
 
 

@@ -124,14 +124,15 @@ class ValveMixer:
             self.compensator.reset()
 
     def mix(self, demand: np.ndarray, tracking_error: np.ndarray,
-            t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+            t: float | None = None, holding: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Return (valve currents, synchronising part) for demands (A) and errors e = r − y (m);
-        ``t`` (s, the stamp time) drives the identification excitation when configured."""
+        ``t`` (s, the stamp time) drives the identification excitation when configured;
+        ``holding`` (the reference at rest) selects the dead-zone hold hysteresis."""
         sync = (self.coupling.update(tracking_error) if self.coupling is not None
                 else np.zeros(2))
         effective = np.asarray(demand, dtype=float) + sync
         if self.excitation and t is not None:
             effective = effective + np.array([prbs.value(t) for prbs in self.excitation])
-        current = (self.compensator.compensate(effective) if self.compensator is not None
-                   else effective)
+        current = (self.compensator.compensate(effective, holding)
+                   if self.compensator is not None else effective)
         return np.clip(current, -self.rated, self.rated), sync

@@ -62,9 +62,11 @@ class SynchroniserNode(Node):
 
     def _compute(self, stamp: int, inputs: dict) -> JointState:
         sample, reference = inputs['filtered'], inputs['reference']
+        at_rest = reference is not None and not (reference.velocity.any()
+                                                 or reference.acceleration.any())
         current = self.stage.step(stamp, sample.position,
                                   None if reference is None else reference.position,
-                                  [inputs['left'], inputs['right']])
+                                  [inputs['left'], inputs['right']], at_rest)
         return contract.make_joint_state(stamp, effort=current)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:

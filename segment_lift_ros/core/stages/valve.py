@@ -27,9 +27,10 @@ class ValveStage:
         self.last_sync = np.zeros(2)
 
     def step(self, stamp_ns: int, position: np.ndarray, reference: np.ndarray | None,
-             demand: np.ndarray) -> np.ndarray:
+             demand: np.ndarray, at_rest: bool = False) -> np.ndarray:
         """Valve currents for the filtered positions (m), the reference positions (m; None =
-        no motion authority) and the two controllers' demands (A)."""
+        no motion authority), the two controllers' demands (A) and whether the reference is
+        at rest (zero velocity and acceleration: a hold)."""
         self.sync_error = synchronisation_error(position)
         if reference is None:
             self.mixer.reset()
@@ -38,7 +39,7 @@ class ValveStage:
         self.max_sync_error = max(self.max_sync_error, abs(self.sync_error))
         current, self.last_sync = self.mixer.mix(np.asarray(demand, dtype=float),
                                                  np.asarray(reference) - position,
-                                                 stamp_ns * 1e-9)
+                                                 stamp_ns * 1e-9, at_rest)
         return current
 
     def configure(self, params: dict[str, Any]) -> None:
