@@ -21,7 +21,7 @@ def rclpy_context(ros_env):
 @pytest.mark.slow
 def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers(ros_env, tmp_path):
     from segment_lift_ros.tools.analyze import analyze_bags
-    from segment_lift_ros.tools.bagdata import load_run
+    from segment_lift_ros.bagio import load_run
     from segment_lift_ros.tools.launcher import RunConfig, run
     from segment_lift_ros.tools.scenario import load_scenario
 
@@ -161,7 +161,7 @@ def test_every_malformed_command_is_refused_reported_and_moves_nothing(ros_env, 
 def test_batch_run_reproduces_the_lockstep_ros_run(ros_env, tmp_path):
     """core.batch builds the nodes' objects from the same params: bit-identical for a seed."""
     from segment_lift_ros.core.batch import simulate
-    from segment_lift_ros.tools.bagdata import load_run
+    from segment_lift_ros.bagio import load_run
     from segment_lift_ros.tools.launcher import RunConfig, run
     from segment_lift_ros.tools.scenario import load_scenario, run_params
 

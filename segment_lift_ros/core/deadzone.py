@@ -22,8 +22,9 @@ remembered side the command stays at the edge the load needs and only crosses th
 a real reversal; the price is that a reversal smaller than h is not delivered (h = 20 µA is
 0.05 % of the rated current). ``hold_hysteresis`` applies the remembered side only while the
 reference is at rest (a hold), where a demand that dithers around zero would otherwise
-chatter the coil, and keeps the smooth inverse (no undelivered reversals) during motion. The paper could not handle the
-dead zone; here it is identified (``identify_dead_zone``) and compensated.
+chatter the coil, and keeps the smooth inverse (no undelivered reversals) during motion.
+The paper could not handle the dead zone; here it is compensated (and can be identified
+from a current sweep, ``identify_dead_zone``).
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ The run is ``core.batch.simulate`` on the params a lockstep ROS run of the same 
 method and seed would use (shipped params ∘ scenario ∘ method overlay ∘ overrides ∘ seed),
 so its numbers are those of the bag such a run records. The metrics are computed by the
 analysis tool's own code (``tools.analyze.analyze_run``, definitions in core/metrics.py) on
-a :class:`~segment_lift_ros.tools.bagdata.RunData` built from the batch arrays, with the same
+a :class:`~segment_lift_ros.bagio.RunData` built from the batch arrays, with the same
 choices as ``segment-lift analyze`` on a bag: ``y`` = ground truth (``y_true``, the bag's
 ``plant/true_displacement``), ``r``/``ṙ`` the reference, motions segmented on ``ṙ``, samples
 without a reference count as disabled.
@@ -35,7 +35,7 @@ import numpy as np
 
 from segment_lift_ros.core import metrics as M
 from segment_lift_ros.core.batch import BatchRun
-from segment_lift_ros.tools.bagdata import RunData
+from segment_lift_ros.bagio import RunData
 from segment_lift_ros.tools.scenario import (Scenario, load_scenario, merge_overlays,
                                              method_overlay, run_params)
 
