@@ -82,6 +82,13 @@ SRV_RESET = 'reset'            # std_srvs/Trigger
 SRV_PLANT_START = 'plant/start'  # std_srvs/Trigger, releases a paused lockstep plant
 
 
+# --- message size bounds (bytes of CDR), checked before a message is deserialized ---------
+# A loop message holds two joints (about 120 bytes); a command at most 1000 points. Larger
+# messages are refused unread, so a flood of huge messages costs a length check each.
+MAX_LOOP_MESSAGE_BYTES = 2048
+MAX_COMMAND_BYTES = 131072
+
+
 # --- QoS as data ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class QosSpec:

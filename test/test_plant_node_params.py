@@ -44,8 +44,10 @@ def loop(ros_env):
     rclpy.init()
     nodes = []
     try:
+        # No lift manager here: the probe's commands are applied without motion authority.
         plant = PlantNode(namespace=NAMESPACE, parameter_overrides=[
-            Parameter('initial_position', value=START)])
+            Parameter('initial_position', value=START),
+            Parameter('require_authority', value=False)])
         probe = rclpy.create_node('plant_probe', namespace=NAMESPACE)
         nodes += [plant, probe]
         measurements = []

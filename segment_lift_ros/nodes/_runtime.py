@@ -8,6 +8,8 @@ describe`` gives the unit and range of each. Every node reports bad input throug
 docs/design.md §8: MultiThreadedExecutor is unusably slow here and ``EventsExecutor.spin()`` neither
 idles nor returns on SIGINT, so every executable drives an EventsExecutor with
 ``spin_once`` in a ``rclpy.ok()`` loop and exits cleanly on Ctrl-C or external shutdown.
+A process started with ``SEGMENT_LIFT_RT`` set gets the real-time set-up of ``_realtime``
+(scheduling, affinity, memory lock, gc) before ``rclpy.init``.
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ..parameters import Param  # noqa: F401 - the table row type of every node
+from . import _realtime
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -106,21 +109,65 @@ class ProblemLog:
         return sum(self.counts.values())
 
 
+def bounded_subscription(node: Node, msg_type, topic: str, callback: Callable, qos,
+                         max_bytes: int, problems: 'ProblemLog'):
+    """A subscription that refuses a message larger than ``max_bytes`` (serialized) before
+    deserializing it, and one that does not deserialize, counting both in ``problems``."""
+    from rclpy.serialization import deserialize_message
+
+    def on_raw(data: bytes) -> None:
+        if len(data) > max_bytes:
+            problems.report('oversize', f'{topic}: refused a {len(data)}-byte message unread '
+                            f'(at most {max_bytes})')
+            return
+        try:
+            msg = deserialize_message(data, msg_type)
+        except Exception as err:  # noqa: BLE001 - a node never crashes on a message
+            problems.report('undecodable', f'{topic}: undecodable message: {err}')
+            return
+        callback(msg)
+
+    return node.create_subscription(msg_type, topic, on_raw, qos, raw=True)
+
+
 def make_executor():
     """The executor every node and the single-process suite use (EventsExecutor)."""
     from rclpy.experimental import EventsExecutor
     return EventsExecutor()
 
 
+BUS_CHUNK = 64      # intra-process deliveries between two looks at the executor's events
+
+
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
-               period: float = 0.05) -> None:
-    """Spin ``nodes`` on one EventsExecutor until shutdown, Ctrl-C or ``should_stop()``."""
+               period: float = 0.05, bus=None, gc_pacer: _realtime.GcPacer | None = None
+               ) -> None:
+    """Spin ``nodes`` on one EventsExecutor until shutdown, Ctrl-C or ``should_stop()``.
+
+    ``bus`` (``tools.intra_process.IntraProcessBus``): its queued deliveries run before the
+    executor waits again, so a step's chain inside the process finishes before any timer or
+    service of the process; a chain that never ends (lockstep) lets one executor event in
+    every ``BUS_CHUNK`` deliveries. ``gc_pacer``: explicit collections when a wait ran out
+    without an event (``_realtime``, gc mode ``manual``).
+    """
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
     try:
         while rclpy.ok() and not should_stop():
-            executor.spin_once(timeout_sec=period)
+            if bus is not None and bus.pending:
+                bus.drain(BUS_CHUNK)
+                if bus.pending:
+                    executor.spin_once(timeout_sec=0.0)
+                continue
+            if gc_pacer is None:
+                executor.spin_once(timeout_sec=period)
+                continue
+            timeout = gc_pacer.timeout(period)
+            started = time.monotonic()
+            executor.spin_once(timeout_sec=timeout)
+            if time.monotonic() - started >= 0.9 * timeout and not (bus and bus.pending):
+                gc_pacer.idle()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -129,14 +176,26 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
         executor.shutdown()
 
 
+# The real-time set-up of this process (``_realtime``): options and what was applied.
+REALTIME: dict = {'options': _realtime.RealtimeOptions(), 'report': {}}
+
+
 def init_with_stop_flag(args: Sequence[str] | None) -> threading.Event:
     """``rclpy.init`` without rclpy's own signal handler; SIGINT/SIGTERM set the returned flag.
 
     rclpy's handler shuts the context down inside the signal, while a callback may still be
     publishing ("publisher's context is invalid", a crash in spin_once). Here the spin loop
     sees the flag, returns, and the context is shut down after the last callback.
+
+    The real-time options of ``SEGMENT_LIFT_RT`` (``_realtime``) are applied first, so the
+    DDS threads rclpy starts inherit the scheduling policy and affinity.
     """
     from rclpy.signals import SignalHandlerOptions
+    options = _realtime.from_env()
+    REALTIME['options'] = options
+    REALTIME['report'] = _realtime.apply_process(options)
+    if options.active:
+        _realtime.watch_gc()
     stop = threading.Event()
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -145,13 +204,26 @@ def init_with_stop_flag(args: Sequence[str] | None) -> threading.Event:
     return stop
 
 
+def realtime_ready(node: Node) -> _realtime.GcPacer | None:
+    """After start-up: apply the gc mode, log the real-time set-up once (when there is one);
+    the pacer for :func:`spin_nodes` in gc mode ``manual``."""
+    options = REALTIME['options']
+    if not options.active:
+        return None
+    text = _realtime.after_startup(options)
+    node.get_logger().info(f'real-time set-up: {_realtime.describe(REALTIME["report"])}; '
+                           f'{text}')
+    return _realtime.GcPacer(options) if options.gc == 'manual' else None
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """``main()`` body of an executable: init, build the node, spin, clean up."""
     stop = init_with_stop_flag(args)
     node = None
     try:
         node = factory()
-        spin_nodes([node], should_stop=stop.is_set)
+        pacer = realtime_ready(node)
+        spin_nodes([node], should_stop=stop.is_set, gc_pacer=pacer)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -24,10 +24,13 @@ class LoopInputs:
         from .. import contract
         self._contract, self._joiner, self._require = contract, joiner, require
         self._problems = problems
-        node.create_subscription(JointState, contract.FILTERED_DISPLACEMENT, self._on_filtered,
-                                 contract.LOOP_QOS)
-        node.create_subscription(JointTrajectory, contract.REFERENCE, self._on_reference,
-                                 contract.LOOP_QOS)
+        from ._runtime import bounded_subscription
+        for msg_type, topic, callback in ((JointState, contract.FILTERED_DISPLACEMENT,
+                                           self._on_filtered),
+                                          (JointTrajectory, contract.REFERENCE,
+                                           self._on_reference)):
+            bounded_subscription(node, msg_type, topic, callback, contract.LOOP_QOS,
+                                 contract.MAX_LOOP_MESSAGE_BYTES, problems)
 
     def _on_filtered(self, msg) -> None:
         try:

@@ -49,8 +49,9 @@ class DisplacementFilterNode(Node):
                                           contract.LOOP_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, contract.FILTER_STATUS,
                                                  contract.LATCHED_QOS)
-        self.create_subscription(JointState, contract.PLANT_DISPLACEMENT, self._on_measurement,
-                                 contract.LOOP_QOS)
+        _runtime.bounded_subscription(self, JointState, contract.PLANT_DISPLACEMENT,
+                                      self._on_measurement, contract.LOOP_QOS,
+                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.create_timer(fixed['status_period'], self.publish_status)

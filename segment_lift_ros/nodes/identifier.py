@@ -61,10 +61,10 @@ class IdentifierNode(Node):
             for side in contract.SIDES}
         self._status_pub = self.create_publisher(DiagnosticArray, contract.IDENTIFICATION_STATUS,
                                                  contract.LATCHED_QOS)
-        self.create_subscription(JointState, contract.FILTERED_DISPLACEMENT,
-                                 self._on_measurement, contract.LOOP_QOS)
-        self.create_subscription(JointState, contract.VALVE_COMMAND, self._on_command,
-                                 contract.LOOP_QOS)
+        for topic, callback in ((contract.FILTERED_DISPLACEMENT, self._on_measurement),
+                                (contract.VALVE_COMMAND, self._on_command)):
+            _runtime.bounded_subscription(self, JointState, topic, callback, contract.LOOP_QOS,
+                                          contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(f'identifying {self.method} {self.structure} '
                                f'λ={self.config.forgetting_factor} on '

@@ -58,18 +58,21 @@ class LiftManagerNode(Node):
         self._in_position_pub = self.create_publisher(Bool, contract.IN_POSITION,
                                                       contract.LATCHED_QOS)
         self._in_position = False
-        self.create_subscription(JointState, contract.FILTERED_DISPLACEMENT,
-                                 self._on_measurement, contract.LOOP_QOS)
-        self.create_subscription(JointTrajectory, contract.COMMAND, self._on_command,
-                                 contract.LOOP_QOS)
+        _runtime.bounded_subscription(self, JointState, contract.FILTERED_DISPLACEMENT,
+                                      self._on_measurement, contract.LOOP_QOS,
+                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
+        _runtime.bounded_subscription(self, JointTrajectory, contract.COMMAND, self._on_command,
+                                      contract.LOOP_QOS, contract.MAX_COMMAND_BYTES,
+                                      self._problems)
         # The loop outputs, watched for liveness and timed from the measurement.
         self._timing = LoopTiming()
         for name, topic in (('left', contract.effort_topic('left')),
                             ('right', contract.effort_topic('right')),
                             ('valve', contract.VALVE_COMMAND)):
-            self.create_subscription(JointState, topic,
-                                     lambda msg, n=name: self._on_output(n, msg),
-                                     contract.LOOP_QOS)
+            _runtime.bounded_subscription(self, JointState, topic,
+                                          lambda msg, n=name: self._on_output(n, msg),
+                                          contract.LOOP_QOS, contract.MAX_LOOP_MESSAGE_BYTES,
+                                          self._problems)
         self.create_service(SetBool, contract.SRV_ENABLE, self._on_enable)
         for name, request in ((contract.SRV_STOP, self.supervisor.stop),
                               (contract.SRV_ESTOP, self.supervisor.estop),

@@ -4,7 +4,10 @@ Publishes the raw sensor reading (effort = net hydraulic force), the ground trut
 chamber pressures; subscribes the valve command. Lockstep: the plant owns ``/clock``; it sends
 the measurement of step k, integrates to k+1 on the valve command stamped t_k, and resends the
 measurement when that command is late (a message lost during discovery cannot stall the loop).
-Real time: a wall timer integrates every ``period`` with the latest command held. Physics,
+Real time: a wall timer integrates every ``period`` with the latest command held. Valve
+commands pass ``core.stages.actuator.ActuatorGuard`` (refused, never clipped, unless exactly
+the two cylinders, finite, within ±rated, answering a measurement sent) and the valves get
+current only under the lift manager's motion authority (``reference`` with points). Physics,
 faults and sensor are ``hydraulics.*``, ``disturbance.*`` and ``sensor.*``: one parameter per
 field of core/hydraulics.py and core/sensor.py, with its unit and range.
 """
@@ -20,10 +23,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..core.hydraulics import Disturbances, DualCylinderPlant, PlantParams, parameter_rows
 from ..core.sensor import DisplacementSensor, SensorParams
+from ..core.stages.actuator import ActuatorGuard
 from . import _runtime
 from ._runtime import Param, run_node
 
@@ -44,8 +49,11 @@ NODE_PARAMETERS = (
     Param('resend_timeout', 0.3, 'lockstep: resend the measurement when its valve command is '
           'this late (wall time)', 's', 0.05, 60.0),
     Param('end_time', 0.0, 'lockstep: stop stepping at this sim time (0 = never)', 's', 0.0, 1e9),
-    Param('command_timeout', 0.1, 'realtime: close the valves when the last command is older '
-          'than this', 's', 0.001, 10.0),
+    Param('command_timeout', 0.1, 'realtime: close the valves when the last command, or the '
+          'last reference granting motion authority, is older than this', 's', 0.001, 10.0),
+    Param('require_authority', True, f'follow the lift manager\'s motion authority on '
+          f'{contract.REFERENCE} (no valve current without it); false only for a plant driven '
+          'without a lift manager (tests)', read_only=True),
 )
 # The machine is fixed at start; faults and disturbances are injected live during a run.
 SECTIONS = (('hydraulics', PlantParams, True), ('disturbance', Disturbances, False),
@@ -82,8 +90,16 @@ class PlantNode(Node):
         self.pub_meas = self._loop_publisher(contract.PLANT_DISPLACEMENT)
         self.pub_true = self._loop_publisher(contract.PLANT_TRUE_DISPLACEMENT)
         self.pub_pressure = self._loop_publisher(contract.PLANT_PRESSURES)
-        self.sub_cmd = self.create_subscription(JointState, contract.VALVE_COMMAND,
-                                                self._on_command, contract.LOOP_QOS)
+        self.sub_cmd = _runtime.bounded_subscription(
+            self, JointState, contract.VALVE_COMMAND, self._on_command, contract.LOOP_QOS,
+            contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
+        _runtime.bounded_subscription(self, JointTrajectory, contract.REFERENCE,
+                                      self._on_reference, contract.LOOP_QOS,
+                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
+        self.guard = ActuatorGuard(rated=self.plant.params.rated_current,
+                                   command_timeout=self.command_timeout,
+                                   require_authority=values['require_authority'])
+        self._pending: tuple[int, np.ndarray] | None = None   # lockstep: awaits authority
         self.current = np.zeros(2)
         self.step_index = 0
         self.period_ns = contract.sec_to_ns(self.period)
@@ -100,7 +116,6 @@ class PlantNode(Node):
             self.create_service(Trigger, contract.SRV_PLANT_START, self._on_start)
             self.create_timer(0.05, self._lockstep_watchdog, clock=self._wall)
         else:
-            self._last_cmd_wall = -1e9
             self.create_timer(self.period, self._realtime_tick, clock=self._wall)
         self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s)')
 
@@ -128,6 +143,7 @@ class PlantNode(Node):
         for p in parameters:
             if p.name in LIVE:
                 setattr(self, p.name, p.value)
+        self.guard.command_timeout = self.command_timeout
         if 'end_time' in names and self.mode == 'lockstep':
             self._finished = False      # resumes (resend) when the new end lies ahead
 
@@ -148,6 +164,7 @@ class PlantNode(Node):
         self.pub_pressure.publish(contract.make_joint_state(
             stamp, [state.p_cap[0], state.p_rod[0], state.p_cap[1], state.p_rod[1]],
             names=contract.PRESSURE_JOINTS))
+        self.guard.sent(stamp, time.monotonic())
         self.pub_meas.publish(contract.make_joint_state(stamp, reading, effort=state.net_force))
         self._last_send = time.monotonic()
 
@@ -173,20 +190,46 @@ class PlantNode(Node):
             self._publish_cached()
 
     def _on_command(self, msg: JointState) -> None:
-        try:
-            sample = contract.read_joint_state(msg, require=('effort',))
-        except contract.ContractError as err:
-            self._problems.report('command', f'{contract.VALVE_COMMAND} refused: {err}')
+        stamp_ns = contract.stamp_to_ns(msg.header.stamp)
+        now = time.monotonic()
+        if len(msg.name) > contract.MAX_JOINTS or len(msg.effort) > contract.MAX_JOINTS:
+            current, reason = None, f'joints: {max(len(msg.name), len(msg.effort))} elements'
+        else:
+            current, reason = self.guard.check_command(
+                list(msg.name), list(msg.effort), stamp_ns,
+                now if self.mode == 'realtime' else None)
+        if current is None:
+            self._problems.report('command', f'{contract.VALVE_COMMAND} refused: {reason}')
             return
-        rated = self.plant.params.rated_current
-        current = np.clip(sample.effort, -rated, rated)
         if self.mode == 'realtime':
-            self.current = current
-            self._last_cmd_wall = time.monotonic()
+            self.guard.accept(stamp_ns, current, now)
             return
-        if not self._started or sample.stamp_ns != self._reading[0]:
+        if not self._started or stamp_ns != self._reading[0]:
             return  # a stale or early command: lockstep waits for the one of step k
-        self.current = current
+        self._pending = (stamp_ns, current)
+        self._step_if_authorised()
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            has_points = contract.read_reference(msg) is not None
+        except contract.ContractError as err:
+            self._problems.report('reference', f'{contract.REFERENCE} refused: {err}')
+            return
+        self.guard.reference(contract.stamp_to_ns(msg.header.stamp), has_points,
+                             time.monotonic())
+        if self.mode == 'lockstep':
+            self._step_if_authorised()
+
+    def _step_if_authorised(self) -> None:
+        """Lockstep: integrate step k once its command and its motion authority are in."""
+        if self._pending is None:
+            return
+        stamp_ns, current = self._pending
+        authorised = self.guard.authorised(stamp_ns)
+        if authorised is None:
+            return                                  # the reference of step k is not in yet
+        self._pending = None
+        self.current = current if authorised else np.zeros(2)
         if self.end_time > 0 and (self.step_index + 1) * self.period > self.end_time + 1e-9:
             if not self._finished:
                 self._finished = True
@@ -210,8 +253,7 @@ class PlantNode(Node):
 
     # -- real time -------------------------------------------------------------------------
     def _realtime_tick(self) -> None:
-        if time.monotonic() - self._last_cmd_wall > self.command_timeout:
-            self.current = np.zeros(2)
+        self.current = self.guard.current(time.monotonic())
         self.plant.step(self.current, self.period)
         self._publish_step()
 

@@ -51,8 +51,9 @@ class SMCControllerNode(Node):
                                   window_from(gate, self.params['period']), self._now_ns)
         self.inputs = LoopInputs(self, self.joiner, self._problems,
                                  require=('position', 'velocity'))
-        self.create_subscription(Float64MultiArray, contract.model_topic(self.side),
-                                 self._on_model, contract.LATCHED_QOS)
+        _runtime.bounded_subscription(self, Float64MultiArray, contract.model_topic(self.side),
+                                      self._on_model, contract.LATCHED_QOS,
+                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
         self.get_logger().info(f'{self.side} controller ready (method {self.params["method"]})')
 
     @property

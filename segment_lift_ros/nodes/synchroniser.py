@@ -40,8 +40,10 @@ class SynchroniserNode(Node):
                                   self._now_ns)
         self.inputs = LoopInputs(self, self.joiner, self._problems)
         for side in contract.SIDES:
-            self.create_subscription(JointState, contract.effort_topic(side),
-                                     lambda msg, s=side: self._on_effort(msg, s), contract.LOOP_QOS)
+            _runtime.bounded_subscription(self, JointState, contract.effort_topic(side),
+                                          lambda msg, s=side: self._on_effort(msg, s),
+                                          contract.LOOP_QOS, contract.MAX_LOOP_MESSAGE_BYTES,
+                                          self._problems)
         self.create_timer(1.0, self._publish_status)
         self.get_logger().info(f'synchroniser ready (method {self.params["method"]})')
 
