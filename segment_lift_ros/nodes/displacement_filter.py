@@ -24,8 +24,8 @@ from sensor_msgs.msg import JointState
 
 from segment_lift_ros import contract
 from segment_lift_ros.core.filtering import KalmanConfig, Outcome
-from segment_lift_ros.core.stages.filter import (FILTER_PARAMETERS, PERIOD, STATUS_PERIOD,
-                                                FilterStage)
+from segment_lift_ros.core.stages.filter import (FILTER_PARAMETERS, PERIOD, RANGE_PARAMETERS,
+                                                STATUS_PERIOD, FilterStage)
 from segment_lift_ros.core.stages.stamps import GATE_PARAMETERS, window_from
 from segment_lift_ros.nodes import _runtime
 
@@ -41,7 +41,10 @@ class DisplacementFilterNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         values = _runtime.declare_table(self, FILTER_PARAMETERS)
         fixed = _runtime.declare_table(self, (STATUS_PERIOD, PERIOD) + GATE_PARAMETERS)
-        self.stage = FilterStage(KalmanConfig(**values), window_from(fixed, fixed['period']))
+        limits = _runtime.declare_table(self, RANGE_PARAMETERS)
+        self.stage = FilterStage(KalmanConfig(**values), window_from(fixed, fixed['period']),
+                                 (limits['position_min'], limits['position_max']),
+                                 limits['max_invalid'])
         self._problems = _runtime.ProblemLog(self, hint=f'counts on {contract.FILTER_STATUS}')
         self._counts = dict(messages=0, published=0, invalid_messages=0, dropped_messages=0)
         self._reported: dict[str, int] = {}
@@ -69,14 +72,24 @@ class DisplacementFilterNode(Node):
     def _validate_parameters(self, parameters) -> SetParametersResult:
         try:
             self._config_with(parameters)
+            low, high = self._range_with(parameters)
+            if not low < high:
+                raise ValueError(f'position_min {low} must be below position_max {high}')
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
+
+    def _range_with(self, parameters) -> tuple[float, float]:
+        values = {p.name: p.value for p in parameters}
+        return tuple(float(values.get(n, self.get_parameter(n).value))
+                     for n in ('position_min', 'position_max'))
 
     def _apply_parameters(self, parameters) -> None:
         if any(p.name in _FILTER_NAMES for p in parameters):
             self.stage.configure(self._config_with([]))
             self.get_logger().info(f'filter reconfigured: {self.stage.config}')
+        self.stage.position_range = self._range_with([])
+        self.stage.max_invalid = int(self.get_parameter('max_invalid').value)
 
     # --- the loop ------------------------------------------------------------------------
 

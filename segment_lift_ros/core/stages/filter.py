@@ -4,8 +4,12 @@ Wraps ``core.filtering.DisplacementKalman`` with what the ``displacement_filter`
 around it: every stamp passes the stamp gate (``stamps.StampGate``: one step per period of
 the measurement clock; extras, far-future and backward stamps are refused and counted; a
 lasting restart of the time base re-anchors the gate and restarts the filter), a reading that
-cannot be used (NaN/inf: a sensor dropout) yields the prediction for that stamp, and every
-outcome is counted. One output per accepted or repeated stamp, none for a refused one.
+cannot be used yields the prediction for that stamp — NaN/inf (a sensor dropout) or a
+reading outside the physical stroke ``[position_min, position_max]`` (a cylinder cannot be
+there: a sensor spike, whatever the innovation gate says) — and every outcome is counted.
+After ``max_invalid`` consecutive unusable fresh samples of a cylinder its output is NaN:
+the sensor is lost, and the lift manager faults on it instead of trusting a prediction that
+drifts. One output per accepted or repeated stamp, none for a refused one.
 """
 from __future__ import annotations
 
@@ -22,9 +26,14 @@ class FilterStage:
     """``step(stamp_ns, y, valid) -> (position m, velocity m/s)`` for both cylinders."""
 
     def __init__(self, config: KalmanConfig | None = None,
-                 window: StampWindow | None = None) -> None:
+                 window: StampWindow | None = None,
+                 position_range: tuple[float, float] = (-0.005, 1.205),
+                 max_invalid: int = 10) -> None:
         self.kalman = DisplacementKalman(config)
         self.gate = StampGate(window or StampWindow())
+        self.position_range = (float(position_range[0]), float(position_range[1]))
+        self.max_invalid = int(max_invalid)
+        self.invalid_run = np.zeros(2, dtype=np.int64)
         self.per_cylinder = {name: np.zeros(2, dtype=np.int64) for name in COUNTED_OUTCOMES}
         self.time_resets = 0
         self.repeated_stamps = 0
@@ -56,8 +65,24 @@ class FilterStage:
                                   f'ns (last step {self.last_stamp_ns} ns): filter reset'))
             self.kalman.reset()
         self.last_stamp_ns = stamp_ns
-        position, velocity, _ = self.kalman.step(stamp_ns * 1e-9, y, valid)
-        self._count(self.kalman.last_outcome)
+        y = np.asarray(y, dtype=float)
+        low, high = self.position_range
+        outside = np.isfinite(y) & ((y < low) | (y > high))
+        if np.any(outside):
+            self.problems.append(('outside', f'reading {y.tolist()} m outside the stroke '
+                                  f'[{low}, {high}] m: treated as missing'))
+        position, velocity, _ = self.kalman.step(stamp_ns * 1e-9, y,
+                                                 np.asarray(valid, dtype=bool) & ~outside)
+        outcome = self.kalman.last_outcome
+        self._count(outcome)
+        self.invalid_run = np.where(outcome == Outcome.INVALID, self.invalid_run + 1,
+                                    np.where(outcome == Outcome.HELD, self.invalid_run, 0))
+        lost = (self.invalid_run >= self.max_invalid) & (self.max_invalid > 0)
+        if np.any(lost):
+            self.problems.append(('sensor_lost', f'{int(self.invalid_run.max())} unusable '
+                                  'samples in a row: output NaN (sensor lost)'))
+            position = np.where(lost, np.nan, position)
+            velocity = np.where(lost, np.nan, velocity)
         return position, velocity
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
@@ -119,5 +144,13 @@ FILTER_PARAMETERS = (
 
 STATUS_PERIOD = Param('status_period', 1.0, 'period of filter/status on the node clock', 's',
                       0.05, 60.0, read_only=True)
+RANGE_PARAMETERS = (
+    Param('position_min', -0.005, 'a reading below this cannot be the cylinder (below its '
+          'lowest position): treated as missing', 'm', -1.0, 1.0),
+    Param('position_max', 1.205, 'a reading above this cannot be the cylinder (beyond the '
+          'stroke): treated as missing', 'm', 0.0, 10.0),
+    Param('max_invalid', 10, 'consecutive unusable fresh samples of a cylinder after which its '
+          'output is NaN (sensor lost); 0 = never', '-', 0, 100000),
+)
 PERIOD = Param('period', 0.01, 'measurement period of plant/displacement (the stamp gate\'s '
                'step)', 's', 1e-4, 1.0, read_only=True)
