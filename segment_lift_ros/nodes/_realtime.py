@@ -1,0 +1,231 @@
+"""Real-time set-up of a node process: scheduling, CPU affinity, memory, garbage collector.
+
+What a real-time Linux program does to bound its worst case, for an rclpy process:
+
+* ``priority``: SCHED_FIFO at that priority (1..99), set *before* ``rclpy.init`` so every
+  DDS thread created afterwards (receive, event, timer threads) inherits it. A FIFO thread
+  is never preempted by ordinary (CFS) work, which is what keeps the loop's period on a
+  busy machine. The kernel's real-time throttling (``sched_rt_runtime_us``) still leaves
+  ordinary tasks 5 % of each CPU should a FIFO thread spin.
+* ``cpus``: CPU affinity (``0``, ``1``, ``0-1``).
+* ``mlock``: ``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page fault on the hot path.
+* ``timerslack``: the thread's timer slack in ns (default 50 µs for an ordinary thread;
+  ignored by the kernel for FIFO threads).
+* ``gc``: ``auto`` leaves Python's collector alone; ``freeze`` collects once after start-up
+  and freezes the start-up heap (``gc.freeze``), so later collections scan only objects made
+  since; ``manual`` also disables automatic collection and collects explicitly, at most every
+  ``gc_period`` s, when the spin loop is idle (off the hot path; see :class:`GcPacer`).
+
+Options come from the environment variable ``SEGMENT_LIFT_RT`` (the launcher sets it per
+process), e.g. ``SEGMENT_LIFT_RT=priority=80,gc=freeze`` or ``priority=80,cpus=1,mlock=1``;
+unset or empty = nothing changes. Whatever the kernel refuses (no CAP_SYS_NICE, a cgroup
+without real-time budget) is reported and skipped: the node runs anyway.
+
+This module has no rclpy import.
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+import time
+from dataclasses import dataclass, field
+
+ENV = 'SEGMENT_LIFT_RT'
+GC_MODES = ('auto', 'freeze', 'manual')
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+_PR_SET_TIMERSLACK = 29
+
+
+@dataclass(frozen=True)
+class RealtimeOptions:
+    priority: int = 0                     # SCHED_FIFO priority; 0 = scheduler untouched
+    cpus: tuple[int, ...] = ()            # CPU affinity; () = untouched
+    mlock: bool = False
+    timerslack_ns: int = 0                # 0 = untouched
+    gc: str = 'auto'
+    gc_period: float = 1.0                # manual: explicit collection at most this often, s
+
+    @property
+    def active(self) -> bool:
+        return self != RealtimeOptions()
+
+    def spec(self) -> str:
+        """The ``SEGMENT_LIFT_RT`` text of these options ('' when none)."""
+        parts = []
+        if self.priority:
+            parts.append(f'priority={self.priority}')
+        if self.cpus:
+            parts.append('cpus=' + '+'.join(str(c) for c in self.cpus))
+        if self.mlock:
+            parts.append('mlock=1')
+        if self.timerslack_ns:
+            parts.append(f'timerslack={self.timerslack_ns}')
+        if self.gc != 'auto':
+            parts.append(f'gc={self.gc}')
+        if self.gc == 'manual' and self.gc_period != 1.0:
+            parts.append(f'gc_period={self.gc_period:g}')
+        return ','.join(parts)
+
+
+def _cpus(text: str) -> tuple[int, ...]:
+    cpus: set[int] = set()
+    for part in text.replace('+', ' ').replace(';', ' ').split():
+        low, _, high = part.partition('-')
+        cpus.update(range(int(low), int(high or low) + 1))
+    return tuple(sorted(cpus))
+
+
+def parse(text: str | None) -> RealtimeOptions:
+    """Options from ``key=value`` pairs separated by commas (see the module docstring).
+
+    ``off``/``none``/'' give the defaults (nothing changes). Raises ValueError on an
+    unknown key or a bad value."""
+    text = (text or '').strip()
+    if text.lower() in ('', 'off', 'none', '0'):
+        return RealtimeOptions()
+    values: dict = {}
+    for item in text.split(','):
+        if not item.strip():
+            continue
+        key, sep, value = item.partition('=')
+        key, value = key.strip(), value.strip()
+        if not sep:
+            raise ValueError(f'{ENV}: expected key=value, got {item!r}')
+        if key == 'priority':
+            values['priority'] = int(value)
+            if not 0 <= values['priority'] <= 99:
+                raise ValueError(f'{ENV}: priority must be 0..99, got {value}')
+        elif key == 'cpus':
+            values['cpus'] = _cpus(value)
+        elif key == 'mlock':
+            values['mlock'] = value.lower() in ('1', 'true', 'yes', 'on')
+        elif key == 'timerslack':
+            values['timerslack_ns'] = int(value)
+        elif key == 'gc':
+            if value not in GC_MODES:
+                raise ValueError(f'{ENV}: gc must be one of {GC_MODES}, got {value!r}')
+            values['gc'] = value
+        elif key == 'gc_period':
+            values['gc_period'] = float(value)
+        else:
+            raise ValueError(f'{ENV}: unknown option {key!r}')
+    return RealtimeOptions(**values)
+
+
+def from_env(environ=None) -> RealtimeOptions:
+    return parse((environ if environ is not None else os.environ).get(ENV, ''))
+
+
+# --- process set-up (before rclpy.init) ---------------------------------------------------
+
+def _libc():
+    return ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
+
+
+def apply_process(options: RealtimeOptions) -> dict:
+    """Scheduling, affinity, memory lock and timer slack of the calling thread (and of every
+    thread it creates afterwards). Returns what was done and what was refused, by item."""
+    report: dict = {}
+    if options.cpus:
+        try:
+            os.sched_setaffinity(0, options.cpus)
+            report['cpus'] = sorted(os.sched_getaffinity(0))
+        except OSError as err:
+            report['cpus'] = f'refused: {err.strerror}'
+    if options.priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(options.priority))
+            report['scheduler'] = f'SCHED_FIFO {options.priority}'
+        except (OSError, AttributeError) as err:
+            report['scheduler'] = f'SCHED_FIFO refused: {getattr(err, "strerror", err)}'
+    if options.timerslack_ns:
+        if _libc().prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(options.timerslack_ns), 0, 0, 0):
+            report['timerslack'] = f'refused: {os.strerror(ctypes.get_errno())}'
+        else:
+            report['timerslack'] = f'{options.timerslack_ns} ns'
+    if options.mlock:
+        if _libc().mlockall(_MCL_CURRENT | _MCL_FUTURE):
+            report['mlock'] = f'refused: {os.strerror(ctypes.get_errno())}'
+        else:
+            report['mlock'] = 'mlockall(current|future)'
+    return report
+
+
+def describe(report: dict) -> str:
+    return ', '.join(f'{key} {value}' for key, value in report.items()) or 'none'
+
+
+# --- garbage collector --------------------------------------------------------------------
+
+@dataclass
+class GcStats:
+    """Collections seen by ``gc.callbacks`` in this process: count and pause by generation."""
+
+    collections: list[int] = field(default_factory=lambda: [0, 0, 0])
+    max_pause_ns: int = 0
+    total_pause_ns: int = 0
+    _start_ns: int = 0
+
+    def callback(self, phase: str, info: dict) -> None:
+        if phase == 'start':
+            self._start_ns = time.perf_counter_ns()
+            return
+        pause = time.perf_counter_ns() - self._start_ns
+        self.collections[info.get('generation', 2)] += 1
+        self.total_pause_ns += pause
+        self.max_pause_ns = max(self.max_pause_ns, pause)
+
+
+GC_STATS = GcStats()
+
+
+def watch_gc() -> GcStats:
+    """Count this process's collections and their pauses (idempotent)."""
+    if GC_STATS.callback not in gc.callbacks:
+        gc.callbacks.append(GC_STATS.callback)
+    return GC_STATS
+
+
+def after_startup(options: RealtimeOptions) -> str:
+    """Apply the gc mode once the nodes are built (the start-up heap is then frozen)."""
+    if options.gc == 'auto':
+        return 'gc automatic'
+    gc.collect()
+    gc.freeze()
+    frozen = gc.get_freeze_count()
+    if options.gc == 'manual':
+        gc.disable()
+        return f'gc frozen ({frozen} objects), automatic collection off, ' \
+               f'explicit every {options.gc_period:g} s when idle'
+    return f'gc frozen ({frozen} objects), automatic collection on'
+
+
+class GcPacer:
+    """``manual`` gc: an explicit collection when one is due and the spin loop is idle.
+
+    The spin loop asks :meth:`timeout` for its wait (a short one while a collection is due,
+    so an idle millisecond is noticed) and calls :meth:`idle` when a wait ran out without an
+    event (nothing is in flight then: the step's work is done).
+    """
+
+    IDLE_PROBE = 0.001       # s: the wait while a collection is due
+
+    def __init__(self, options: RealtimeOptions) -> None:
+        self.enabled = options.gc == 'manual'
+        self.period = float(options.gc_period)
+        self._next = time.monotonic() + self.period
+
+    def timeout(self, default: float) -> float:
+        if self.enabled and time.monotonic() >= self._next:
+            return min(default, self.IDLE_PROBE)
+        return default
+
+    def idle(self) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now >= self._next:
+            gc.collect()
+            self._next = now + self.period
