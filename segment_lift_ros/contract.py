@@ -32,7 +32,7 @@ from .names import (CLOCK, COMMAND, DEFAULT_NAMESPACE, FILTER_STATUS,  # noqa: F
                     MAX_COMMAND_BYTES, MAX_JOINTS, MAX_LOOP_MESSAGE_BYTES,
                     MODEL_FIELDS, PLANT_DISPLACEMENT, PLANT_PRESSURES, PLANT_TRUE_DISPLACEMENT,
                     PRESSURE_JOINTS, RECORDER_PROGRESS, REFERENCE, SIDES, SRV_ENABLE,
-                    SRV_ESTOP, SRV_PLANT_START, SRV_RESET, SRV_STOP, STATE, STATUS,
+                    SRV_COMMISSION, SRV_ESTOP, SRV_PLANT_START, SRV_RESET, SRV_STOP, STATE, STATUS,
                     SYNCHRONISER_STATUS, VALVE_COMMAND, QosSpec, effort_topic, model_topic,
                     side_index)
 from . import names
@@ -165,10 +165,14 @@ class Reference:
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+    effort: np.ndarray | None = None   # A: an open-loop valve current (commissioning stimulus)
 
 
 def make_reference(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
-                   acceleration: Sequence[float]) -> JointTrajectory:
+                   acceleration: Sequence[float],
+                   effort: Sequence[float] | None = None) -> JointTrajectory:
+    """One-point reference; ``effort`` (A) = an open-loop valve current the synchroniser sends
+    as it is while the controllers stand aside (commissioning stimulus)."""
     msg = JointTrajectory()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.joint_names = list(JOINT_NAMES)
@@ -176,6 +180,8 @@ def make_reference(stamp_ns: int, position: Sequence[float], velocity: Sequence[
     point.positions = [float(v) for v in position]
     point.velocities = [float(v) for v in velocity]
     point.accelerations = [float(v) for v in acceleration]
+    if effort is not None:
+        point.effort = [float(v) for v in effort]
     msg.points = [point]
     return msg
 
@@ -202,10 +208,10 @@ def read_reference(msg: JointTrajectory) -> Reference | None:
     order = [joints.index(n) for n in JOINT_NAMES]
     point = msg.points[0]
     arrays = []
-    for field in ('positions', 'velocities', 'accelerations'):
+    for field in ('positions', 'velocities', 'accelerations', 'effort'):
         values = getattr(point, field)
         if len(values) == 0 and field != 'positions':
-            arrays.append(np.zeros(2))
+            arrays.append(None if field == 'effort' else np.zeros(2))
             continue
         if len(values) != 2:
             raise ContractError(f'reference {field} must have 2 values, got {len(values)}')

@@ -79,6 +79,7 @@ SRV_ENABLE = 'enable'          # std_srvs/SetBool
 SRV_STOP = 'stop'              # std_srvs/Trigger, controlled stop and hold
 SRV_ESTOP = 'estop'            # std_srvs/Trigger, valves to zero, latched
 SRV_RESET = 'reset'            # std_srvs/Trigger
+SRV_COMMISSION = 'commission'  # std_srvs/Trigger, identify the plant from a hold, adopt it
 SRV_PLANT_START = 'plant/start'  # std_srvs/Trigger, releases a paused lockstep plant
 
 

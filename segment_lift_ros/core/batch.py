@@ -6,9 +6,11 @@ the same parameters (plant + sensor as the ``plant`` node, the filter stage as
 side as ``smc_left``/``smc_right``, the valve stage as ``synchroniser``) and steps them in the
 lockstep order (``core.closed_loop``). The script is issued to the supervisor as the
 orchestrator issues it over the topics (``core.script``): moves ``LEAD`` s early, stamped with
-their start time, once the lift is enabled; ``enable``, ``disable``, ``stop``, ``estop`` and
-``reset`` call the supervisor's requests. So a batch run refuses, faults and holds as the node
-suite does, and with stamped moves reproduces a lockstep ROS run of the same seed (tested).
+their start time, once the lift is enabled; ``enable``, ``disable``, ``stop``, ``estop``,
+``reset`` and ``commission`` call the supervisor's requests (a finished commissioning's gains
+are adopted by the stages, as the lift manager sets them on the nodes). So a batch run
+refuses, faults and holds as the node suite does, and with stamped moves reproduces a
+lockstep ROS run of the same seed (tested).
 
 ``node_params`` maps node name -> that node's ``ros__parameters`` (nested dicts allowed, as
 in a params file).
@@ -83,6 +85,7 @@ class BatchRun:
         self.pending = sorted(script, key=lambda s: float(s['at']))
         self.refusals: list[str] = []
         self.events: list[Event] = []
+        self.commissioning = []        # CommissioningOutcome of each finished run
 
     @property
     def supervisor(self):
@@ -101,7 +104,7 @@ class BatchRun:
                                    script_steps.start_stamp_ns(step))
             elif action in ('enable', 'disable'):
                 supervisor.enable(action == 'enable')
-            elif action in ('stop', 'estop', 'reset'):
+            elif action in ('stop', 'estop', 'reset', 'commission'):
                 getattr(supervisor, action)()
 
     def run(self) -> dict[str, Any]:
@@ -110,6 +113,11 @@ class BatchRun:
         for _ in range(steps):
             self.loop.step(log)
             self._issue_due(self.loop.supervisor.latest_stamp_ns * 1e-9)
+            outcome = self.loop.supervisor.commissioned
+            if outcome is not None:          # adopted as the lift manager does over ROS
+                self.loop.supervisor.commissioned = None
+                self.loop.adopt(outcome.gains)
+                self.commissioning.append(outcome)
             for event in self.loop.supervisor.drain_events():
                 self.events.append(event)
                 if event.kind == 'refusal':

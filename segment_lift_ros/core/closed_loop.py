@@ -11,7 +11,7 @@ Used for batch runs, sweeps and tests (``core.batch`` drives the supervisor from
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -100,13 +100,16 @@ class ClosedLoop:
         state = self.plant.state
         y_meas = self.sensor.read(t, state.position)
         position, velocity = self.filter.step(stamp_ns, y_meas, np.isfinite(y_meas), stamp_ns)
-        ref = (self.supervisor.step(stamp_ns, position, stamp_ns) if reference is None
+        ref = (self.supervisor.step(stamp_ns, position, stamp_ns, y_meas) if reference is None
                else reference(t, position))
+        open_loop = None if ref is None or len(ref) < 4 else ref[3]
         demand = np.array([stage.step(position[i], velocity[i],
-                                      None if ref is None else (ref[0][i], ref[1][i], ref[2][i]))
+                                      None if ref is None else (ref[0][i], ref[1][i], ref[2][i]),
+                                      open_loop is not None)
                            for i, stage in enumerate(self.sides)])
         current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand,
-                                  ref is not None and not (np.any(ref[1]) or np.any(ref[2])))
+                                  ref is not None and not (np.any(ref[1]) or np.any(ref[2])),
+                                  open_loop)
         for name in ('left', 'right', 'valve'):     # the outputs the lift manager watches
             self.supervisor.output(name, stamp_ns)
         if log is not None:
@@ -114,6 +117,21 @@ class ClosedLoop:
         self.plant.step(current, self.period)
         self.k += 1
         return current
+
+    def adopt(self, gains: dict[str, dict]) -> None:
+        """Take the params sections of a commissioning overlay (per node name) live, as the
+        nodes do when the lift manager sets them: controllers, synchroniser, filter."""
+        for side, stage in zip(('left', 'right'), self.sides):
+            law = {k: v for k, v in gains.get(f'smc_{side}', {}).items() if k in self.control}
+            if law:
+                stage.configure(law)
+        valve = {k: v for k, v in gains.get('synchroniser', {}).items() if k in self.control}
+        if valve:
+            self.valve.configure(valve)
+        tuning = {k: v for k, v in gains.get('displacement_filter', {}).items()
+                  if k in vars(self.filter.config)}
+        if tuning:
+            self.filter.configure(replace(self.filter.config, **tuning))
 
     def _record(self, log: RunLog, t, state, y_meas, position, velocity, ref, current) -> None:
         nan = np.full(2, np.nan)

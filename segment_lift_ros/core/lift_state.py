@@ -5,6 +5,7 @@ States::
     IDLE ──enable(true)──▶ HOLDING ──command──▶ MOVING ──trajectory ends / stop done──▶ HOLDING
       ▲                      │  ▲                 │
       └────enable(false)─────┘  └─────────────────┘ (a command while MOVING replans)
+                    HOLDING ──commission──▶ COMMISSIONING ──done / stop──▶ HOLDING
     any ──estop──▶ ESTOP (latched)        IDLE/HOLDING/MOVING ──interlock──▶ FAULT (latched)
     FAULT, ESTOP ──reset──▶ IDLE
 
@@ -22,6 +23,7 @@ class LiftState(str, Enum):
     IDLE = 'IDLE'        # no motion authority: disabled reference, valves at zero
     HOLDING = 'HOLDING'  # enabled, holding a position
     MOVING = 'MOVING'    # enabled, following a trajectory (or a controlled stop)
+    COMMISSIONING = 'COMMISSIONING'  # enabled, identifying the plant with a bounded stimulus
     FAULT = 'FAULT'      # an interlock tripped: disabled reference, latched until reset
     ESTOP = 'ESTOP'      # emergency stop: disabled reference, latched until reset
 
@@ -29,7 +31,7 @@ class LiftState(str, Enum):
         return self.value
 
 
-ENABLED_STATES = frozenset({LiftState.HOLDING, LiftState.MOVING})
+ENABLED_STATES = frozenset({LiftState.HOLDING, LiftState.MOVING, LiftState.COMMISSIONING})
 LATCHED_STATES = frozenset({LiftState.FAULT, LiftState.ESTOP})
 
 
@@ -87,12 +89,14 @@ class LiftStateMachine:
         """``enable(false)``: HOLDING -> IDLE; refused while MOVING."""
         if self.state is LiftState.HOLDING:
             return self._go(LiftState.IDLE, 'disabled')
-        if self.state is LiftState.MOVING:
-            return self._stay(False, 'moving: call stop first')
+        if self.state in (LiftState.MOVING, LiftState.COMMISSIONING):
+            return self._stay(False, f'{str(self.state).lower()}: call stop first')
         return self._stay(True, f'not enabled ({self.state})')
 
     def check_command(self) -> str:
         """'' when a command may be accepted now, else the refusal reason."""
+        if self.state is LiftState.COMMISSIONING:
+            return 'commissioning: wait for it to finish or call stop'
         if self.enabled:
             return ''
         if self.state is LiftState.IDLE:
@@ -111,6 +115,22 @@ class LiftStateMachine:
         if self.state is LiftState.MOVING:
             return self._go(LiftState.HOLDING, 'holding at the goal')
         return self._stay(False, f'not moving ({self.state})')
+
+    def start_commissioning(self) -> Transition:
+        """``commission``: HOLDING -> COMMISSIONING (only from a hold)."""
+        if self.state is LiftState.HOLDING:
+            return self._go(LiftState.COMMISSIONING, 'commissioning')
+        if self.state is LiftState.IDLE:
+            return self._stay(False, 'not enabled: call enable first (commissioning needs a hold)')
+        if self.state in LATCHED_STATES:
+            return self._stay(False, self._latched_reason())
+        return self._stay(False, f'{self.state}: commissioning starts from a hold only')
+
+    def commissioning_done(self, message: str) -> Transition:
+        """The stimulus ended or was aborted: COMMISSIONING -> HOLDING."""
+        if self.state is LiftState.COMMISSIONING:
+            return self._go(LiftState.HOLDING, message)
+        return self._stay(False, f'not commissioning ({self.state})')
 
     def stop(self) -> Transition:
         """``stop``: accepted in MOVING (the node plans the stop; the state stays MOVING

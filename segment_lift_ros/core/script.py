@@ -1,6 +1,7 @@
 """Scenario script steps: when each is due and what a ``move`` commands (no ROS).
 
-A script is a list of ``{at: s, action: enable|disable|move|stop|estop|reset|end, ...}``
+A script is a list of ``{at: s, action: enable|disable|move|stop|estop|reset|commission|end,
+...}``
 steps at absolute times (simulated time in lockstep). A ``move`` carries ``positions: [l, r]``
 (and optionally ``time_from_start``) or ``points: [{positions, time_from_start}, ...]``; it
 is sent ``lead`` seconds before ``at`` with its start stamped ``at``, so the motion starts at
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-ACTIONS = ('enable', 'disable', 'move', 'stop', 'estop', 'reset', 'end')
+ACTIONS = ('enable', 'disable', 'move', 'stop', 'estop', 'reset', 'commission', 'end')
 LEAD = 1.0  # s: a move goes out this long before its start time
 
 

@@ -27,6 +27,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
+from . import _adoption
 from ..core.stages.supervisor import PARAMETERS, LiftSupervisor, SupervisorConfig
 from ..core.stages.timing import LoopTiming
 from . import _runtime
@@ -58,6 +59,7 @@ class LiftManagerNode(Node):
         self._in_position_pub = self.create_publisher(Bool, contract.IN_POSITION,
                                                       contract.LATCHED_QOS)
         self._in_position = False
+        self._commissioning_report = ''
         _runtime.bounded_subscription(self, JointState, contract.FILTERED_DISPLACEMENT,
                                       self._on_measurement, contract.LOOP_QOS,
                                       contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
@@ -74,7 +76,13 @@ class LiftManagerNode(Node):
                                           contract.LOOP_QOS, contract.MAX_LOOP_MESSAGE_BYTES,
                                           self._problems)
         self.create_service(SetBool, contract.SRV_ENABLE, self._on_enable)
-        for name, request in ((contract.SRV_STOP, self.supervisor.stop),
+        # Raw readings, for commissioning (the sensor's own period and noise).
+        self._raw: dict[int, list[float]] = {}
+        _runtime.bounded_subscription(self, JointState, contract.PLANT_DISPLACEMENT,
+                                      self._on_raw, contract.LOOP_QOS,
+                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
+        for name, request in ((contract.SRV_COMMISSION, self.supervisor.commission),
+                              (contract.SRV_STOP, self.supervisor.stop),
                               (contract.SRV_ESTOP, self.supervisor.estop),
                               (contract.SRV_RESET, self.supervisor.reset)):
             self.create_service(Trigger, name, lambda req, res, r=request: self._answer(res, r()))
@@ -108,7 +116,8 @@ class LiftManagerNode(Node):
             return
         try:
             reference = self.supervisor.step(stamp_ns, sample.position,
-                                             self.get_clock().now().nanoseconds)
+                                             self.get_clock().now().nanoseconds,
+                                             self._raw.get(stamp_ns))
         except Exception as err:  # noqa: BLE001 - never die in the loop; fail safe
             reference = None
             self.supervisor.fault(f'internal error: {err!r}')
@@ -134,10 +143,14 @@ class LiftManagerNode(Node):
     def _flush(self) -> None:
         """Log the supervisor's events, publish in_position and a changed status."""
         for event in self.supervisor.drain_events():
+            if event.kind == 'commissioning':
+                self._commissioning_report = f'aborted: {event.reason}'
             if event.kind in ('refusal', 'stamp'):
                 self._problems.report(event.kind, event.text)
             else:
                 _runtime.log_at(self.get_logger(), event.level, event.text)
+        if self.supervisor.commissioned is not None:
+            self._adopt()
         if self.supervisor.in_position != self._in_position:
             self._in_position = self.supervisor.in_position
             self._in_position_pub.publish(Bool(data=self._in_position))
@@ -149,6 +162,27 @@ class LiftManagerNode(Node):
         stamp = self.supervisor.latest_stamp_ns
         if not self.supervisor.machine.enabled and stamp is not None:
             self._reference_pub.publish(contract.make_disabled_reference(stamp))
+
+    def _on_raw(self, msg: JointState) -> None:
+        try:
+            sample = contract.read_joint_state(msg, allow_nonfinite=('position', 'effort'))
+        except contract.ContractError:
+            return                      # the filter refuses and counts it
+        self._raw[sample.stamp_ns] = sample.position
+        if len(self._raw) > 32:
+            del self._raw[min(self._raw)]
+
+    def _adopt(self) -> None:
+        """A finished commissioning run: write its overlay and set it on the loop nodes."""
+        outcome, self.supervisor.commissioned = self.supervisor.commissioned, None
+        try:
+            path = _adoption.write_overlay(outcome.overlay, self._p['commission_output']
+                                           or _adoption.default_path())
+        except OSError as err:
+            path = f'(not written: {err})'
+        self._commissioning_report = f'done; overlay {path}'
+        nodes = _adoption.set_on_nodes(self, outcome.overlay)
+        self.get_logger().info(f'commissioning overlay written to {path}, set on {nodes}')
 
     def _on_output(self, name: str, msg: JointState) -> None:
         stamp_ns = contract.stamp_to_ns(msg.header.stamp)
@@ -215,7 +249,7 @@ class LiftManagerNode(Node):
     def _publish_status(self) -> None:
         level, message, values = self.supervisor.status(
             {'measurement_stalled_wall': str(self._wall_stalled).lower(),
-             **self._timing.summary()})
+             'commissioning': self._commissioning_report, **self._timing.summary()})
         status = DiagnosticStatus(name=NODE_NAME, hardware_id=HARDWARE_ID, level=LEVELS[level],
                                   message=message)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

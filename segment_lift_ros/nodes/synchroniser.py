@@ -68,7 +68,8 @@ class SynchroniserNode(Node):
                                                  or reference.acceleration.any())
         current = self.stage.step(stamp, sample.position,
                                   None if reference is None else reference.position,
-                                  [inputs['left'], inputs['right']], at_rest)
+                                  [inputs['left'], inputs['right']], at_rest,
+                                  None if reference is None else reference.effort)
         return contract.make_joint_state(stamp, effort=current)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:

@@ -50,7 +50,8 @@ class Orchestrator(Node):
                                  contract.LATCHED_QOS)
         self.services_ = {name: self.create_client(kind, name) for name, kind in
                         ((contract.SRV_ENABLE, SetBool), (contract.SRV_STOP, Trigger),
-                         (contract.SRV_ESTOP, Trigger), (contract.SRV_RESET, Trigger))}
+                         (contract.SRV_ESTOP, Trigger), (contract.SRV_RESET, Trigger),
+                         (contract.SRV_COMMISSION, Trigger))}
         self.start_client = (self.create_client(Trigger, contract.SRV_PLANT_START) if sim_time
                              else None)
 
@@ -83,7 +84,7 @@ class Orchestrator(Node):
         elif action in ('enable', 'disable'):
             self.services_[contract.SRV_ENABLE].call_async(
                 SetBool.Request(data=action == 'enable'))
-        elif action in ('stop', 'estop', 'reset'):
+        elif action in ('stop', 'estop', 'reset', 'commission'):
             self.services_[action].call_async(Trigger.Request())
         elif action == 'move':
             self.pub_command.publish(self.goal(step))

@@ -34,10 +34,12 @@ class ControllerStage:
         self.model_switches = 0
 
     def step(self, position: float, velocity: float,
-             reference: tuple[float, float, float] | None) -> float:
+             reference: tuple[float, float, float] | None, open_loop: bool = False) -> float:
         """Demand (A) for the filtered position (m), velocity (m/s) and the reference (r m,
-        ṙ m/s, r̈ m/s²) of this side; None = no motion authority (reset, 0 A)."""
-        if reference is None:
+        ṙ m/s, r̈ m/s²) of this side; None = no motion authority (reset, 0 A). ``open_loop``
+        (a commissioning stimulus drives the valve): the controller stands aside (reset,
+        0 A) and restarts from the measured state afterwards."""
+        if reference is None or open_loop:
             self.controller.reset()
             self.demand = 0.0
         else:

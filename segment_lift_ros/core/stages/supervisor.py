@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
@@ -33,7 +33,17 @@ from .stamps import GATE_PARAMETERS, StampGate, StampWindow, Verdict
 from ...parameters import Param
 
 SIDE_NAMES: tuple[str, str] = ('left', 'right')
-Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+class Reference(NamedTuple):
+    """The reference of both cylinders at one stamp (m, m/s, m/s²); ``effort`` (A) is an
+    open-loop valve current during commissioning, else None."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    effort: np.ndarray | None = None
+
 # The loop outputs the supervisor watches: both controllers' demands and the valve command.
 LOOP_OUTPUTS: tuple[str, ...] = ('left', 'right', 'valve')
 # Bounds checked before any work on a command (a 10⁵-point message is refused at once).
@@ -140,6 +150,9 @@ class LiftSupervisor:
         self._last_reference: Reference | None = None
         self.last_verdict = Verdict.NEW
         self._outputs: dict[str, int] = {}
+        self._commissioning = None         # CommissioningRun while COMMISSIONING
+        self.commissioned = None           # CommissioningOutcome of the last finished run
+        self._raw: np.ndarray | None = None
         self._watch_from_ns: int | None = None
         self.configure(config or SupervisorConfig())
         self.gate = StampGate(self.config.stamps)
@@ -216,6 +229,7 @@ class LiftSupervisor:
         """Trip the FAULT interlock with ``reason`` (latched); True if it changed the state."""
         transition = self.machine.fault(reason)
         if transition.changed:
+            self._commissioning = None
             self.fault_stamp_ns = self._latest_stamp_ns
             self._log('error', f'FAULT: {reason}', 'fault', reason)
             self._after(transition)
@@ -227,8 +241,8 @@ class LiftSupervisor:
 
     # --- the loop --------------------------------------------------------------------------
 
-    def step(self, stamp_ns: int, position: np.ndarray,
-             now_ns: int | None = None) -> Reference | None:
+    def step(self, stamp_ns: int, position: np.ndarray, now_ns: int | None = None,
+             raw: np.ndarray | None = None) -> Reference | None:
         """One filtered measurement (stamp ns, position m; ``now_ns`` the node clock): the
         reference at that stamp, or None for no motion authority. A stamp the gate refuses
         (``last_verdict.refused``) changes nothing and returns None; a repeated stamp
@@ -248,6 +262,7 @@ class LiftSupervisor:
             else:
                 self._log('warn', text, 'stamp', 'relocked')
                 self._epoch_ns = None
+        self._raw = position if raw is None else np.asarray(raw, dtype=float)
         reference = self._step(stamp_ns, position)
         self._last_reference = reference
         return reference
@@ -293,10 +308,14 @@ class LiftSupervisor:
             if self.machine.state is LiftState.MOVING and t >= self._motion_end:
                 self._trajectory = ReferenceTrajectory.hold(self._trajectory.final_position)
                 self._after(self.machine.motion_done())
-            reference = self._trajectory.sample(t)
+            reference = Reference(*self._trajectory.sample(t))
             self._tracking_error = reference[0] - y
-            fault = (fault or self._sync_fault() or self._tracking_fault()
-                     or self._liveness_fault(stamp_ns))
+            if self.machine.state is LiftState.COMMISSIONING:
+                reference = self._commissioning_step(stamp_ns, y, reference)
+                fault = fault or self._sync_fault() or self._liveness_fault(stamp_ns)
+            else:
+                fault = (fault or self._sync_fault() or self._tracking_fault()
+                         or self._liveness_fault(stamp_ns))
         else:
             self._tracking_error = np.full(2, np.nan)
         if fault and self.machine.state not in LATCHED_STATES:
@@ -317,6 +336,52 @@ class LiftSupervisor:
         if self.machine.enabled and age > self.config.measurement_timeout:
             self.fault(f'no filtered measurement for {age:.2f} s (measurement_timeout '
                        f'{self.config.measurement_timeout:.2f} s)')
+
+    # --- commissioning ---------------------------------------------------------------------
+
+    def commission(self, config=None) -> Transition:
+        """``commission``: from a hold, identify the plant with a bounded open-loop stimulus
+        (``core.commissioning``); the result is in :attr:`commissioned` when it ends."""
+        transition = self.machine.start_commissioning()
+        if transition.accepted:
+            from .. import commissioning
+            from .commissioning_run import CommissioningRun
+            config = config or commissioning.CommissioningConfig(
+                period=self.config.validation.control_period)
+            self._commissioning = CommissioningRun(config, self._latest_stamp_ns,
+                                                   self._position)
+            self._log('info', f'commissioning: at most {self._commissioning.plan.duration_bound:.0f}'
+                      f' s, ±{config.max_travel * 1e3:.0f} mm, |i| <= '
+                      f'{config.max_current * 1e3:.0f} mA')
+        return self._answer(transition)
+
+    def _commissioning_step(self, stamp_ns: int, y: np.ndarray, hold: Reference) -> Reference:
+        try:
+            stimulus, abort = self._commissioning.step(stamp_ns, self._raw, y)
+        except Exception as err:  # noqa: BLE001 - a failing plan ends in a hold, not a crash
+            stimulus, abort = None, f'stimulus failed: {err!r}'
+        if stimulus is not None:
+            return hold._replace(effort=stimulus)
+        self._end_commissioning(abort)
+        return Reference(*self._trajectory.sample(self._latest_t))
+
+    def _end_commissioning(self, abort: str) -> None:
+        run, self._commissioning = self._commissioning, None
+        self._hold_here()
+        if abort:
+            self._log('warn', f'commissioning aborted: {abort}', 'commissioning', abort)
+            self._after(self.machine.commissioning_done(f'commissioning aborted: {abort}'))
+            return
+        try:
+            self.commissioned = run.finish()
+        except Exception as err:  # noqa: BLE001 - an analysis failure is reported, not raised
+            self._log('error', f'commissioning analysis failed: {err!r}', 'commissioning',
+                      repr(err))
+            self._after(self.machine.commissioning_done('commissioning failed'))
+            return
+        self._log('info', f'commissioning done in {self.commissioned.duration:.1f} s:\n'
+                  f'{self.commissioned.result.describe()}', 'commissioned')
+        self._after(self.machine.commissioning_done('commissioning done: holding'))
 
     def _position_fault(self, y: np.ndarray) -> str:
         slack, stroke = self.config.position_slack, self.config.validation.stroke
@@ -413,7 +478,12 @@ class LiftSupervisor:
         return self._answer(transition)
 
     def stop(self) -> Transition:
-        """``stop``: a jerk-limited stop from the current reference state, then HOLDING."""
+        """``stop``: a jerk-limited stop from the current reference state, then HOLDING;
+        aborts a commissioning run (hold where the lift is)."""
+        if self.machine.state is LiftState.COMMISSIONING:
+            self._end_commissioning('stop requested')
+            return self._answer(Transition(True, 'commissioning stopped: holding',
+                                           LiftState.COMMISSIONING, self.machine.state))
         transition = self.machine.stop()
         if self.machine.state is LiftState.MOVING:
             now = self._latest_t
@@ -434,6 +504,7 @@ class LiftSupervisor:
         """``estop``: valves to zero at once, latched until reset."""
         transition = self.machine.estop()
         if transition.changed:
+            self._commissioning = None
             self._log('error', 'ESTOP: valves to zero, latched until reset')
         return self._answer(transition)
 
@@ -513,6 +584,8 @@ PARAMETERS = (
           0.01, 60.0, read_only=True),
     Param('status_period', 1.0, 'period of the periodic status on the node clock, at most '
           '1 s', 's', 0.01, 1.0, read_only=True),
+    Param('commission_output', '', 'where commissioning writes its params overlay (YAML); '
+          "'' = $ROS_HOME/segment_lift_commissioned.yaml"),
     Param('output_timeout_periods', 3, 'FAULT when a controller\'s control_effort or the '
           'valve_command is this many control periods behind the measurement while enabled '
           '(a dead or stalled loop node); 0 = off', '-', 0, 1000, read_only=True),

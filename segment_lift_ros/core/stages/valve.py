@@ -27,11 +27,19 @@ class ValveStage:
         self.last_sync = np.zeros(2)
 
     def step(self, stamp_ns: int, position: np.ndarray, reference: np.ndarray | None,
-             demand: np.ndarray, at_rest: bool = False) -> np.ndarray:
+             demand: np.ndarray, at_rest: bool = False,
+             open_loop: np.ndarray | None = None) -> np.ndarray:
         """Valve currents for the filtered positions (m), the reference positions (m; None =
         no motion authority), the two controllers' demands (A) and whether the reference is
-        at rest (zero velocity and acceleration: a hold)."""
+        at rest (zero velocity and acceleration: a hold). ``open_loop`` (A, the reference's
+        effort: a commissioning stimulus) is sent as it is, saturated to ±rated, with the
+        coupling reset."""
         self.sync_error = synchronisation_error(position)
+        if reference is not None and open_loop is not None:
+            self.mixer.reset()
+            self.last_sync = np.zeros(2)
+            rated = float(self.params['rated_current'])
+            return np.clip(np.asarray(open_loop, dtype=float), -rated, rated)
         if reference is None:
             self.mixer.reset()
             self.last_sync = np.zeros(2)
