@@ -13,6 +13,8 @@ COMMANDS = {
              'set up the suite, run a scenario in lockstep, record it, analyse the bag'),
     'up': ('segment_lift_ros.tools.launcher', 'up_main',
            'start every node as its own process (or --single-process) and keep them running'),
+    'commission': ('segment_lift_ros.tools.commission', 'main',
+                   'identify the plant of a running, holding suite and adopt the result'),
     'orchestrate': ('segment_lift_ros.tools.orchestrator', 'main',
                     'command a scenario to a running suite over the topics'),
     'replay': ('segment_lift_ros.tools.replay', 'main',
