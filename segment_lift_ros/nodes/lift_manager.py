@@ -180,7 +180,8 @@ class LiftManagerNode(Node):
                                            or _adoption.default_path())
         except OSError as err:
             path = f'(not written: {err})'
-        self._commissioning_report = f'done; overlay {path}'
+        self._commissioning_report = (f'done in {outcome.duration:.1f} s; overlay {path}\n'
+                                      f'{outcome.result.describe()}')
         nodes = _adoption.set_on_nodes(self, outcome.overlay)
         self.get_logger().info(f'commissioning overlay written to {path}, set on {nodes}')
 
