@@ -1,4 +1,4 @@
-"""Core estimators (paper §3.2, DESIGN §5.2): bias, bias compensation, outliers, tracking,
+"""Core estimators (paper §3.2, docs/design.md §5.2): bias, bias compensation, outliers, tracking,
 numerical robustness. No ROS."""
 from __future__ import annotations
 

@@ -21,7 +21,7 @@ def cylinder_model(omega_h: float, zeta: float = 0.8, velocity_gain: float = 5.0
                            bb0=velocity_gain * omega_h ** 2 * (1.0 if leak == 0 else leak))
 
 
-# Hydraulic natural frequency 40 Hz (DESIGN §4) and a slow 5 Hz variant, both integrating.
+# Hydraulic natural frequency 40 Hz (docs/design.md §4) and a slow 5 Hz variant, both integrating.
 CASES = [cylinder_model(2 * np.pi * 40), cylinder_model(2 * np.pi * 5),
          ContinuousModel(aa0=0.0, aa1=900.0, aa2=50.0, bb0=4500.0, dc=-30.0)]
 

@@ -22,7 +22,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = 'segment_lift_ros'
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'config')
-# DESIGN §2: one executable per node.
+# docs/design.md §2: one executable per node.
 DESIGN_NODES = {'plant', 'displacement_filter', 'identifier', 'smc_controller', 'synchroniser',
                 'lift_manager', 'recorder'}
 RUNTIME_DEPENDENCIES = {'rclpy', 'std_msgs', 'sensor_msgs', 'trajectory_msgs', 'diagnostic_msgs',

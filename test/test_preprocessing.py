@@ -1,4 +1,4 @@
-"""Offline pre-processing (paper §3.1, DESIGN §5.1): TVF-EMD and MVMD against the reference
+"""Offline pre-processing (paper §3.1, docs/design.md §5.1): TVF-EMD and MVMD against the reference
 implementations on shared cases, the building blocks, and the whole pipeline on bench-like
 data. No ROS."""
 from __future__ import annotations

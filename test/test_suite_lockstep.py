@@ -38,7 +38,7 @@ def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers
     multi = results[False]
     assert len(multi['motions']) == 1
     motion = multi['motions'][0]
-    # paper requirement (DESIGN §6): steady-state error < 4 mm, synchronisation < 2 mm
+    # paper requirement (docs/design.md §6): steady-state error < 4 mm, synchronisation < 2 mm
     assert max(motion['steady_state_error']) < 4e-3
     assert motion['sync_max'] < 2e-3
     assert max(motion['final_error']) < 0.5e-3

@@ -1,6 +1,6 @@
 """Validation of a lift ``command`` and its conversion to a reference plan (pure, no ROS).
 
-A command (trajectory_msgs/JointTrajectory on ``command``, DESIGN §3) arrives here as
+A command (trajectory_msgs/JointTrajectory on ``command``, docs/design.md §3) arrives here as
 arrays: joint names, per-point positions / velocities / accelerations (m, m/s, m/s²),
 ``time_from_start`` (s) and the header start time (s on the planner time base, ``None`` for
 stamp zero). :func:`validate_command` returns either an :class:`AcceptedCommand` holding the

@@ -1,4 +1,4 @@
-"""Valve dead zone: its model, its compensation and its identification (DESIGN §5.6).
+"""Valve dead zone: its model, its compensation and its identification (docs/design.md §5.6).
 
 The proportional valve's spool overlap means no flow for |i| < w (w = dead-zone width, A);
 above it the flow grows with the remaining opening. In current terms the valve delivers the

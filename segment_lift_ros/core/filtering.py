@@ -1,6 +1,6 @@
 """Causal online filtering of the two cylinder displacements: spike gating and Kalman filter.
 
-The online counterpart of the paper's pre-processing (§3.1, DESIGN §5.1). The paper's chain
+The online counterpart of the paper's pre-processing (§3.1, docs/design.md §5.1). The paper's chain
 (TVF-EMD, kurtosis IMF selection, Kalman + Savitzky–Golay, MVMD, Butterworth) needs the
 whole record, so it is offline only (``core/preprocessing.py``); the loop needs a causal
 estimate of position **and velocity** at every control step. This module gives one Kalman

@@ -1,4 +1,4 @@
-"""Online identification of the discrete cylinder model (paper §3.2, eqs. 7–15; DESIGN §5.2).
+"""Online identification of the discrete cylinder model (paper §3.2, eqs. 7–15; docs/design.md §5.2).
 
 Model (eq. 7, generalised to configurable orders and delay)::
 

@@ -1,4 +1,4 @@
-"""The lift manager's state machine (DESIGN §3), without ROS.
+"""The lift manager's state machine (docs/design.md §3), without ROS.
 
 States::
 

@@ -1,6 +1,6 @@
 """Disturbance compensation: extended state observer and adaptive feed-forward cancellation.
 
-ESO (DESIGN §5.4). For the third-order model of paper eq. 16/18,
+ESO (docs/design.md §5.4). For the third-order model of paper eq. 16/18,
 
     y''' = −aa0 y − aa1 y' − aa2 y'' + bb0 u + d,
 
@@ -24,11 +24,11 @@ with Φ = e^{(A−LC)T}, Γ_u = ∫₀ᵀ e^{(A−LC)τ} dτ B bb0, Γ_0 = ∫�
 Γ_1 = ∫₀ᵀ e^{(A−LC)(T−τ)} L τ dτ, all from one matrix exponential. It keeps the poles at
 e^{−ω_o T} (stable for any ω_o·T), and (for an integrating model, aa0 = 0, as the nominal one)
 a constant-velocity lift with constant u and d — a ramp, which the first-order hold reproduces
-exactly — is a fixed point with zero estimation error. An
-earlier version held y(k) over the whole period (zero-order hold of both inputs); on a ramp that
-biased ÿ̂ by −0.53 mm/s² per mm/s of lift speed (−10.6 mm/s² at 20 mm/s, ω_o = 21.8 rad/s),
-which the sliding surface turned into a steady tracking error growing with the speed (0.75 mm
-at 20 mm/s with the tuned gains). The first-order hold also passes less sensor noise into ÿ̂
+exactly — is a fixed point with zero estimation error. Holding y(k) over the whole period
+instead (a zero-order hold of both inputs) biases ÿ̂ on a ramp by −0.53 mm/s² per mm/s of lift
+speed (−10.6 mm/s² at 20 mm/s, ω_o = 21.8 rad/s), which the sliding surface turns into a
+steady tracking error growing with the speed (0.75 mm at 20 mm/s with the tuned gains). The
+first-order hold also passes less sensor noise into ÿ̂
 (22.8 against 26.0 mm/s² rms for 0.05 mm white noise at ω_o = 21.8 rad/s).
 
 AFC (paper eq. 29): a periodic disturbance at ω_d is cancelled by

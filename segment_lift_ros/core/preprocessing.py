@@ -1,5 +1,5 @@
 """Offline pre-processing of a recorded displacement for identification (paper §3.1, Fig. 3;
-DESIGN §5.1), and the cheap alternatives it is compared with.
+docs/design.md §5.1), and the cheap alternatives it is compared with.
 
 The paper's pipeline, per record (both cylinders together where the method is
 multichannel):

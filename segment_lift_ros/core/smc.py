@@ -1,4 +1,4 @@
-"""Sliding-mode controller with the improved reaching law (paper §4.1, DESIGN §5.3).
+"""Sliding-mode controller with the improved reaching law (paper §4.1, docs/design.md §5.3).
 
 Model (paper eq. 16/18), per cylinder, SI (y in m, u valve current in A):
 

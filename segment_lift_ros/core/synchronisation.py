@@ -1,4 +1,4 @@
-"""Deviation coupling fused with a single-neuron PID (paper §4.3.1, DESIGN §5.5).
+"""Deviation coupling fused with a single-neuron PID (paper §4.3.1, docs/design.md §5.5).
 
 Deviation coupling: cylinder i's synchronising correction is driven by the difference between
 its tracking error and the other's, ε_i = e_i − e_j (e = r − y, m). ε_L > 0 means the left

@@ -63,7 +63,7 @@ def shorten(scenario: Scenario | str, factor: float) -> Scenario:
     plant's initial position by the same factor (at the configured speed a move then takes
     ``factor`` of its time, so the hold after it shrinks alike). Explicit ``time_from_start``
     values scale too. Plant, disturbance and controller parameters are unchanged, and so are
-    the metric definitions. ``path`` is None (it no longer is the file).
+    the metric definitions. ``path`` is None (the result is not that file's scenario).
     """
     base = resolve_scenario(scenario)
     if not (0.0 < factor <= 1.0):
@@ -159,7 +159,7 @@ def batch_metrics(scenario: Scenario | str, method: str | None = None,
                   config_dir: str | Path | None = None,
                   band: float = M.DEFAULT_BAND, final_window: float = M.DEFAULT_FINAL_WINDOW,
                   eps: float = M.DEFAULT_MOVE_EPS) -> dict[str, Any]:
-    """DESIGN §6 metrics of one batch run, computed as ``segment-lift analyze`` does.
+    """docs/design.md §6 metrics of one batch run, computed as ``segment-lift analyze`` does.
 
     Returns the dict of ``analyze.analyze_run`` (``motions``, ``summary`` worst case over
     motions, ``valve_saturation_time`` …; SI units, NaN = undefined) with the keys of
