@@ -47,6 +47,16 @@ SIDE_NAMES: tuple[str, str] = ('left', 'right')
 _EPS = 1e-9
 
 
+def require_finite(config, positive: Sequence[str], non_negative: Sequence[str] = ()) -> None:
+    """ValueError unless each named field of ``config`` is finite and > 0 (``positive``) or
+    >= 0 (``non_negative``)."""
+    for names, bound, strict in ((positive, '> 0', True), (non_negative, '>= 0', False)):
+        for name in names:
+            value = getattr(config, name)
+            if not (math.isfinite(value) and (value > 0.0 if strict else value >= 0.0)):
+                raise ValueError(f'{name} must be finite and {bound}, got {value}')
+
+
 @dataclass(frozen=True)
 class ValidationConfig:
     """Limits a command is checked against (SI units)."""
@@ -62,16 +72,9 @@ class ValidationConfig:
     max_start_delay: float = 3600.0  # s, a later start time is refused as a wrong clock
 
     def __post_init__(self):
-        positive = ('stroke', 'speed_limit', 'default_speed', 'max_acceleration', 'max_jerk',
-                    'control_period', 'max_start_delay')
-        for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name} must be finite and > 0, got {value}')
-        for name in ('soft_margin', 'max_goal_skew'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f'{name} must be finite and >= 0, got {value}')
+        require_finite(self, ('stroke', 'speed_limit', 'default_speed', 'max_acceleration',
+                              'max_jerk', 'control_period', 'max_start_delay'),
+                       ('soft_margin', 'max_goal_skew'))
         if 2.0 * self.soft_margin >= self.stroke:
             raise ValueError(f'soft_margin {self.soft_margin} m leaves no stroke of '
                              f'{self.stroke} m')

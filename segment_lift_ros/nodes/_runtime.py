@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+                                ParameterType, SetParametersResult)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -107,6 +107,17 @@ class ProblemLog:
 
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def configure_live(configure: Callable[[dict], None], values: dict) -> SetParametersResult:
+    """The answer to a live parameter set: ``configure(values)`` (a stage's ``configure``)
+    applies them from the next step, or refuses them with its ValueError's reason."""
+    try:
+        if values:
+            configure(values)
+    except (TypeError, ValueError) as err:
+        return SetParametersResult(successful=False, reason=str(err))
+    return SetParametersResult(successful=True)
 
 
 def bounded_subscription(node: Node, msg_type, topic: str, callback: Callable, qos,

@@ -78,14 +78,11 @@ class SMCControllerNode(Node):
         if changed.get('adapt_mode', 'gain') not in ('gain', 'full'):
             return SetParametersResult(successful=False,
                                        reason="adapt_mode must be 'gain' or 'full'")
-        try:
-            if law:
-                self.stage.configure(law)
-        except (TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        self.params.update(law)
-        self.options.update({k: v for k, v in changed.items() if k in self.options})
-        return SetParametersResult(successful=True)
+        result = _runtime.configure_live(self.stage.configure, law)
+        if result.successful:
+            self.params.update(law)
+            self.options.update({k: v for k, v in changed.items() if k in self.options})
+        return result
 
     def _on_model(self, msg: Float64MultiArray) -> None:
         if not self.options['adaptive']:

@@ -74,13 +74,10 @@ class SynchroniserNode(Node):
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         law = {p.name: p.value for p in parameters if p.name in methods.DEFAULTS}
-        try:
-            if law:
-                self.stage.configure(law)
-        except (TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        self.params.update(law)
-        return SetParametersResult(successful=True)
+        result = _runtime.configure_live(self.stage.configure, law)
+        if result.successful:
+            self.params.update(law)
+        return result
 
     def _publish_status(self) -> None:
         status = DiagnosticStatus(name='synchroniser', hardware_id='segment_lift',

@@ -26,7 +26,8 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
-from ..command_validation import CommandRequest, ValidationConfig, validate_command
+from ..command_validation import (CommandRequest, ValidationConfig, require_finite,
+                                  validate_command)
 from ..lift_state import LATCHED_STATES, LiftState, LiftStateMachine, Transition
 from ..trajectory import PlanningError, ReferenceTrajectory, TrajectoryPlanner
 from .stamps import GATE_PARAMETERS, StampGate, StampWindow, Verdict
@@ -71,15 +72,9 @@ class SupervisorConfig:
     stamps: StampWindow = field(default_factory=StampWindow)
 
     def __post_init__(self) -> None:
-        for name in ('in_position_tolerance', 'sync_fault_limit', 'tracking_fault_limit',
-                     'measurement_timeout'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name} must be finite and > 0, got {value}')
-        for name in ('in_position_time', 'position_slack'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f'{name} must be finite and >= 0, got {value}')
+        require_finite(self, ('in_position_tolerance', 'sync_fault_limit',
+                              'tracking_fault_limit', 'measurement_timeout'),
+                       ('in_position_time', 'position_slack'))
         if self.output_timeout_periods < 0:
             raise ValueError('output_timeout_periods must be >= 0')
 
