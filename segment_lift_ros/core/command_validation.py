@@ -165,6 +165,117 @@ def _point_field(values: Sequence[float], order: list[int], index: int, field: s
     return array, ''
 
 
+class _Refusal(Exception):
+    """Internal: a rule refused the command; the text is the reason."""
+
+
+def _reordered_points(request: CommandRequest) -> tuple[list, list, list, list[float]]:
+    """Joint names and per-point fields checked and reordered to (left, right)."""
+    names = [str(n) for n in request.joint_names]
+    if len(set(names)) != len(names):
+        raise _Refusal(f'duplicate joint names {names}')
+    if sorted(names) != sorted(JOINT_NAMES):
+        raise _Refusal(f'joint names must be exactly {list(JOINT_NAMES)} (any order), '
+                       f'got {names}')
+    order = [names.index(n) for n in JOINT_NAMES]
+    count = len(request.positions)
+    if count == 0:
+        raise _Refusal('command has no points')
+    if not (len(request.velocities) == len(request.accelerations)
+            == len(request.time_from_start) == count):
+        raise _Refusal('command arrays have inconsistent lengths')
+    fields = ([], [], [])
+    for i in range(count):
+        for out, values, field, required in (
+                (fields[0], request.positions[i], 'positions', True),
+                (fields[1], request.velocities[i], 'velocities', False),
+                (fields[2], request.accelerations[i], 'accelerations', False)):
+            array, reason = _point_field(values, order, i, field, required)
+            if reason:
+                raise _Refusal(reason)
+            out.append(array)
+    times = [float(t) for t in request.time_from_start]
+    for i, t in enumerate(times):
+        if not math.isfinite(t):
+            raise _Refusal(f'point {i}: time_from_start is not finite ({t})')
+        if t < 0.0:
+            raise _Refusal(f'point {i}: time_from_start {t:.3f} s is negative')
+        if i > 0 and t <= times[i - 1]:
+            raise _Refusal(f'point {i}: time_from_start {t:.3f} s is not after point {i - 1} '
+                           f'({times[i - 1]:.3f} s): time going backwards or standing still')
+    return (*fields, times)
+
+
+def _check_geometry(positions: list, config: ValidationConfig) -> None:
+    for i, pos in enumerate(positions):
+        for side, value in zip(SIDE_NAMES, pos):
+            if value < config.low - _EPS or value > config.high + _EPS:
+                raise _Refusal(f'point {i}: {side} position {value:.4f} m outside the stroke '
+                               f'[{config.low:.4f}, {config.high:.4f}] m')
+        skew = abs(pos[0] - pos[1])
+        if skew > config.max_goal_skew + _EPS:
+            raise _Refusal(f'point {i}: cylinders {_mm(skew)} apart, more than max_goal_skew '
+                           f'{_mm(config.max_goal_skew)}')
+
+
+def _check_waypoint_motion(velocities: list, accelerations: list,
+                           config: ValidationConfig) -> None:
+    last = len(velocities) - 1
+    if velocities[last] is not None and np.any(velocities[last] != 0.0):
+        raise _Refusal(f'last point velocities {velocities[last].tolist()} m/s must be 0 '
+                       '(the lift comes to rest at the goal)')
+    if accelerations[last] is not None and np.any(accelerations[last] != 0.0):
+        raise _Refusal(f'last point accelerations {accelerations[last].tolist()} m/s² must '
+                       'be 0 (the lift comes to rest at the goal)')
+    for i, vel in enumerate(velocities[:last]):
+        if vel is not None and np.max(np.abs(vel)) > config.speed_limit + _EPS:
+            raise _Refusal(f'point {i}: velocity {np.max(np.abs(vel)) * 1e3:.1f} mm/s is '
+                           f'faster than the speed limit {config.speed_limit * 1e3:.1f} mm/s')
+
+
+def _start_time(request: CommandRequest, now: float, config: ValidationConfig) -> float:
+    if request.start_time is None:
+        return now
+    if not math.isfinite(request.start_time):
+        raise _Refusal(f'start time {request.start_time} is not finite')
+    if request.start_time - now > config.max_start_delay:
+        raise _Refusal(f'start time {request.start_time - now:.1f} s in the future, more '
+                       f'than max_start_delay {config.max_start_delay:.0f} s '
+                       '(stamp from the wrong clock?)')
+    return float(request.start_time) if request.start_time >= now - config.control_period \
+        else now
+
+
+def _check_implied_speed(start_position: np.ndarray, positions: list, times: list[float],
+                         config: ValidationConfig) -> None:
+    previous_pos, previous_t = start_position, 0.0
+    for i, (pos, t) in enumerate(zip(positions, times)):
+        dt = t - previous_t
+        for side, distance in zip(SIDE_NAMES, np.abs(pos - previous_pos)):
+            if distance <= _EPS:
+                continue
+            speed = math.inf if dt <= 0.0 else distance / dt
+            if speed > config.speed_limit + _EPS:
+                shown = 'infinite' if math.isinf(speed) else f'{speed * 1e3:.1f} mm/s'
+                raise _Refusal(f'point {i}: {side} cylinder {_mm(distance)} in {dt:.3f} s '
+                               f'= {shown}, faster than the speed limit '
+                               f'{config.speed_limit * 1e3:.1f} mm/s')
+        previous_pos, previous_t = pos, t
+
+
+def _check_overshoot(motion: ReferenceTrajectory, start_position: np.ndarray,
+                     config: ValidationConfig) -> None:
+    low, high = motion.position_bounds()
+    allowed_low = np.minimum(config.low, start_position) - _EPS
+    allowed_high = np.maximum(config.high, start_position) + _EPS
+    for dof, side in enumerate(SIDE_NAMES):
+        if low[dof] < allowed_low[dof] or high[dof] > allowed_high[dof]:
+            raise _Refusal(f'{side} reference would overshoot to '
+                           f'[{low[dof]:.4f}, {high[dof]:.4f}] m, outside the stroke '
+                           f'[{config.low:.4f}, {config.high:.4f}] m (moving too fast to '
+                           'replan there: stop first)')
+
+
 def validate_command(request: CommandRequest, current: ReferenceTrajectory, now: float,
                      config: ValidationConfig,
                      planner: TrajectoryPlanner | None = None) -> AcceptedCommand | RefusedCommand:
@@ -173,124 +284,32 @@ def validate_command(request: CommandRequest, current: ReferenceTrajectory, now:
     ``now`` is the time (s, planner time base) of the latest measurement: a command starting
     at once starts there, from ``current.state_at(now)``, so the reference stays continuous.
     """
-    # --- joint names ------------------------------------------------------------------
-    names = [str(n) for n in request.joint_names]
-    if len(set(names)) != len(names):
-        return _refuse(f'duplicate joint names {names}')
-    if sorted(names) != sorted(JOINT_NAMES):
-        return _refuse(f'joint names must be exactly {list(JOINT_NAMES)} (any order), '
-                       f'got {names}')
-    order = [names.index(n) for n in JOINT_NAMES]
-
-    # --- points -----------------------------------------------------------------------
-    count = len(request.positions)
-    if count == 0:
-        return _refuse('command has no points')
-    if not (len(request.velocities) == len(request.accelerations)
-            == len(request.time_from_start) == count):
-        return _refuse('command arrays have inconsistent lengths')
-    positions, velocities, accelerations = [], [], []
-    for i in range(count):
-        pos, reason = _point_field(request.positions[i], order, i, 'positions', True)
-        if reason:
-            return _refuse(reason)
-        vel, reason = _point_field(request.velocities[i], order, i, 'velocities', False)
-        if reason:
-            return _refuse(reason)
-        acc, reason = _point_field(request.accelerations[i], order, i, 'accelerations', False)
-        if reason:
-            return _refuse(reason)
-        positions.append(pos)
-        velocities.append(vel)
-        accelerations.append(acc)
-    times = [float(t) for t in request.time_from_start]
-    for i, t in enumerate(times):
-        if not math.isfinite(t):
-            return _refuse(f'point {i}: time_from_start is not finite ({t})')
-        if t < 0.0:
-            return _refuse(f'point {i}: time_from_start {t:.3f} s is negative')
-        if i > 0 and t <= times[i - 1]:
-            return _refuse(f'point {i}: time_from_start {t:.3f} s is not after point {i - 1} '
-                           f'({times[i - 1]:.3f} s): time going backwards or standing still')
-
-    # --- geometry ---------------------------------------------------------------------
-    for i, pos in enumerate(positions):
-        for side, value in zip(SIDE_NAMES, pos):
-            if value < config.low - _EPS or value > config.high + _EPS:
-                return _refuse(f'point {i}: {side} position {value:.4f} m outside the stroke '
-                               f'[{config.low:.4f}, {config.high:.4f}] m')
-        skew = abs(pos[0] - pos[1])
-        if skew > config.max_goal_skew + _EPS:
-            return _refuse(f'point {i}: cylinders {_mm(skew)} apart, more than max_goal_skew '
-                           f'{_mm(config.max_goal_skew)}')
-
-    # --- waypoint velocities / accelerations --------------------------------------------
-    last = count - 1
-    if velocities[last] is not None and np.any(velocities[last] != 0.0):
-        return _refuse(f'last point velocities {velocities[last].tolist()} m/s must be 0 '
-                       '(the lift comes to rest at the goal)')
-    if accelerations[last] is not None and np.any(accelerations[last] != 0.0):
-        return _refuse(f'last point accelerations {accelerations[last].tolist()} m/s² must '
-                       'be 0 (the lift comes to rest at the goal)')
-    for i, vel in enumerate(velocities[:last]):
-        if vel is not None and np.max(np.abs(vel)) > config.speed_limit + _EPS:
-            return _refuse(f'point {i}: velocity {np.max(np.abs(vel)) * 1e3:.1f} mm/s is '
-                           f'faster than the speed limit {config.speed_limit * 1e3:.1f} mm/s')
-
-    # --- start time -------------------------------------------------------------------
-    start = now
-    if request.start_time is not None:
-        if not math.isfinite(request.start_time):
-            return _refuse(f'start time {request.start_time} is not finite')
-        if request.start_time - now > config.max_start_delay:
-            return _refuse(f'start time {request.start_time - now:.1f} s in the future, more '
-                           f'than max_start_delay {config.max_start_delay:.0f} s '
-                           '(stamp from the wrong clock?)')
-        if request.start_time >= now - config.control_period:
-            start = float(request.start_time)
-    start_state = current.state_at(start)
-
-    # --- implied speed ----------------------------------------------------------------
-    default_speed = (count == 1 and times[0] == 0.0
-                     and (velocities[0] is None or not np.any(velocities[0]))
-                     and (accelerations[0] is None or not np.any(accelerations[0])))
-    if not default_speed:
-        previous_pos, previous_t = start_state.position, 0.0
-        for i, (pos, t) in enumerate(zip(positions, times)):
-            dt = t - previous_t
-            for side, distance in zip(SIDE_NAMES, np.abs(pos - previous_pos)):
-                if distance <= _EPS:
-                    continue
-                speed = math.inf if dt <= 0.0 else distance / dt
-                if speed > config.speed_limit + _EPS:
-                    shown = 'infinite' if math.isinf(speed) else f'{speed * 1e3:.1f} mm/s'
-                    return _refuse(f'point {i}: {side} cylinder {_mm(distance)} in {dt:.3f} s '
-                                   f'= {shown}, faster than the speed limit '
-                                   f'{config.speed_limit * 1e3:.1f} mm/s')
-            previous_pos, previous_t = pos, t
-
-    # --- plan -------------------------------------------------------------------------
-    if default_speed:
-        waypoints = (Waypoint(positions[0]),)
-        limits = config.limits(config.default_speed)
-    else:
-        waypoints = tuple(
-            Waypoint(pos, np.zeros(2) if vel is None else vel, t - (times[i - 1] if i else 0.0))
-            for i, (pos, vel, t) in enumerate(zip(positions, velocities, times)))
-        limits = config.limits(config.speed_limit)
-    planner = planner or TrajectoryPlanner(limits)
     try:
-        motion = planner.plan(start_state, waypoints, start, limits)
-    except PlanningError as err:
-        return _refuse(str(err))
-    low, high = motion.position_bounds()
-    allowed_low = np.minimum(config.low, start_state.position) - _EPS
-    allowed_high = np.maximum(config.high, start_state.position) + _EPS
-    for dof, side in enumerate(SIDE_NAMES):
-        if low[dof] < allowed_low[dof] or high[dof] > allowed_high[dof]:
-            return _refuse(f'{side} reference would overshoot to '
-                           f'[{low[dof]:.4f}, {high[dof]:.4f}] m, outside the stroke '
-                           f'[{config.low:.4f}, {config.high:.4f}] m (moving too fast to '
-                           'replan there: stop first)')
-    return AcceptedCommand(current.spliced(start, motion), start, positions[last].copy(),
+        positions, velocities, accelerations, times = _reordered_points(request)
+        _check_geometry(positions, config)
+        _check_waypoint_motion(velocities, accelerations, config)
+        start = _start_time(request, now, config)
+        start_state = current.state_at(start)
+        default_speed = (len(positions) == 1 and times[0] == 0.0
+                         and (velocities[0] is None or not np.any(velocities[0]))
+                         and (accelerations[0] is None or not np.any(accelerations[0])))
+        if default_speed:
+            waypoints = (Waypoint(positions[0]),)
+            limits = config.limits(config.default_speed)
+        else:
+            _check_implied_speed(start_state.position, positions, times, config)
+            waypoints = tuple(
+                Waypoint(pos, np.zeros(2) if vel is None else vel,
+                         t - (times[i - 1] if i else 0.0))
+                for i, (pos, vel, t) in enumerate(zip(positions, velocities, times)))
+            limits = config.limits(config.speed_limit)
+        try:
+            motion = (planner or TrajectoryPlanner(limits)).plan(start_state, waypoints, start,
+                                                                 limits)
+        except PlanningError as err:
+            raise _Refusal(str(err)) from None
+        _check_overshoot(motion, start_state.position, config)
+    except _Refusal as refusal:
+        return _refuse(str(refusal))
+    return AcceptedCommand(current.spliced(start, motion), start, positions[-1].copy(),
                            waypoints, bool(default_speed))
