@@ -349,7 +349,7 @@ class DisplacementKalman:
         ``accepted_mask`` is True where the sample was used for a measurement update.
         ``self.last_outcome`` holds the per-cylinder ``Outcome`` of this step.
         """
-        c, s = self.config, self.state
+        s = self.state
         y = np.asarray(y, dtype=float).reshape(-1)
         if y.shape != (self.n,):
             raise ValueError(f'y must have {self.n} values, got shape {y.shape}')
@@ -377,44 +377,52 @@ class DisplacementKalman:
         outcome = np.where(fresh, _INVALID, _HELD).astype(np.int64)
         valid &= fresh
         if np.any(fresh):
-            # First valid sample of a cylinder: take it as the position.
-            first = valid & ~s.initialised
-            if np.any(first):
-                self._reinitialise(first, y)
-                s.initialised |= first
-                outcome[first] = _INITIALISED
-            candidate = valid & ~first
-            if np.any(candidate):
-                r = c.measurement_noise ** 2
-                S = s.P[:, 0, 0] + r
-                nu = np.where(candidate, y - s.x[:, 0], 0.0)
-                spike = (np.abs(nu) > c.gate_sigma * np.sqrt(S)) & (np.abs(nu) > c.gate_min_abs)
-                reject = candidate & spike
-                reinit = reject & (s.consecutive_rejections >= c.max_rejections)
-                reject &= ~reinit
-                update = candidate & ~spike
-                if np.any(update):
-                    self._update(update, nu, S, r)
-                if np.any(reinit):
-                    self._reinitialise(reinit, y, t)
-                s.consecutive_rejections[reject] += 1
-                s.consecutive_rejections[update | reinit] = 0
-                for i in range(self.n):
-                    if reject[i]:
-                        s.rejected_run[i].append((t, float(y[i])))
-                    elif update[i] or reinit[i]:
-                        s.rejected_run[i].clear()
-                outcome[update] = _ACCEPTED
-                outcome[reject] = _REJECTED
-                outcome[reinit] = _REINITIALISED
-                s.counts.rejected += reject
-                s.counts.reinitialised += reinit
+            self._fresh_update(t, y, valid, outcome)
             accepted = outcome <= _REINITIALISED
             s.counts.accepted += accepted
             s.counts.invalid += outcome == _INVALID
         s.counts.held += ~fresh
         self.last_outcome[:] = outcome
         return self.position, self.velocity, accepted
+
+    def _fresh_update(self, t: float, y: np.ndarray, valid: np.ndarray,
+                      outcome: np.ndarray) -> None:
+        """Measurement update of the cylinders with a valid fresh sample: the first one
+        initialises, a spike is gated (and after ``max_rejections`` re-initialises), the rest
+        update; ``outcome`` is filled in place."""
+        c, s = self.config, self.state
+        first = valid & ~s.initialised
+        if np.any(first):
+            self._reinitialise(first, y)
+            s.initialised |= first
+            outcome[first] = _INITIALISED
+        candidate = valid & ~first
+        if not np.any(candidate):
+            return
+        r = c.measurement_noise ** 2
+        S = s.P[:, 0, 0] + r
+        nu = np.where(candidate, y - s.x[:, 0], 0.0)
+        spike = (np.abs(nu) > c.gate_sigma * np.sqrt(S)) & (np.abs(nu) > c.gate_min_abs)
+        reject = candidate & spike
+        reinit = reject & (s.consecutive_rejections >= c.max_rejections)
+        reject &= ~reinit
+        update = candidate & ~spike
+        if np.any(update):
+            self._update(update, nu, S, r)
+        if np.any(reinit):
+            self._reinitialise(reinit, y, t)
+        s.consecutive_rejections[reject] += 1
+        s.consecutive_rejections[update | reinit] = 0
+        for i in range(self.n):
+            if reject[i]:
+                s.rejected_run[i].append((t, float(y[i])))
+            elif update[i] or reinit[i]:
+                s.rejected_run[i].clear()
+        outcome[update] = _ACCEPTED
+        outcome[reject] = _REJECTED
+        outcome[reinit] = _REINITIALISED
+        s.counts.rejected += reject
+        s.counts.reinitialised += reinit
 
     def _update(self, mask: np.ndarray, nu: np.ndarray, S: np.ndarray, r: float) -> None:
         """Measurement update (Joseph form) for the cylinders in ``mask``."""
