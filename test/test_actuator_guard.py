@@ -63,6 +63,19 @@ def test_the_held_command_and_the_authority_expire_after_the_command_timeout():
     assert np.all(guard.current(0.11) == 0.0)              # synchroniser or lift manager dead
 
 
+def test_a_reference_answering_no_measurement_sent_neither_grants_nor_revokes():
+    guard = _guard()
+    guard.reference(100, True, 0.0)
+    current, _ = guard.check_command(NAMES, [0.02, 0.02], 100, now=0.0)
+    guard.accept(100, current, 0.0)
+    assert guard.reference(10**18, False, 0.01).startswith('reference stamp')  # forged
+    assert guard.current(0.02).tolist() == [0.02, 0.02]
+    assert guard.refused == {'reference stamp': 1}
+    guard.sent(110, 0.02)
+    guard.reference(110, False, 0.02)                     # a real one still revokes at once
+    assert np.all(guard.current(0.021) == 0.0)
+
+
 def test_lockstep_authority_is_per_stamp_and_unknown_until_the_reference_comes():
     guard = _guard()
     assert guard.authorised(100) is None

@@ -7,8 +7,10 @@ command validation and planning, interlocks and in-position logic:
   stamp (no points = no motion authority in IDLE, FAULT, ESTOP) and one ``state``;
 * ``command`` goals are validated and planned; a refusal is logged, reported on ``status``
   (WARN) and changes nothing;
-* services ``enable``, ``stop``, ``estop``, ``reset``; ``estop`` and a timer-found FAULT
-  publish a no-authority reference at once (latest measurement stamp);
+* services ``enable``, ``stop``, ``estop``, ``reset``, ``commission``; ``estop`` and a
+  timer-found FAULT publish a no-authority reference at once (latest measurement stamp);
+* the loop outputs (both control efforts, the valve command) are watched: FAULT when one
+  stays behind, and the measurement → valve-command latency goes on ``status``;
 * a node-clock timer trips the stale-measurement FAULT; a wall-clock watchdog only flags a
   stalled loop (a lockstep loop may legitimately pause);
 * ``status`` (latched) on every change and every ``status_period``; ``in_position`` (latched).
@@ -27,15 +29,13 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
-from . import _adoption
 from ..core.stages.supervisor import PARAMETERS, LiftSupervisor, SupervisorConfig
 from ..core.stages.timing import LoopTiming
-from . import _runtime
+from . import _adoption, _runtime
 
 NODE_NAME = 'lift_manager'
 HARDWARE_ID = 'segment_lift'
 LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
-
 
 
 class LiftManagerNode(Node):
@@ -99,6 +99,9 @@ class LiftManagerNode(Node):
     def state(self):
         return self.supervisor.state
 
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
     @property
     def config(self):
         return self.supervisor.config.validation
@@ -110,13 +113,16 @@ class LiftManagerNode(Node):
         try:
             sample = contract.read_joint_state(msg)
         except contract.ContractError as err:
-            self._reference_pub.publish(contract.make_disabled_reference(stamp_ns))
-            self.supervisor.bad_measurement(str(err))
+            if not self.supervisor.gate.judge(stamp_ns, self._now_ns()).refused:
+                self._reference_pub.publish(contract.make_disabled_reference(stamp_ns))
+                self.supervisor.bad_measurement(str(err))
+            else:
+                self._problems.report('stamp', f'refused a malformed measurement with a '
+                                      f'stamp outside the window ({stamp_ns} ns): {err}')
             self._flush()
             return
         try:
-            reference = self.supervisor.step(stamp_ns, sample.position,
-                                             self.get_clock().now().nanoseconds,
+            reference = self.supervisor.step(stamp_ns, sample.position, self._now_ns(),
                                              self._raw.get(stamp_ns))
         except Exception as err:  # noqa: BLE001 - never die in the loop; fail safe
             reference = None
