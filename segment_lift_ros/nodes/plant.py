@@ -215,8 +215,11 @@ class PlantNode(Node):
         except contract.ContractError as err:
             self._problems.report('reference', f'{contract.REFERENCE} refused: {err}')
             return
-        self.guard.reference(contract.stamp_to_ns(msg.header.stamp), has_points,
-                             time.monotonic())
+        refused = self.guard.reference(contract.stamp_to_ns(msg.header.stamp), has_points,
+                                       time.monotonic())
+        if refused:
+            self._problems.report('reference', f'{contract.REFERENCE} refused: {refused}')
+            return
         if self.mode == 'lockstep':
             self._step_if_authorised()
 

@@ -50,8 +50,12 @@ class ActuatorGuard:
         if len(self._sent) > 256:
             del self._sent[min(self._sent)]
 
-    def reference(self, stamp_ns: int, has_points: bool, now: float) -> None:
-        """The lift manager's reference for ``stamp_ns``: points = motion authority."""
+    def reference(self, stamp_ns: int, has_points: bool, now: float) -> str:
+        """The lift manager's reference for ``stamp_ns``: points = motion authority. Refused
+        (the reason returned) unless it answers a measurement this driver sent: a forged
+        far-future stamp would otherwise outrank every later grant or revocation."""
+        if stamp_ns not in self._sent:
+            return self._refuse(f'reference stamp: {stamp_ns} ns answers no measurement sent')
         self._authority[stamp_ns] = has_points
         if len(self._authority) > 256:
             del self._authority[min(self._authority)]
@@ -61,6 +65,7 @@ class ActuatorGuard:
         elif stamp_ns >= self._revoked_after:
             self._revoked_after = stamp_ns
             self._command = np.zeros(2)           # revoked: the held command is void
+        return ''
 
     def _refuse(self, reason: str) -> str:
         self.refused[reason.split(':')[0]] = self.refused.get(reason.split(':')[0], 0) + 1
