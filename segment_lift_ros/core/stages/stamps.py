@@ -17,8 +17,12 @@ itself when its time base really restarts (a restarted plant or a replayed bag s
 at 0), ``relock_after`` consecutive BACKWARD/AHEAD stamps that are consistent with each other
 (non-decreasing, not further apart than ``max_ahead``, and near the node clock if one is
 given) re-anchor the gate on the newest of them: that stamp is accepted as ``RELOCKED``
-and the event is counted. A single hostile stamp (+10⁶ s, −5 s) can therefore neither stall
-the loop nor move it; a lasting new time base is followed after ``relock_after`` messages.
+and the event is counted. A backward stamp counts only when the node clock went back too
+(more than ``relock_after`` periods behind the last step): with the clock past the last step
+an old stamp is out of order (a duplicate, a hostile burst) and is only refused (five old
+stamps used to reset the filter onto a forged reading). A single hostile stamp (+10⁶ s, −5 s)
+can therefore neither stall the loop nor move it; a lasting new time base is followed after
+``relock_after`` messages.
 """
 from __future__ import annotations
 
@@ -117,7 +121,17 @@ class StampGate:
             return Verdict.EARLY
         return Verdict.NEW
 
+    def _clock_went_back(self, now_ns: int | None) -> bool:
+        """Whether the node clock is more than ``relock_after`` periods behind the last step
+        (the time base restarted with it: lockstep /clock from 0, a bag replayed from its
+        start); assumed without a clock check."""
+        if self.window.clock_window <= 0.0 or now_ns is None or self.last_ns is None:
+            return True
+        return self.last_ns - now_ns > self.window.relock_after * self.window.period * 1e9
+
     def _maybe_relock(self, stamp_ns: int, now_ns: int | None, verdict: Verdict) -> Verdict:
+        if verdict is Verdict.BACKWARD and not self._clock_went_back(now_ns):
+            return verdict          # out of order, the clock past the last step: only refused
         run = self._refused_run
         consistent = (self._near_clock(stamp_ns, now_ns) and (
             not run or 0 <= stamp_ns - run[-1] <= self.window.max_ahead * 1e9))
