@@ -177,6 +177,11 @@ class GcStats:
         self.total_pause_ns += pause
         self.max_pause_ns = max(self.max_pause_ns, pause)
 
+    def reset(self) -> None:
+        """Counts from now on (a measurement window)."""
+        self.collections = [0, 0, 0]
+        self.max_pause_ns = self.total_pause_ns = 0
+
 
 GC_STATS = GcStats()
 

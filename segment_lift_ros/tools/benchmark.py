@@ -1,27 +1,43 @@
-"""Suite benchmark: lockstep speed and real-time loop latency (prints figures; not a test).
+"""Suite benchmark, every mode side by side (prints figures; not a test).
 
-    segment-lift bench [--scenario bench_loaded] [--duration 20] [--skip-lockstep]
-                       [--skip-realtime] [--json FILE] [--domain-id N]
+    segment-lift bench [--scenario bench_loaded] [--duration 20] [--rt SPEC]
+                       [--parts lockstep,realtime,two-hosts,rates] [--rates 100,200,400,1000]
+                       [--rates-duration 10] [--rt-variants] [--json FILE] [--domain-id N]
+    segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
 
-Lockstep: the scenario's script is run with :func:`launcher.run` twice, every node as its
-own process and all nodes in one process (no bag). Wall time is taken from the moment every
+Lockstep (``lockstep``): the scenario's script run with :func:`launcher.run` (no bag), every
+node as its own process and composed in one process, each without and with the real-time
+set-up (``--rt``, default ``launcher.LOOP_RT``). Wall time is taken from the moment every
 node is visible in the graph (``Suite.nodes_up_at``, so process start-up is not counted) to
-the script's ``end`` step (``Suite.script_done_at``); simulated seconds per wall second and
-the ring rate (steps/s = that / plant period) follow. A best-effort ``/clock`` monitor in
-its own rclpy context also gives the steady ring rate from ``/clock`` (sim 1 s to the end:
-without the discovery wait and the first-step resend before it) and the start-up (wall time from
-nodes up to the plant's first step, extrapolated; negative: the plant started stepping before
-the launcher saw every node, as in one process) — ``--no-clock-monitor`` drops it.
+the script's ``end`` step (``Suite.script_done_at``); simulated seconds per wall second
+(× real time) and the ring rate (steps/s) follow. A best-effort ``/clock`` monitor in its own
+rclpy context also gives the steady ring rate from ``/clock`` (sim 1 s to the end: without
+the discovery wait and the first-step resend before it) and the start-up (wall time from
+nodes up to the plant's first step, extrapolated) — ``--no-clock-monitor`` drops it.
 
-Real time: the suite is started with ``mode: realtime`` (the plant integrates on a wall
-timer and stamps each measurement with the wall clock; every node runs on wall time). A
-probe node enables the lift (``enable``), commands one move (single point, stamp 0) and for
-``--duration`` s records the wall receive time of every ``plant/displacement`` and
-``valve_command``. Figures: measurement -> valve-command latency (receive time of the
-command stamped S minus S; both are ``time.time()`` based), the plant -> probe hop for
-comparison, the share of measurements that got no valve command, missed plant periods
-(gaps between successive stamps > 1.5 periods), the lift manager's states, CPU per process,
-and warnings/errors found in the node logs.
+Real time (``realtime``): the suite in ``mode: realtime`` with the recorder (the plant
+integrates on a wall timer and stamps each measurement with the wall clock), separate
+processes and composed. A probe node enables the lift, restarts the ``loop_timing`` counts,
+commands one move (single point, stamp 0) and for ``--duration`` s records the wall receive
+time of every ``plant/displacement`` and ``valve_command``. Figures, per mode:
+
+* at the plant (``loop_timing``, beside the plant in its process — what the valve sees):
+  measurement → valve command latency median/p99/max, missing commands (no command before
+  the next measurement), missed periods (lost ticks), late steps (> period/4 off the grid);
+* at the probe (another process, one more hop): the same latency, the plant → probe hop,
+  measurements without a command, missed periods (stamp gaps > 1.5 periods);
+* the lift manager's states, CPU and page faults per process, warnings in the node logs,
+  and the lift's control figures from the recorded bag (``analyze``).
+
+Two hosts (``two-hosts``; root only, ``tools.two_hosts``): the cabinet (composed loop) in one
+network namespace, the station (recorder, link watch) in another, joined by a veth pair; the
+probe runs on the station, so its plant → probe hop is the cross-host hop.
+
+Rates (``rates``): the composed loop holding at each rate of ``--rates`` (every node's
+period set to match) for ``--rates-duration`` s: the highest rate whose p99 at the plant stays
+below a quarter period is stated. ``--rt-variants``: the composed real-time run once per
+real-time set-up (none, FIFO, FIFO + memory lock, FIFO + one CPU, gc modes), to see what
+helps. A 10-minute run: ``--parts realtime --duration 600``.
 
 The machine is shared: numbers are noisy; run it more than once.
 """
@@ -29,8 +45,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
+import shutil
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -41,6 +62,9 @@ GAP_FACTOR = 1.5          # a plant period counts as missed when a stamp gap exc
 GRACE = 0.5               # s of wall time to wait for late valve commands after the window
 STEADY_FROM = 1.0         # s of sim time: the /clock ring rate is taken from here to the end
 LOG_LEVEL = re.compile(r'^\[(WARN|ERROR|FATAL)\]')
+PARTS = ('lockstep', 'realtime', 'two-hosts', 'rates')
+RT_VARIANTS = ('off', 'priority=80', 'priority=80,gc=freeze', 'priority=80,gc=manual',
+               'priority=80,gc=freeze,mlock=1', 'priority=80,gc=freeze,cpus=1')
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -148,17 +172,54 @@ class ClockMonitor:
         self.context.try_shutdown()
 
 
+def _page_faults(pid: int) -> int:
+    """Minor + major page faults of a process so far (``/proc/<pid>/stat``)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return int(fields[7]) + int(fields[9])      # minflt, majflt (fields 10, 12 of stat)
+
+
+def _rt_label(spec: str) -> str:
+    return spec or 'off'
+
+
+def _period_overrides(period: float) -> dict:
+    """Every node's control period set to ``period`` (s), for the rate sweep."""
+    return {'plant': {'period': period}, 'lift_manager': {'control_period': period},
+            'displacement_filter': {'period': period}, 'smc_left': {'period': period},
+            'smc_right': {'period': period}, 'synchroniser': {'period': period}}
+
+
+def _control_figures(bag: Path) -> dict:
+    """The lift's figures from a recorded bag (first motion), via ``analyze``."""
+    from .analyze import analyze_bags
+    try:
+        result = analyze_bags([str(bag)])[0]
+    except Exception as err:  # noqa: BLE001 - a figure, not the benchmark, is lost
+        return {'error': f'{type(err).__name__}: {err}'}
+    motions = result.get('motions') or []
+    if not motions:
+        return {'motions': 0}
+    m = motions[0]
+    return {'motions': len(motions), 'steady_state_error_m': m.get('steady_state_error'),
+            'sync_max_m': m.get('sync_max'), 'final_error_m': m.get('final_error'),
+            'settling_time_s': m.get('settling_time'), 'r_end_m': m.get('r_end')}
+
+
 # --- lockstep -----------------------------------------------------------------------------
 
-def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bool = True
-                     ) -> dict:
+def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bool = True,
+                     rt: str = '', intra_process: bool = True) -> dict:
     """Run the scenario in lockstep once; return wall/sim seconds and rates."""
     from .launcher import RunConfig, run
     from .scenario import load_scenario
     scenario = load_scenario(scenario_name)
-    config = RunConfig(scenario=scenario, single_process=single_process, record=False)
+    config = RunConfig(scenario=scenario, single_process=single_process, record=False,
+                       realtime=rt, intra_process=intra_process)
     monitor = ClockMonitor() if clock_monitor else None
-    result: dict = {'layout': 'one process' if single_process else 'separate processes'}
+    result: dict = {'mode': 'lockstep', 'hosts': 1, 'rt': _rt_label(rt),
+                    'layout': ('composed' if single_process else 'separate processes')
+                    + ('' if intra_process or not single_process else ', DDS hops')}
     try:
         suite, orchestrator = run(config)
     finally:
@@ -190,16 +251,18 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
     return result
 
 
-# --- real time ----------------------------------------------------------------------------
+# --- the real-time probe ------------------------------------------------------------------
 
 def _make_probe(namespace: str):
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from std_srvs.srv import SetBool
+    from std_msgs.msg import Bool
+    from std_srvs.srv import SetBool, Trigger
     from trajectory_msgs.msg import JointTrajectory
 
     from .. import contract
+    from .loop_timing import LOOP_TIMING
 
     class RealtimeProbe(Node):
         """Receive times (``time.time_ns()``, = the node's system clock) of the loop's ends."""
@@ -211,13 +274,25 @@ def _make_probe(namespace: str):
             self.valve_repeats = 0
             self.last_position = None
             self.states: list[tuple[int, str, str]] = []  # (receive ns, state, message)
+            self.state_rx: list[int] = []              # receive ns of every `state`
+            self.in_position: list[tuple[int, bool]] = []
+            self.timing: tuple[int, dict] | None = None   # (receive ns, loop_timing values)
             self.create_subscription(JointState, contract.PLANT_DISPLACEMENT, self._on_meas,
                                      contract.LOOP_QOS)
             self.create_subscription(JointState, contract.VALVE_COMMAND, self._on_valve,
                                      contract.LOOP_QOS)
+            self.create_subscription(JointState, contract.STATE,
+                                     lambda _m: self.state_rx.append(time.time_ns()),
+                                     contract.LOOP_QOS)
             self.create_subscription(DiagnosticArray, contract.STATUS, self._on_status,
                                      contract.LATCHED_QOS)
+            self.create_subscription(Bool, contract.IN_POSITION, lambda m: self.in_position
+                                     .append((time.time_ns(), bool(m.data))),
+                                     contract.LATCHED_QOS)
+            self.create_subscription(DiagnosticArray, LOOP_TIMING, self._on_timing,
+                                     contract.LATCHED_QOS)
             self.enable = self.create_client(SetBool, contract.SRV_ENABLE)
+            self.reset_timing = self.create_client(Trigger, LOOP_TIMING + '/reset')
             self.command = self.create_publisher(JointTrajectory, contract.COMMAND,
                                                  contract.LOOP_QOS)
 
@@ -242,6 +317,14 @@ def _make_probe(namespace: str):
                 state = values.get('state', '?')
                 if not self.states or self.states[-1][1] != state:
                     self.states.append((time.time_ns(), state, status.message))
+
+        def _on_timing(self, msg) -> None:
+            for status in msg.status:
+                self.timing = (time.time_ns(), {kv.key: kv.value for kv in status.values})
+
+        @property
+        def state(self) -> str:
+            return self.states[-1][1] if self.states else ''
 
     return RealtimeProbe()
 
@@ -268,78 +351,76 @@ def _spin_until(executor, predicate, timeout: float) -> bool:
     return True
 
 
-def measure_realtime(scenario_name: str, duration: float, goal: float = 0.05,
-                     single_process: bool = False, raw: Path | None = None) -> dict:
-    """Start the suite in real time, command a move, measure the loop for ``duration`` s."""
-    import rclpy
+def probe_session(probe, executor, goals: list[float], duration: float, period: float,
+                  settle: float = 60.0, timing: bool = True, emit=lambda event: None,
+                  on_window=lambda phase: None, alive=lambda: []) -> dict:
+    """Enable, restart the loop timing counts, command ``goals`` one after the other (each but
+    the last waited for until in position, at most ``settle`` s), then measure ``duration``
+    s from the last command. ``emit`` gets each event (move, in_position, ...) as it
+    happens; ``on_window('start'|'end')`` marks the window; ``alive()`` lists dead processes.
+    Returns the figures (``_realtime_figures`` plus the ``loop_timing`` totals)."""
+    from std_srvs.srv import SetBool, Trigger
 
-    from ..nodes._runtime import make_executor
-    from .bench_recorder import cpu_seconds
-    from .launcher import RunConfig, Suite
-    from .scenario import load_scenario
-    from std_srvs.srv import SetBool
-
-    config = RunConfig(scenario=load_scenario(scenario_name), mode='realtime', record=False,
-                       single_process=single_process)
-    suite = Suite(config)
-    period = _period(suite.params)
-    result: dict = {'duration_s': duration, 'period_s': period, 'goal_m': goal,
-                    'layout': 'one process' if single_process else 'separate processes',
-                    'log_dir': str(suite.log_dir)}
-    rclpy.init(args=['bench'])
-    probe = executor = None
-    try:
-        suite.start()
-        suite.wait_for_nodes(40.0)
-        probe = _make_probe(config.namespace)
-        executor = make_executor()
-        executor.add_node(probe)
-        ready = _spin_until(executor, lambda: bool(probe.meas) and bool(probe.valve)
-                            and bool(probe.states) and probe.enable.service_is_ready()
-                            and probe.command.get_subscription_count() > 0, 20.0)
-        if not ready:
-            raise RuntimeError(f'loop not flowing: {len(probe.meas)} measurements, '
-                               f'{len(probe.valve)} valve commands, enable ready '
-                               f'{probe.enable.service_is_ready()}\n{suite.log_tail()}')
-        future = probe.enable.call_async(SetBool.Request(data=True))
-        if not _spin_until(executor, future.done, 10.0):
-            raise RuntimeError('enable service did not answer within 10 s')
-        response = future.result()
-        result['enable'] = {'success': bool(response.success), 'message': response.message}
-
-        pids = {name: proc.pid for name, proc in suite.processes}
-        cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-        start_ns = time.time_ns()
-        start = time.monotonic()
+    from .loop_timing import figures_from_status
+    result: dict = {}
+    ready = _spin_until(executor, lambda: bool(probe.meas) and bool(probe.valve)
+                        and bool(probe.states) and probe.enable.service_is_ready()
+                        and probe.command.get_subscription_count() > 0
+                        and (not timing or probe.reset_timing.service_is_ready()), 30.0)
+    if not ready:
+        raise RuntimeError(f'loop not flowing: {len(probe.meas)} measurements, '
+                           f'{len(probe.valve)} valve commands, enable ready '
+                           f'{probe.enable.service_is_ready()}, loop_timing ready '
+                           f'{probe.reset_timing.service_is_ready()}')
+    future = probe.enable.call_async(SetBool.Request(data=True))
+    if not _spin_until(executor, future.done, 10.0):
+        raise RuntimeError('enable service did not answer within 10 s')
+    response = future.result()
+    result['enable'] = {'success': bool(response.success), 'message': response.message}
+    if timing:
+        future = probe.reset_timing.call_async(Trigger.Request())
+        _spin_until(executor, future.done, 5.0)
+    on_window('start')
+    start_ns = time.time_ns()
+    emit({'event': 'window', 'wall_ns': start_ns})
+    dead: list[str] = []
+    for i, goal in enumerate(goals):
+        seen = len(probe.in_position)
         probe.command.publish(_goal(goal))
-        dead: list[str] = []
-        while time.monotonic() - start < duration and not dead:
-            executor.spin_once(timeout_sec=0.05)
-            dead = suite.check_alive()
-        end_ns = time.time_ns()
-        wall = time.monotonic() - start
-        cpu1 = {name: cpu_seconds(pid) for name, pid in pids.items() if name not in dead}
-        _spin_until(executor, lambda: False, GRACE)   # late valve commands of the window
-        result['dead_processes'] = dead
-        result['cpu_percent'] = {name: 100.0 * (cpu1[name] - cpu0[name]) / wall
-                                 for name in cpu1}
-        result.update(_realtime_figures(probe, start_ns, end_ns, period))
-        if raw is not None:
-            np.savez(raw, start_ns=start_ns, end_ns=end_ns,
-                     meas=np.array(probe.meas, dtype=np.int64).reshape(-1, 2),
-                     valve=np.array(sorted(probe.valve.items()), dtype=np.int64).reshape(-1, 2))
-        result['final_position_m'] = probe.last_position
-    except Exception as err:  # noqa: BLE001 - report it with the logs below
-        result['error'] = str(err)
-    finally:
-        if executor is not None and probe is not None:
-            executor.remove_node(probe)
-            executor.shutdown()
-            probe.destroy_node()
-        suite.stop()
-        rclpy.try_shutdown()
-    result['exit_codes'] = {name: proc.returncode for name, proc in suite.processes}
-    result['logs'] = scan_logs(suite.log_dir)
+        emit({'event': 'move', 'index': i, 'goal': goal, 'wall_ns': time.time_ns()})
+        if i == len(goals) - 1:
+            break
+        arrived = _spin_until(executor, lambda: any(v for _, v in probe.in_position[seen:])
+                              or bool(alive()), settle)
+        emit({'event': 'in_position' if arrived else 'not_in_position', 'index': i,
+              'wall_ns': time.time_ns(), 'state': probe.state})
+    last_command = time.monotonic()
+    reported = len(probe.in_position)
+    while time.monotonic() - last_command < duration and not dead:
+        executor.spin_once(timeout_sec=0.05)
+        for t, value in probe.in_position[reported:]:
+            emit({'event': 'in_position' if value else 'left_position', 'wall_ns': t,
+                  'state': probe.state})
+        reported = len(probe.in_position)
+        dead = alive()
+    end_ns = time.time_ns()
+    on_window('end')
+    _spin_until(executor, lambda: False, GRACE)   # late valve commands of the window
+    if timing:
+        _spin_until(executor, lambda: probe.timing is not None and probe.timing[0] > end_ns,
+                    2.5)
+        if probe.timing is not None:
+            result['loop_timing'] = figures_from_status(probe.timing[1])
+    result['dead_processes'] = dead
+    result.update(_realtime_figures(probe, start_ns, end_ns, period))
+    result['final_position_m'] = probe.last_position
+    result['in_position'] = [{'t_s': (t - start_ns) * 1e-9, 'value': v}
+                             for t, v in probe.in_position if t >= start_ns]
+    rx = np.array([t for t in probe.state_rx if start_ns <= t <= end_ns], dtype=np.int64)
+    gaps = np.diff(rx) if rx.size > 1 else np.zeros(0, dtype=np.int64)
+    result['state_gaps'] = [{'from_s': (rx[i] - start_ns) * 1e-9, 'gap_s': gaps[i] * 1e-9}
+                            for i in np.flatnonzero(gaps > 0.3e9)]
+    result['window'] = {'start_ns': start_ns, 'end_ns': end_ns}
     return result
 
 
@@ -380,6 +461,205 @@ def _realtime_figures(probe, start_ns: int, end_ns: int, period: float) -> dict:
     }
 
 
+# --- real time, one host --------------------------------------------------------------------
+
+def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0.05,
+                     single_process: bool = False, raw: Path | None = None,
+                     record: bool = True, rt: str | None = None, period: float | None = None,
+                     intra_process: bool = True) -> dict:
+    """Start the suite in real time, command a move, measure the loop for ``duration`` s."""
+    import rclpy
+
+    from ..nodes._runtime import make_executor
+    from .bench_recorder import cpu_seconds
+    from .launcher import RunConfig, Suite
+    from .scenario import load_scenario
+
+    bag_root = Path(tempfile.mkdtemp(prefix='bench_bag_'))
+    config = RunConfig(scenario=load_scenario(scenario_name), mode='realtime', record=record,
+                       bag_dir=bag_root / 'bag' if record else None,
+                       single_process=single_process, realtime=rt,
+                       intra_process=intra_process,
+                       overrides=_period_overrides(period) if period else {})
+    suite = Suite(config)
+    period = _period(suite.params)
+    result: dict = {'mode': 'realtime', 'hosts': 1, 'rt': _rt_label(config.loop_rt),
+                    'duration_s': duration, 'period_s': period, 'goal_m': goal,
+                    'layout': ('composed' if single_process else 'separate processes')
+                    + (' + recorder' if record else ''), 'log_dir': str(suite.log_dir)}
+    rclpy.init(args=['bench'])
+    probe = executor = None
+    marks: dict = {}
+
+    def on_window(phase: str) -> None:
+        pids = {name: proc.pid for name, proc in suite.processes if proc.poll() is None}
+        marks[phase] = (time.monotonic(), {n: (cpu_seconds(p), _page_faults(p))
+                                           for n, p in pids.items()})
+    try:
+        suite.start()
+        suite.wait_for_nodes(40.0)
+        probe = _make_probe(config.namespace)
+        executor = make_executor()
+        executor.add_node(probe)
+        result.update(probe_session(probe, executor, [] if goal is None else [goal], duration,
+                                    period, on_window=on_window, alive=suite.check_alive))
+        if 'start' in marks and 'end' in marks:
+            (t0, before), (t1, after) = marks['start'], marks['end']
+            result['cpu_percent'] = {n: 100.0 * (after[n][0] - before[n][0]) / (t1 - t0)
+                                     for n in after if n in before}
+            result['page_faults'] = {n: after[n][1] - before[n][1] for n in after if n in before}
+        if raw is not None:
+            window = result['window']
+            np.savez(raw, start_ns=window['start_ns'], end_ns=window['end_ns'],
+                     meas=np.array(probe.meas, dtype=np.int64).reshape(-1, 2),
+                     valve=np.array(sorted(probe.valve.items()), dtype=np.int64).reshape(-1, 2))
+    except Exception as err:  # noqa: BLE001 - report it with the logs below
+        result['error'] = f'{err}\n{suite.log_tail(8)}'
+    finally:
+        if executor is not None and probe is not None:
+            executor.remove_node(probe)
+            executor.shutdown()
+            probe.destroy_node()
+        suite.stop()
+        rclpy.try_shutdown()
+    result['exit_codes'] = {name: proc.returncode for name, proc in suite.processes}
+    result['logs'] = scan_logs(suite.log_dir)
+    if record and goal is not None and 'error' not in result:
+        result['control'] = _control_figures(Path(config.bag_dir))
+    shutil.rmtree(bag_root, ignore_errors=True)
+    return result
+
+
+def measure_rates(scenario_name: str, rates: list[float], duration: float,
+                  rt: str | None = None) -> list[dict]:
+    """The composed loop holding at each rate (Hz): timing at the plant per rate."""
+    out = []
+    for rate in rates:
+        entry = measure_realtime(scenario_name, duration, goal=None, single_process=True,
+                                 record=True, rt=rt, period=1.0 / rate)
+        entry['rate_hz'] = rate
+        out.append(entry)
+    return out
+
+
+def highest_sustained_rate(entries: list[dict]) -> float | None:
+    """The highest rate whose p99 at the plant is below a quarter period with nothing
+    missed (None when no rate qualifies)."""
+    best = None
+    for e in entries:
+        timing = e.get('loop_timing') or {}
+        p99 = timing.get('latency', {}).get('p99_ms', math.nan)
+        if ('error' not in e and p99 < 0.25 * e['period_s'] * 1e3
+                and timing.get('missing_commands', 1) == 0
+                and timing.get('missed_periods', 1) == 0):
+            best = max(best or 0.0, e['rate_hz'])
+    return best
+
+
+# --- real time, two hosts --------------------------------------------------------------------
+
+def measure_two_hosts(scenario_name: str, duration: float, goal: float = 0.05,
+                      composed: bool = True, rt: str | None = None,
+                      domain_id: int | None = None) -> dict:
+    """The cabinet (loop) and the station (recorder, link watch, probe) in two network
+    namespaces joined by a veth pair; the probe's plant -> probe hop crosses the link."""
+    from . import two_hosts
+    result: dict = {'mode': 'realtime', 'hosts': 2, 'duration_s': duration, 'goal_m': goal,
+                    'layout': ('composed' if composed else 'separate processes')
+                    + ' + recorder on the station'}
+    reason = two_hosts.unavailable()
+    if reason:
+        result['skipped'] = reason
+        return result
+    from .launcher import LOOP_RT
+    from .scenario import load_scenario, run_params
+    result['rt'] = _rt_label(LOOP_RT if rt is None else rt)
+    result['period_s'] = _period(run_params(load_scenario(scenario_name)))
+    work = Path(tempfile.mkdtemp(prefix='bench_two_hosts_'))
+    log_dirs: dict[str, str] = {}
+    domain = int(domain_id if domain_id is not None else os.environ.get('ROS_DOMAIN_ID', 0))
+    up = [sys.executable, '-m', 'segment_lift_ros.tools.cli', 'up', '--mode', 'realtime',
+          '--scenario', scenario_name]
+    try:
+        with two_hosts.TwoHosts(domain) as net:
+            cabinet = net.spawn('cabinet', up + ['--host', 'cabinet']
+                                + (['--composed'] if composed else [])
+                                + (['--rt', rt] if rt is not None else []), work / 'cabinet.log')
+            station = net.spawn('station', up + ['--host', 'station', '--bag',
+                                                 str(work / 'station_bag')],
+                                work / 'station.log')
+            for name, proc in (('cabinet', cabinet), ('station', station)):
+                line = two_hosts.wait_for_line(work / f'{name}.log', 'suite up', 60.0, proc)
+                found = re.search(r'logs in (\S+?);', line)
+                if found:
+                    log_dirs[name] = found.group(1)
+            probe = net.spawn('station', [sys.executable, '-m', 'segment_lift_ros.tools.cli',
+                                          'bench', 'probe', '--goals', str(goal), '--duration',
+                                          str(duration), '--json', str(work / 'probe.json')],
+                              work / 'probe.log')
+            try:
+                probe.wait(duration + 120.0)
+            except subprocess.TimeoutExpired:
+                net.stop(probe)
+            net.stop(station)
+            net.stop(cabinet)
+        if (work / 'probe.json').exists():
+            result.update(json.loads((work / 'probe.json').read_text()))
+        else:
+            result['error'] = 'the probe wrote no figures:\n' + (work / 'probe.log').read_text(
+                errors='replace')[-3000:]
+        if 'error' not in result:
+            result['control'] = _control_figures(work / 'station_bag')
+        result['logs'] = {f'{host}/{node}': info for host, path in log_dirs.items()
+                          for node, info in scan_logs(Path(path)).items()}
+    except Exception as err:  # noqa: BLE001 - report and go on
+        result['error'] = str(err)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return result
+
+
+def probe_main(argv: list[str]) -> int:
+    """``segment-lift bench probe``: the real-time probe on its own (e.g. on the station),
+    printing each event as a JSON line and the figures to ``--json``."""
+    parser = argparse.ArgumentParser(prog='segment-lift bench probe')
+    parser.add_argument('--namespace', default='/lift')
+    parser.add_argument('--goals', default='0.05', help='comma-separated goals (m); "" = hold')
+    parser.add_argument('--duration', type=float, default=20.0,
+                        help='s measured after the last move command')
+    parser.add_argument('--settle', type=float, default=60.0,
+                        help='s to wait for each goal but the last')
+    parser.add_argument('--period', type=float, default=0.01)
+    parser.add_argument('--no-timing', action='store_true', help='no loop_timing expected')
+    parser.add_argument('--json', type=Path, default=None)
+    args = parser.parse_args(argv)
+    import rclpy
+
+    from ..nodes._runtime import make_executor
+    goals = [float(g) for g in args.goals.split(',') if g.strip()]
+    rclpy.init(args=['bench_probe'])
+    probe = _make_probe(args.namespace)
+    executor = make_executor()
+    executor.add_node(probe)
+
+    def emit(event: dict) -> None:
+        print('EVENT ' + json.dumps(event), flush=True)
+    try:
+        result = probe_session(probe, executor, goals, args.duration, args.period,
+                               settle=args.settle, timing=not args.no_timing, emit=emit)
+    except Exception as err:  # noqa: BLE001 - the figures say what failed
+        result = {'error': str(err)}
+    finally:
+        executor.remove_node(probe)
+        executor.shutdown()
+        probe.destroy_node()
+        rclpy.try_shutdown()
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2, default=str))
+    emit({'event': 'done', 'error': result.get('error', '')})
+    return 0 if 'error' not in result else 1
+
+
 # --- report -------------------------------------------------------------------------------
 
 def _fmt_logs(logs: dict) -> list[str]:
@@ -391,144 +671,330 @@ def _fmt_logs(logs: dict) -> list[str]:
     return lines
 
 
-def format_report(results: dict) -> str:
+def _num(value, digits: int = 2, width: int = 7) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return f'{"-":>{width}}'
+    return f'{value:{width}.{digits}f}'
+
+
+def summary_rows(results: dict) -> list[dict]:
+    """One row per measured mode: layout, hosts, rt, × real time, latency, misses."""
+    rows = []
+    for entry in (results.get('lockstep') or {}).values():
+        rows.append({'mode': 'lockstep', 'layout': entry.get('layout', ''), 'hosts': 1,
+                     'rt': entry.get('rt', ''), 'x_rt': entry.get('ring_sim_per_wall',
+                                                              entry.get('sim_per_wall')),
+                     'error': entry.get('error')})
+    realtime = list((results.get('realtime') or {}).values())
+    realtime += list((results.get('rt_variants') or {}).values())
+    if results.get('two_hosts'):
+        realtime.append(results['two_hosts'])
+    for entry in realtime:
+        timing = entry.get('loop_timing') or {}
+        lat = timing.get('latency') or {}
+        rows.append({'mode': 'real time', 'layout': entry.get('layout', ''),
+                     'hosts': entry.get('hosts', 1), 'rt': entry.get('rt', ''),
+                     'rate_hz': 1.0 / entry.get('period_s', 0.01),
+                     'median_ms': lat.get('p50_ms'), 'p99_ms': lat.get('p99_ms'),
+                     'max_ms': lat.get('max_ms'),
+                     'missing': timing.get('missing_commands'),
+                     'missed': timing.get('missed_periods'), 'late': timing.get('late_steps'),
+                     'probe': entry.get('latency') or {},
+                     'hop': entry.get('hop_plant_to_probe') or {},
+                     'error': entry.get('error') or entry.get('skipped')})
+    return rows
+
+
+def format_table(results: dict) -> list[str]:
+    rows = summary_rows(results)
+    if not rows:
+        return []
+    lines = ['summary (real time: measurement -> valve command at the plant, ms; probe = '
+             'the same seen one hop further; hop = plant -> probe)',
+             f'  {"mode":<10}{"layout":<40}{"hosts":>5}  {"real-time set-up":<30}{"x RT":>6}'
+             f'{"median":>8}{"p99":>7}{"max":>7}{"missing":>8}{"missed":>7}{"late":>5}'
+             f'   {"probe p99":>9}{"hop p50":>8}{"hop p99":>8}']
+    for r in rows:
+        head = f'  {r["mode"]:<10}{r["layout"][:39]:<40}{r["hosts"]:>5}  {r["rt"][:29]:<30}'
+        if r.get('error'):
+            lines.append(head + f'  {str(r["error"]).splitlines()[0][:70]}')
+            continue
+        if r['mode'] == 'lockstep':
+            lines.append(head + _num(r['x_rt'], 1, 6))
+            continue
+        lines.append(head + f'{"":>6}' + _num(r['median_ms'], 2, 8) + _num(r['p99_ms'], 2, 7)
+                     + _num(r['max_ms'], 1, 7)
+                     + f'{r["missing"] if r["missing"] is not None else "-":>8}'
+                     + f'{r["missed"] if r["missed"] is not None else "-":>7}'
+                     + f'{r["late"] if r["late"] is not None else "-":>5}'
+                     + '   ' + _num(r['probe'].get('p99_ms'), 2, 9)
+                     + _num(r['hop'].get('median_ms'), 2, 8) + _num(r['hop'].get('p99_ms'), 2, 8))
+    return lines
+
+
+def _format_lockstep(results: dict) -> list[str]:
     lines = []
     lock = results.get('lockstep')
-    if lock:
-        first = next(iter(lock.values()))
-        lines.append(f'lockstep, {results["scenario"]}: {first.get("sim_s", float("nan")):.1f} s '
-                     f'simulated, period {first.get("period_s", 0.01) * 1e3:.0f} ms')
-        lines.append(f'  {"layout":<20}{"wall s":>8}{"sim s/wall s":>14}{"steps/s":>9}'
-                     f'   | /clock from {STEADY_FROM:g} s sim:{"sim s/wall s":>13}{"steps/s":>9}'
-                     f'{"start-up s":>11}')
-        for entry in lock.values():
-            if 'error' in entry:
-                lines.append(f'  {entry["layout"]:<20}FAILED: {entry["error"].splitlines()[0]}')
-                continue
-            ring = '  (no monitor)'
-            if 'ring_sim_per_wall' in entry:
-                ring = (f'{entry["ring_sim_per_wall"]:13.2f}{entry["ring_steps_per_s"]:9.0f}'
-                        f'{entry["startup_s"]:11.2f}')
-            lines.append(f'  {entry["layout"]:<20}{entry["wall_s"]:8.2f}'
-                         f'{entry["sim_per_wall"]:14.2f}{entry["steps_per_s"]:9.0f}'
-                         f'   | {"":21}{ring}')
-            if entry.get('sim_at_nodes_up_s', 0.0) > 0.05:
-                lines.append(f'    the plant was already at ~{entry["sim_at_nodes_up_s"]:.1f} s '
-                             'when the launcher saw every node: the nodes-up figure overstates '
-                             'the speed; the /clock figure holds')
-            for step in entry.get('late_script_steps', []):
-                lines.append(f'    script step {step["action"]} sent at {step["sent_s"]:.2f} s '
-                             f'sim for {step["due_s"]:.2f} s: this run did not follow the script')
-            if entry.get('refusals'):
-                lines.append(f'    refusals: {entry["refusals"]}')
-            codes = entry.get('exit_codes', {})
-            if any(code != 0 for code in codes.values()):
-                lines.append(f'    exit codes after stop: {codes}')
-            lines += _fmt_logs(entry.get('logs', {}))
-    rt = results.get('realtime')
-    if rt:
-        lines.append(f'real time, {results["scenario"]}: {1 / rt["period_s"]:.0f} Hz, '
-                     f'{rt["duration_s"]:.1f} s window from the move command, {rt["layout"]}')
-        if 'error' in rt:
-            lines.append(f'  FAILED: {rt["error"]}')
-        else:
-            lat, hop = rt['latency'], rt['hop_plant_to_probe']
-            lines += [
-                f'  enable                  {"ok" if rt["enable"]["success"] else "REFUSED"}: '
-                f'{rt["enable"]["message"]}',
-                f'  measurements            {rt["measurements"]} of {rt["expected_measurements"]} '
-                f'expected ({rt["measurement_rate_hz"]:.1f} Hz)',
-                f'  meas -> valve latency   median {lat["median_ms"]:.2f} ms, '
-                f'p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms; '
-                f'later than one period {100 * rt["late_fraction"]:.2f} %',
-                f'  plant -> probe hop      median {hop["median_ms"]:.2f} ms, '
-                f'p99 {hop["p99_ms"]:.2f} ms, max {hop["max_ms"]:.1f} ms',
-                f'  no valve command        {100 * rt["no_valve_command_fraction"]:.2f} % '
-                f'({rt["no_valve_command"]} of {rt["measurements"]}, in '
-                f'{rt["no_valve_command_runs"]} runs, longest '
-                f'{rt["no_valve_command_longest_run"]});'
-                f' commands without a received measurement {rt["valve_without_measurement"]},'
-                f' repeats {rt["valve_repeats"]}',
-                f'  missed periods          {rt["missed_periods"]} gaps > '
-                f'{GAP_FACTOR * rt["period_s"] * 1e3:.0f} ms ({rt["missed_periods_lost_ticks"]} '
-                f'ticks lost), worst gap {rt["worst_gap_ms"]:.1f} ms',
-                '  lift_manager states     ' + ' -> '.join(
-                    f'{s["state"]} ({s["t_s"]:+.2f} s)' for s in rt['states']),
-            ]
-            for s in rt['states']:
-                if s['state'] in ('FAULT', 'ESTOP'):
-                    lines.append(f'    {s["state"]}: {s["message"]}')
-            pos = rt.get('final_position_m')
-            if pos:
-                lines.append(f'  final position          left {pos[0]:.4f} m, right '
-                             f'{pos[1]:.4f} m (goal {rt["goal_m"]:.3f} m)')
+    if not lock:
+        return lines
+    first = next(iter(lock.values()))
+    lines.append(f'lockstep, {results["scenario"]}: {first.get("sim_s", float("nan")):.1f} s '
+                 f'simulated, period {first.get("period_s", 0.01) * 1e3:.0f} ms')
+    lines.append(f'  {"layout":<22}{"rt":<24}{"wall s":>8}{"sim s/wall s":>14}{"steps/s":>9}'
+                 f'   | /clock from {STEADY_FROM:g} s sim:{"sim s/wall s":>13}{"steps/s":>9}'
+                 f'{"start-up s":>11}')
+    for entry in lock.values():
+        head = f'  {entry["layout"]:<22}{entry.get("rt", ""):<24}'
+        if 'error' in entry:
+            lines.append(head + f'FAILED: {entry["error"].splitlines()[0]}')
+            continue
+        ring = '  (no monitor)'
+        if 'ring_sim_per_wall' in entry:
+            ring = (f'{entry["ring_sim_per_wall"]:13.2f}{entry["ring_steps_per_s"]:9.0f}'
+                    f'{entry["startup_s"]:11.2f}')
+        lines.append(head + f'{entry["wall_s"]:8.2f}{entry["sim_per_wall"]:14.2f}'
+                     f'{entry["steps_per_s"]:9.0f}   | {"":21}{ring}')
+        if entry.get('sim_at_nodes_up_s', 0.0) > 0.05:
+            lines.append(f'    the plant was already at ~{entry["sim_at_nodes_up_s"]:.1f} s '
+                         'when the launcher saw every node: the nodes-up figure overstates '
+                         'the speed; the /clock figure holds')
+        for step in entry.get('late_script_steps', []):
+            lines.append(f'    script step {step["action"]} sent at {step["sent_s"]:.2f} s '
+                         f'sim for {step["due_s"]:.2f} s: this run did not follow the script')
+        if entry.get('refusals'):
+            lines.append(f'    refusals: {entry["refusals"]}')
+        codes = entry.get('exit_codes', {})
+        if any(code != 0 for code in codes.values()):
+            lines.append(f'    exit codes after stop: {codes}')
+        lines += _fmt_logs(entry.get('logs', {}))
+    return lines
+
+
+def _format_realtime(title: str, rt: dict) -> list[str]:
+    lines = [f'{title}: {1 / rt.get("period_s", 0.01):.0f} Hz, {rt.get("duration_s", 0):.1f} s '
+             f'window from the move command, {rt.get("layout", "")}, hosts {rt.get("hosts", 1)}, '
+             f'real-time set-up {rt.get("rt", "")}']
+    if 'skipped' in rt:
+        return lines + [f'  skipped: {rt["skipped"]}']
+    if 'error' in rt:
+        lines.append(f'  FAILED: {rt["error"]}')
+    else:
+        lat, hop = rt['latency'], rt['hop_plant_to_probe']
+        timing = rt.get('loop_timing')
+        if timing:
+            t = timing['latency']
+            lines.append(f'  at the plant            median {t["p50_ms"]:.2f} ms, p99 '
+                         f'{t["p99_ms"]:.2f} ms, max {t["max_ms"]:.2f} ms ({t["n"]} commands); '
+                         f'missing commands {timing["missing_commands"]}, late commands '
+                         f'{timing["late_commands"]}, missed periods '
+                         f'{timing["missed_periods"]}, late steps {timing["late_steps"]} '
+                         f'(max lateness {timing["max_lateness_ms"]:.2f} ms), worst gap '
+                         f'{timing["worst_gap_ms"]:.1f} ms; gc collections '
+                         f'{timing["gc_collections"]} (max pause '
+                         f'{timing["gc_max_pause_ms"]:.2f} ms)')
+        lines += [
+            f'  enable                  {"ok" if rt["enable"]["success"] else "REFUSED"}: '
+            f'{rt["enable"]["message"]}',
+            f'  measurements            {rt["measurements"]} of {rt["expected_measurements"]} '
+            f'expected ({rt["measurement_rate_hz"]:.1f} Hz)',
+            f'  at the probe            median {lat["median_ms"]:.2f} ms, '
+            f'p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms; '
+            f'later than one period {100 * rt["late_fraction"]:.2f} %',
+            f'  plant -> probe hop      median {hop["median_ms"]:.2f} ms, '
+            f'p99 {hop["p99_ms"]:.2f} ms, max {hop["max_ms"]:.1f} ms',
+            f'  no valve command        {100 * rt["no_valve_command_fraction"]:.2f} % '
+            f'({rt["no_valve_command"]} of {rt["measurements"]}, in '
+            f'{rt["no_valve_command_runs"]} runs, longest '
+            f'{rt["no_valve_command_longest_run"]}) at the probe;'
+            f' commands without a received measurement {rt["valve_without_measurement"]},'
+            f' repeats {rt["valve_repeats"]}',
+            f'  missed periods          {rt["missed_periods"]} gaps > '
+            f'{GAP_FACTOR * rt["period_s"] * 1e3:.0f} ms ({rt["missed_periods_lost_ticks"]} '
+            f'ticks lost), worst gap {rt["worst_gap_ms"]:.1f} ms (probe)',
+            '  lift_manager states     ' + ' -> '.join(
+                f'{s["state"]} ({s["t_s"]:+.2f} s)' for s in rt['states']),
+        ]
+        for s in rt['states']:
+            if s['state'] in ('FAULT', 'ESTOP'):
+                lines.append(f'    {s["state"]}: {s["message"]}')
+        pos = rt.get('final_position_m')
+        if pos and rt.get('goal_m') is not None:
+            lines.append(f'  final position          left {pos[0]:.4f} m, right '
+                         f'{pos[1]:.4f} m (goal {rt["goal_m"]:.3f} m)')
+        control = rt.get('control') or {}
+        if control.get('motions'):
+            ess = control.get('steady_state_error_m') or [math.nan, math.nan]
+            lines.append(f'  control (bag)           e_ss {1e3 * max(ess):.3f} mm, sync max '
+                         f'{1e3 * (control.get("sync_max_m") or math.nan):.3f} mm, final '
+                         f'{1e3 * max(control.get("final_error_m") or [math.nan]):.3f} mm')
+        elif control:
+            lines.append(f'  control (bag)           {control}')
+        if rt.get('cpu_percent'):
             lines.append('  CPU (% of one core)     ' + ', '.join(
                 f'{name} {value:.0f}' for name, value in rt['cpu_percent'].items()))
-            if rt['dead_processes']:
-                lines.append(f'  DIED during the window: {rt["dead_processes"]}')
-        codes = rt.get('exit_codes', {})
-        if any(code != 0 for code in codes.values()):
-            lines.append(f'  exit codes after stop   {codes}')
-        if rt.get('logs'):
-            lines.append('  node logs with warnings/errors:')
-            lines += _fmt_logs(rt['logs'])
+        if rt.get('page_faults'):
+            lines.append('  page faults (window)    ' + ', '.join(
+                f'{name} {value}' for name, value in rt['page_faults'].items()))
+        if rt.get('dead_processes'):
+            lines.append(f'  DIED during the window: {rt["dead_processes"]}')
+    codes = rt.get('exit_codes', {})
+    if any(code != 0 for code in codes.values()):
+        lines.append(f'  exit codes after stop   {codes}')
+    if rt.get('logs'):
+        lines.append('  node logs with warnings/errors:')
+        lines += _fmt_logs(rt['logs'])
+    if rt.get('log_dir'):
         lines.append(f'  logs: {rt["log_dir"]}')
+    return lines
+
+
+def format_report(results: dict) -> str:
+    lines = format_table(results)
+    if lines:
+        lines.append('')
+    lines += _format_lockstep(results)
+    for key, entry in (results.get('realtime') or {}).items():
+        lines += _format_realtime(f'real time ({key}), {results["scenario"]}', entry)
+    for key, entry in (results.get('rt_variants') or {}).items():
+        lines += _format_realtime(f'real-time set-up {key}', entry)
+    if results.get('two_hosts'):
+        lines += _format_realtime('two hosts', results['two_hosts'])
+    rates = results.get('rates')
+    if rates:
+        lines.append('loop rates, composed, holding (at the plant):')
+        for e in rates:
+            t = (e.get('loop_timing') or {}).get('latency') or {}
+            timing = e.get('loop_timing') or {}
+            head = f'  {e["rate_hz"]:6.0f} Hz  period/4 {e["period_s"] * 250:.2f} ms  '
+            if 'error' in e:
+                lines.append(head + f'FAILED: {e["error"].splitlines()[0]}')
+                continue
+            lines.append(head + f'median {_num(t.get("p50_ms"))} ms  p99 '
+                         f'{_num(t.get("p99_ms"))} ms  max {_num(t.get("max_ms"), 1)} ms  '
+                         f'missing {timing.get("missing_commands")}  missed '
+                         f'{timing.get("missed_periods")}  late {timing.get("late_steps")}')
+        best = highest_sustained_rate(rates)
+        lines.append(f'  highest rate with p99 below a quarter period and nothing missed: '
+                     f'{best:.0f} Hz' if best else '  no rate met p99 < period/4 with nothing '
+                     'missed')
     return '\n'.join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == 'probe':
+        return probe_main(argv[1:])
+    from .launcher import LOOP_RT
     parser = argparse.ArgumentParser(prog='segment-lift bench', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--scenario', default='bench_loaded', help='scenario name or YAML path')
+    parser.add_argument('--parts', default=','.join(PARTS),
+                        help=f'comma-separated parts to run, of {", ".join(PARTS)}')
     parser.add_argument('--duration', type=float, default=20.0,
                         help='real-time measurement window after the move command (s)')
     parser.add_argument('--goal', type=float, default=0.05,
                         help='real-time move: goal position of both cylinders (m)')
+    parser.add_argument('--rt', default=LOOP_RT,
+                        help=f"real-time set-up of the loop processes (default '{LOOP_RT}'; "
+                        "'off' = none)")
+    parser.add_argument('--rates', default='100,200,400,1000',
+                        help='loop rates (Hz) of the rate sweep')
+    parser.add_argument('--rates-duration', type=float, default=10.0,
+                        help='s held at each rate of the sweep')
+    parser.add_argument('--rt-variants', action='store_true',
+                        help='also the composed real-time run once per real-time set-up '
+                        f'({"; ".join(RT_VARIANTS)})')
     parser.add_argument('--skip-lockstep', action='store_true')
     parser.add_argument('--skip-realtime', action='store_true')
     parser.add_argument('--realtime-single-process', action='store_true',
-                        help='real-time part with all nodes in one process')
+                        help='real-time part: the composed suite only')
     parser.add_argument('--no-clock-monitor', action='store_true',
                         help='lockstep: no /clock monitor (no first-/clock ring rate)')
     parser.add_argument('--json', type=Path, default=None, help='write the figures as JSON')
     parser.add_argument('--raw', type=Path, default=None,
-                        help='real time: save (stamp, receive) ns of every measurement and '
-                        'valve command as .npz (arrays meas, valve, start_ns, end_ns)')
+                        help='real time (composed): save (stamp, receive) ns of every '
+                        'measurement and valve command as .npz (arrays meas, valve, start_ns, '
+                        'end_ns)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID for this run (default: the environment\'s)')
     args = parser.parse_args(argv)
     if args.duration <= 0:
         parser.error('--duration must be > 0')
+    parts = {p.strip() for p in args.parts.split(',') if p.strip()}
+    unknown = parts - set(PARTS)
+    if unknown:
+        parser.error(f'unknown parts {sorted(unknown)}')
+    if args.skip_lockstep:
+        parts.discard('lockstep')
+    if args.skip_realtime:
+        parts -= {'realtime', 'two-hosts', 'rates'}
+    rt = '' if args.rt.lower() in ('off', 'none', '') else args.rt
     if args.domain_id is not None:
         os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     results: dict = {'scenario': args.scenario, 'domain_id': os.environ.get('ROS_DOMAIN_ID', '0'),
-                     'cpus': os.cpu_count(), 'loadavg_before': list(os.getloadavg())}
+                     'cpus': os.cpu_count(), 'loadavg_before': list(os.getloadavg()),
+                     'rt': _rt_label(rt)}
     status = 0
-    if not args.skip_lockstep:
-        results['lockstep'] = {}
-        for key, single in (('separate', False), ('single', True)):
-            try:
-                results['lockstep'][key] = measure_lockstep(args.scenario, single,
-                                                            not args.no_clock_monitor)
-            except Exception as err:  # noqa: BLE001 - report and go on with the next part
-                results['lockstep'][key] = {'layout': 'one process' if single else
-                                            'separate processes', 'error': str(err)}
-                status = 1
-    if not args.skip_realtime:
+
+    def attempt(store: dict, key: str, run, fallback: dict) -> None:
+        nonlocal status
         try:
-            results['realtime'] = measure_realtime(args.scenario, args.duration, args.goal,
-                                                   args.realtime_single_process, args.raw)
-        except Exception as err:  # noqa: BLE001
-            results['realtime'] = {'error': str(err), 'period_s': 0.01,
-                                   'duration_s': args.duration, 'layout': '', 'log_dir': ''}
+            store[key] = run()
+        except Exception as err:  # noqa: BLE001 - report and go on with the next part
+            store[key] = {**fallback, 'error': str(err)}
             status = 1
+        if 'error' in store[key]:
+            status = 1
+
+    if 'lockstep' in parts:
+        results['lockstep'] = {}
+        for single in (False, True):
+            for spec in ('', rt) if rt else ('',):
+                key = f'{"composed" if single else "separate"}{"_rt" if spec else ""}'
+                attempt(results['lockstep'], key,
+                        lambda: measure_lockstep(args.scenario, single,
+                                                 not args.no_clock_monitor, spec),
+                        {'layout': 'composed' if single else 'separate processes',
+                         'rt': _rt_label(spec)})
+    if 'realtime' in parts:
+        results['realtime'] = {}
+        layouts = (True,) if args.realtime_single_process else (False, True)
+        for single in layouts:
+            key = 'composed' if single else 'separate'
+            attempt(results['realtime'], key,
+                    lambda: measure_realtime(args.scenario, args.duration, args.goal, single,
+                                             args.raw if single else None, rt=rt),
+                    {'layout': key, 'period_s': 0.01, 'duration_s': args.duration})
+    if args.rt_variants:
+        results['rt_variants'] = {}
+        for spec in RT_VARIANTS:
+            attempt(results['rt_variants'], spec,
+                    lambda: measure_realtime(args.scenario, args.duration, args.goal, True,
+                                             rt=spec),
+                    {'layout': 'composed', 'period_s': 0.01, 'duration_s': args.duration})
+    if 'two-hosts' in parts:
+        holder: dict = {}
+        attempt(holder, 'two_hosts',
+                lambda: measure_two_hosts(args.scenario, args.duration, args.goal, True, rt),
+                {'layout': 'composed', 'hosts': 2, 'period_s': 0.01,
+                 'duration_s': args.duration})
+        results['two_hosts'] = holder['two_hosts']
+    if 'rates' in parts:
+        rates = [float(r) for r in args.rates.split(',') if r.strip()]
+        try:
+            results['rates'] = measure_rates(args.scenario, rates, args.rates_duration, rt)
+        except Exception as err:  # noqa: BLE001
+            results['rates'] = [{'rate_hz': 0.0, 'period_s': 0.01, 'error': str(err)}]
+            status = 1
+        results['highest_sustained_rate_hz'] = highest_sustained_rate(results['rates'])
     results['loadavg_after'] = list(os.getloadavg())
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2, default=str))
     print(format_report(results))
     print(f'load average before {results["loadavg_before"][0]:.2f}, after '
           f'{results["loadavg_after"][0]:.2f} ({results["cpus"]} CPUs)')
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2, default=str))
         print(f'figures written to {args.json}')
     return status

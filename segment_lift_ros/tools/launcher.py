@@ -1,13 +1,32 @@
 """The suite launcher: every node as its own process (or all in one), a scenario, a bag.
 
     segment-lift demo [--scenario bench_loaded] [--single-process] [--no-record] [--seed N]
-    segment-lift up   [--scenario bench_loaded] [--mode lockstep|realtime] [--single-process]
+    segment-lift up   [--scenario bench_loaded] [--mode lockstep|realtime] [--composed]
+                      [--host all|cabinet|station] [--rt SPEC|off] [--identifier]
 
 ``demo`` starts the suite in lockstep with the scenario's configuration, records the run
 to ``bags/<date>_<scenario>/`` (recorder node), lets the example orchestrator command the
 scenario over the topics, stops every process cleanly when the script ends, and analyses
 the bag (metrics table, JSON, plots). ``up`` starts the suite and keeps it running until
 Ctrl-C (command it with ``segment-lift orchestrate`` or any orchestrator).
+
+``--composed`` (= ``--single-process``): the loop nodes as separate nodes in one process,
+handing messages over in-process (``tools.single_process``). ``--host`` splits the suite
+over two computers: ``cabinet`` runs the loop (plant or machine driver, filter, lift
+manager, both controllers, synchroniser; records only with ``--record``), ``station`` the
+recorder, ``link_watch`` and with ``--identifier`` the identifier (the orchestrator
+commands from there too); ``all`` (default) is both on one computer.
+
+Real time: every loop process gets the real-time set-up ``--rt`` (``SEGMENT_LIFT_RT``,
+``nodes._realtime``; default ``LOOP_RT``: SCHED_FIFO above ordinary work, frozen gc), the
+station processes ``STATION_RT`` (FIFO below the loop), and the plant's process hosts the
+``loop_timing`` monitor (``tools.loop_timing``). Lockstep runs without it unless ``--rt``.
+
+``up`` degrades instead of dying: a recorder, identifier or link watch that exits is
+restarted (at most ``--restarts`` times; the recorder into a new bag ``<bag>-2``, ...,
+and in lockstep the plant stops pacing itself on the dead recorder first), a loop process
+that exits is reported with its log tail while everything else keeps running (the lift
+manager faults on the missing loop output and holds); the suite stops on Ctrl-C.
 
 Each node is started exactly as a user would with ``ros2 run``:
 ``<exe> --ros-args -r __ns:=/lift [-r __node:=smc_left] --params-file <run params>
@@ -26,6 +45,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import yaml
 
@@ -42,6 +62,12 @@ LOOP_NODES = (
     ('synchroniser', 'synchroniser', []),
 )
 
+
+STATION_NODES = ('recorder', 'identifier', 'link_watch')
+RESTARTABLE = STATION_NODES          # what `up` restarts; a loop process is only reported
+LOOP_RT = 'priority=80,gc=freeze'    # real-time set-up of every loop process (real time)
+STATION_RT = 'priority=40'           # recorder, identifier, link watch: FIFO below the loop
+PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder has died
 
 # What the recorder must have subscribed before a lockstep run is released.
 RECORDED_LOOP_TOPICS = (contract.PLANT_DISPLACEMENT, 'plant/true_displacement',
@@ -63,17 +89,49 @@ class RunConfig:
     overrides: dict = field(default_factory=dict)
     log_dir: Path | None = None
     with_identifier: bool = False
+    host: str = 'all'                  # 'all' | 'cabinet' (the loop) | 'station'
+    realtime: str | None = None        # SEGMENT_LIFT_RT of the loop processes; None: LOOP_RT
+                                       # in real time, none in lockstep; '' = off
+    intra_process: bool = True         # composed: hand messages over in-process
+    loop_timing: bool | None = None    # the loop_timing monitor (default: in real time)
+    restarts: int = 3                  # up: restarts of a station process
+
+    @property
+    def loop_rt(self) -> str:
+        if self.realtime is not None:
+            return '' if self.realtime.lower() in ('', 'off', 'none') else self.realtime
+        return LOOP_RT if self.mode == 'realtime' else ''
+
+    @property
+    def has_loop(self) -> bool:
+        return self.host in ('all', 'cabinet')
+
+    @property
+    def has_station(self) -> bool:
+        return self.host in ('all', 'station')
+
+    @property
+    def timing_monitor(self) -> bool:
+        wanted = self.mode == 'realtime' if self.loop_timing is None else self.loop_timing
+        return wanted and self.mode == 'realtime' and self.has_loop
 
 
 class Suite:
-    """Starts and stops the node processes of one run."""
+    """Starts, watches and stops the node processes of one run."""
 
     def __init__(self, config: RunConfig) -> None:
+        if config.host not in ('all', 'cabinet', 'station'):
+            raise ValueError(f"host must be all, cabinet or station, got {config.host!r}")
         self.config = config
         self.processes: list[tuple[str, subprocess.Popen]] = []
         # time.monotonic() when run() saw every node up / the script end (benchmark hook).
         self.nodes_up_at: float | None = None
         self.script_done_at: float | None = None
+        self.restarts: dict[str, int] = {}
+        self.bags: list[Path] = []               # every bag the recorder(s) were given
+        self.events: list[str] = []              # what supervise() saw and did
+        self._argv: dict[str, tuple[list[str], dict[str, str]]] = {}
+        self._handled: set[int] = set()          # pids whose exit supervise() has handled
         overrides = dict(config.overrides)
         plant = dict(overrides.get('plant', {}))
         plant['mode'] = config.mode
@@ -97,7 +155,10 @@ class Suite:
         self.method = str(node_params(self.params, 'synchroniser').get('method', 'proposed_dz'))
         if config.record and config.bag_dir is None:
             stamp = dt.datetime.now().strftime('%Y%m%d-%H%M%S')
-            config.bag_dir = Path('bags') / f'{stamp}_{config.scenario.name}_{self.method}'
+            where = '' if config.host == 'all' else f'_{config.host}'
+            config.bag_dir = Path('bags') / f'{stamp}_{config.scenario.name}_{self.method}{where}'
+
+    # --- starting -------------------------------------------------------------------------
 
     def _ros_args(self, extra: list[str], sim: bool) -> list[str]:
         args = ['--ros-args', '-r', f'__ns:={self.config.namespace}', '--params-file',
@@ -106,51 +167,101 @@ class Suite:
             args += ['-p', 'use_sim_time:=true']
         return args
 
-    def _spawn(self, name: str, argv: list[str]) -> None:
-        log = open(self.log_dir / f'{name}.log', 'w')
+    def _spawn(self, name: str, argv: list[str], rt: str = '') -> None:
         env = dict(os.environ, PYTHONUNBUFFERED='1')
+        env.pop('SEGMENT_LIFT_RT', None)
+        if rt:
+            env['SEGMENT_LIFT_RT'] = rt
+        self._argv[name] = (argv, env)
+        restarts = self.restarts.get(name, 0)
+        log = open(self.log_dir / (f'{name}.log' if not restarts else f'{name}.{restarts}.log'),
+                   'w')
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
                                 start_new_session=True)
-        self.processes.append((name, proc))
+        self.processes = [(n, p) for n, p in self.processes if n != name] + [(name, proc)]
+
+    @property
+    def loop_names(self) -> list[str]:
+        """The loop node names this suite runs (``loop_timing`` with them in real time)."""
+        if not self.config.has_loop:
+            return []
+        names = [n for n, _, _ in LOOP_NODES]
+        return names + (['loop_timing'] if self.config.timing_monitor else [])
+
+    @property
+    def station_names(self) -> list[str]:
+        config, names = self.config, []
+        if config.record:
+            names.append('recorder')
+        if config.with_identifier or config.scenario.extra.get('identifier'):
+            names.append('identifier')
+        if config.host == 'station':
+            names.append('link_watch')
+        return names
+
+    @property
+    def station_rt(self) -> str:
+        return STATION_RT if self.config.loop_rt else ''
 
     def start(self) -> None:
-        sim = self.config.mode == 'lockstep'
-        nodes = list(LOOP_NODES)
-        if self.config.with_identifier or self.config.scenario.extra.get('identifier'):
-            nodes.append(('identifier', 'identifier', []))
-        if self.config.record:
+        config = self.config
+        sim = config.mode == 'lockstep'
+        if 'recorder' in self.station_names:
             self._start_recorder(sim)
-        if self.config.single_process:
-            names = ','.join(n for n, _, _ in nodes)
+        if config.has_loop and config.single_process:
+            names = ','.join(self.loop_names)
             self._spawn('suite', [sys.executable, '-m', 'segment_lift_ros.tools.single_process',
-                                  '--nodes', names] + self._ros_args([], False)
-                        + (['-p', 'use_sim_time:=true'] if sim else []))
-        else:
-            for name, module, extra in nodes:
+                                  '--nodes', names]
+                        + ([] if config.intra_process else ['--no-intra-process'])
+                        + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
+                        config.loop_rt)
+        elif config.has_loop:
+            for name, module, extra in LOOP_NODES:
                 node_sim = sim and name != 'plant'
-                self._spawn(name, [sys.executable, '-m', f'segment_lift_ros.nodes.{module}']
-                            + self._ros_args(extra, node_sim))
+                if name == 'plant' and config.timing_monitor:
+                    # the monitor hears the valve command where the plant does
+                    argv = [sys.executable, '-m', 'segment_lift_ros.tools.single_process',
+                            '--nodes', 'plant,loop_timing']
+                else:
+                    argv = [sys.executable, '-m', f'segment_lift_ros.nodes.{module}']
+                self._spawn(name, argv + self._ros_args(extra, node_sim), config.loop_rt)
+        for name in self.station_names:
+            if name == 'identifier':
+                self._spawn(name, [sys.executable, '-m', 'segment_lift_ros.nodes.identifier']
+                            + self._ros_args([], sim), self.station_rt)
+            elif name == 'link_watch':
+                self._spawn(name, [sys.executable, '-m', 'segment_lift_ros.tools.link_watch']
+                            + self._ros_args([], False), self.station_rt)
 
-    def _start_recorder(self, sim: bool) -> None:
-        bag = Path(self.config.bag_dir)
+    def _start_recorder(self, sim: bool, bag: Path | None = None) -> None:
+        bag = Path(bag or self.config.bag_dir)
         bag.parent.mkdir(parents=True, exist_ok=True)
+        self.bags.append(bag)
         extra = ['-p', f'output_dir:={bag.resolve()}', '-p', f'scenario:={self.config.scenario.name}',
                  '-p', f"params_files:=['{self.params_path}']",
-                 '-p', f"custom_data:=['method={self.method}','mode={self.config.mode}']"]
+                 '-p', f"custom_data:=['method={self.method}','mode={self.config.mode}',"
+                 f"'host={self.config.host}']"]
         if self.config.scenario.path:      # an in-memory scenario has no file to embed
             extra += ['-p', f'scenario_file:={self.config.scenario.path}']
         self._spawn('recorder', [sys.executable, '-m', 'segment_lift_ros.nodes.recorder']
-                    + self._ros_args(extra, sim))
+                    + self._ros_args(extra, sim), self.station_rt)
+
+    # --- watching -------------------------------------------------------------------------
+
+    def pid(self, name: str) -> int | None:
+        return next((proc.pid for n, proc in self.processes if n == name), None)
 
     def check_alive(self) -> list[str]:
         return [name for name, proc in self.processes if proc.poll() is not None]
 
+    def expected_nodes(self) -> set[str]:
+        """Node names this suite puts in the graph."""
+        return set(self.loop_names) | set(self.station_names)
+
     def wait_for_nodes(self, timeout: float = 30.0) -> None:
         """Block until every node is visible in the ROS graph (or raise with the logs' tail)."""
         import rclpy
-        expected = {n for n, _, _ in LOOP_NODES}
-        if self.config.record:
-            expected.add('recorder')
+        expected = self.expected_nodes()
         probe = rclpy.create_node('launcher_probe')
         try:
             deadline = time.monotonic() + timeout
@@ -167,12 +278,92 @@ class Suite:
         finally:
             probe.destroy_node()
 
-    def log_tail(self, lines: int = 15) -> str:
+    def log_tail(self, lines: int = 15, names: list[str] | None = None) -> str:
         out = []
         for path in sorted(self.log_dir.glob('*.log')):
+            if names is not None and path.name.split('.')[0] not in names:
+                continue
             text = path.read_text(errors='replace').splitlines()[-lines:]
             out.append(f'--- {path.name}\n' + '\n'.join(text))
         return '\n'.join(out)
+
+    def supervise_once(self, report: Callable[[str], None] = print) -> list[str]:
+        """Handle every process that exited since the last call: restart a station process
+        (bounded), report a loop process. Returns the messages it reported."""
+        said = []
+        for name, proc in list(self.processes):
+            if proc.poll() is None or proc.pid in self._handled:
+                continue
+            self._handled.add(proc.pid)
+            code = proc.returncode
+            if name in RESTARTABLE and self.restarts.get(name, 0) < self.config.restarts:
+                said.append(self._restart(name, code))
+            elif name in RESTARTABLE:
+                said.append(f'{name} exited (code {code}) and was restarted '
+                            f'{self.restarts.get(name, 0)} times already: not restarted; '
+                            'the loop keeps running without it')
+            else:
+                what = ('the composed loop process' if name == 'suite'
+                        else f'loop node {name}')
+                said.append(f'{what} exited (code {code}): the loop is broken there; the lift '
+                            'manager faults on the missing loop output and holds; every other '
+                            'process keeps running (Ctrl-C stops the suite)\n'
+                            + self.log_tail(8, [name]))
+        for text in said:
+            self.events.append(text)
+            report(f'[{time.strftime("%H:%M:%S")}] {text}')
+        return said
+
+    def _restart(self, name: str, code: int | None) -> str:
+        self.restarts[name] = self.restarts.get(name, 0) + 1
+        count = self.restarts[name]
+        if name != 'recorder':
+            argv, env = self._argv[name]
+            self._spawn(name, argv, env.get('SEGMENT_LIFT_RT', ''))
+            return (f'{name} exited (code {code}): restarted ({count}/{self.config.restarts}) '
+                    f'as pid {self.pid(name)}')
+        note = ''
+        if self.config.mode == 'lockstep' and self.config.has_loop:
+            note = '; ' + self._release_pace()
+        base = Path(self.config.bag_dir)
+        bag = base.with_name(f'{base.name}-{count + 1}')
+        self._start_recorder(self.config.mode == 'lockstep', bag)
+        return (f'recorder exited (code {code}): restarted ({count}/{self.config.restarts}) '
+                f'as pid {self.pid(name)} into a new bag {bag}{note}')
+
+    def _release_pace(self) -> str:
+        """Lockstep: the plant waits for the recorder's acknowledgements; with the recorder
+        dead it would wait for ever, so let it run ahead (pace_lag to its maximum)."""
+        import rclpy
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+        if not rclpy.ok():
+            return 'plant pacing left as it is (no ROS context in the launcher)'
+        node = rclpy.create_node('launcher_pace')
+        try:
+            client = AsyncParameterClient(node, f'{self.config.namespace.rstrip("/")}/plant')
+            if not client.wait_for_services(3.0):
+                return 'plant parameter service not reachable: pacing left as it is'
+            future = client.set_parameters([Parameter('pace_lag', value=PACE_RELEASED)])
+            rclpy.spin_until_future_complete(node, future, timeout_sec=3.0)
+            ok = future.done() and all(r.successful for r in future.result().results)
+            return ('plant no longer waits for the recorder (pace_lag '
+                    f'{PACE_RELEASED})' if ok else 'plant refused the pace_lag change')
+        finally:
+            node.destroy_node()
+
+    def supervise(self, poll: float = 0.2, report: Callable[[str], None] = print,
+                  should_stop: Callable[[], bool] = lambda: False) -> int:
+        """Keep the suite up until ``should_stop()`` or every process has exited (1)."""
+        while not should_stop():
+            self.supervise_once(report)
+            if all(proc.poll() is not None for _, proc in self.processes):
+                report('every process of the suite has exited')
+                return 1
+            time.sleep(poll)
+        return 0
+
+    # --- stopping -------------------------------------------------------------------------
 
     def stop(self, timeout: float = 10.0) -> None:
         """Stop the loop processes first and the recorder only once they have exited, so the
@@ -200,13 +391,22 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--scenario', default='bench_loaded', help='scenario name or YAML path')
     parser.add_argument('--namespace', default=contract.DEFAULT_NAMESPACE)
-    parser.add_argument('--single-process', action='store_true',
-                        help='run all nodes in one process on one EventsExecutor')
+    parser.add_argument('--single-process', '--composed', dest='single_process',
+                        action='store_true',
+                        help='the loop nodes as separate nodes in one process (composed)')
+    parser.add_argument('--no-intra-process', action='store_true',
+                        help='composed: every hop through DDS (no in-process hand-over)')
     parser.add_argument('--no-record', action='store_true', help='do not record a bag')
+    parser.add_argument('--record', action='store_true',
+                        help='record although the host is the cabinet')
     parser.add_argument('--bag', type=Path, default=None, help='bag directory to create')
     parser.add_argument('--seed', type=int, default=None)
     parser.add_argument('--method', default=None, choices=['pid', 'smc', 'proposed', 'proposed_dz'])
     parser.add_argument('--identifier', action='store_true', help='also start the identifier')
+    parser.add_argument('--rt', default=None, metavar='SPEC',
+                        help='real-time set-up of the loop processes (SEGMENT_LIFT_RT, e.g. '
+                        f"'{LOOP_RT}', 'priority=80,cpus=1,mlock=1'; 'off'); default "
+                        f"'{LOOP_RT}' in real time, off in lockstep")
     return parser
 
 
@@ -215,10 +415,14 @@ def _config(args, mode: str) -> RunConfig:
     if args.method:
         from .scenario import method_overlay
         overrides = method_overlay(args.method)
+    host = getattr(args, 'host', 'all')
+    record = not args.no_record and (host != 'cabinet' or args.record or args.bag is not None)
     return RunConfig(scenario=load_scenario(args.scenario), namespace=args.namespace, mode=mode,
-                     single_process=args.single_process, record=not args.no_record,
+                     single_process=args.single_process, record=record,
                      bag_dir=args.bag, seed=args.seed, overrides=overrides,
-                     with_identifier=args.identifier)
+                     with_identifier=args.identifier, host=host, realtime=args.rt,
+                     intra_process=not args.no_intra_process,
+                     restarts=getattr(args, 'restarts', 3))
 
 
 def run(config: RunConfig, ready_timeout: float = 40.0):
@@ -226,6 +430,7 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
     import rclpy
     from .orchestrator import run_scenario
     suite = Suite(config)
+    restore = _orchestrator_priority(config)
     rclpy.init(args=['launcher'])
     try:
         suite.start()
@@ -241,7 +446,27 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
     finally:
         suite.stop()
         rclpy.try_shutdown()
+        restore()
     return suite, orchestrator
+
+
+def _orchestrator_priority(config: RunConfig) -> Callable[[], None]:
+    """With a real-time loop, the orchestrator (this thread and the DDS threads its context
+    starts) runs FIFO just below it, so a busy machine cannot make it miss script steps the
+    loop runs through; returns the undo for this thread."""
+    from ..nodes import _realtime
+    options = _realtime.parse(config.loop_rt)
+    if not options.priority:
+        return lambda: None
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    _realtime.apply_process(_realtime.RealtimeOptions(priority=max(1, options.priority - 10)))
+
+    def restore() -> None:
+        try:
+            os.sched_setscheduler(0, policy, param)
+        except OSError:
+            pass
+    return restore
 
 
 def demo_main(argv: list[str]) -> int:
@@ -269,20 +494,36 @@ def demo_main(argv: list[str]) -> int:
 def up_main(argv: list[str]) -> int:
     parser = _parser('segment-lift up')
     parser.add_argument('--mode', default='lockstep', choices=['lockstep', 'realtime'])
+    parser.add_argument('--host', default='all', choices=['all', 'cabinet', 'station'],
+                        help='cabinet: the loop; station: recorder, link watch (identifier); '
+                        'all: both (one computer)')
+    parser.add_argument('--restarts', type=int, default=3,
+                        help='restarts of a recorder/identifier/link watch that exits')
     args = parser.parse_args(argv)
     import rclpy
     config = _config(args, args.mode)
+    if config.host == 'station' and config.mode == 'lockstep':
+        parser.error('--host station runs beside a cabinet on the wall clock: use --mode realtime')
     suite = Suite(config)
+    stop = {'flag': False}
+
+    def on_signal(*_):
+        stop['flag'] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):   # also when started with SIGINT ignored
+        signal.signal(sig, on_signal)
     rclpy.init(args=['launcher'])
     try:
         suite.start()
         suite.wait_for_nodes()
-        print(f'suite up in {config.namespace} ({config.mode}); logs in {suite.log_dir}'
-              + (f'; recording to {config.bag_dir}' if config.record else '') + '; Ctrl-C stops')
-        while not suite.check_alive():
-            time.sleep(0.2)
-        print(f'a node exited: {suite.check_alive()}\n{suite.log_tail()}')
-        return 1
+        parts = ', '.join(f'{n} {proc.pid}' for n, proc in suite.processes)
+        print(f'suite up in {config.namespace} ({config.mode}, host {config.host}: {parts}); '
+              f'logs in {suite.log_dir}'
+              + (f'; recording to {config.bag_dir}' if config.record else '')
+              + (f'; loop real-time set-up {config.loop_rt}' if config.loop_rt and config.has_loop
+                 else '') + '; Ctrl-C stops', flush=True)
+        return suite.supervise(report=lambda text: print(text, flush=True),
+                               should_stop=lambda: stop['flag'])
     except KeyboardInterrupt:
         return 0
     finally:

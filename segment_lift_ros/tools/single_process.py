@@ -1,10 +1,18 @@
-"""All loop nodes in one process on one EventsExecutor (fast tests, ``--single-process``).
+"""The composed suite: loop nodes as separate nodes in one process (``--single-process``,
+``--composed``), or any subset of nodes as one process (the launcher hosts the plant and its
+``loop_timing`` monitor this way in the separate-process suite).
 
-The same node classes as the separate executables, with the same params file; only the
-transport differs (intra-process DDS instead of between processes), so a lockstep run gives
-the same numbers for the same seed.
+The same node classes as the separate executables, with the same params file, talking over
+the same topics: every topic still goes out over DDS to other processes (recorder,
+orchestrator, probes), while between the nodes of this process a message is handed over as
+the same object by the intra-process bus (``tools.intra_process``; ``--no-intra-process``
+turns it off and every hop goes through DDS, as between processes). A lockstep run gives the
+same numbers for the same seed either way. The real-time set-up (``SEGMENT_LIFT_RT``,
+``nodes._realtime``) is applied before ``rclpy.init`` and, for the gc, once every node is
+built.
 
-    python -m segment_lift_ros.tools.single_process --nodes plant,... --ros-args ...
+    python -m segment_lift_ros.tools.single_process --nodes plant,... [--no-intra-process]
+        --ros-args ...
 """
 from __future__ import annotations
 
@@ -14,46 +22,79 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 
-from ..nodes._runtime import init_with_stop_flag, spin_nodes
+from ..nodes._runtime import init_with_stop_flag, realtime_ready, spin_nodes
+
+LOOP = ('plant', 'displacement_filter', 'lift_manager', 'smc_left', 'smc_right',
+        'synchroniser')
+OPTIONAL = ('identifier', 'loop_timing', 'link_watch')
 
 
 def build_nodes(names: list[str]):
-    from ..nodes.displacement_filter import DisplacementFilterNode
-    from ..nodes.lift_manager import LiftManagerNode
-    from ..nodes.plant import PlantNode
-    from ..nodes.smc_controller import SMCControllerNode
-    from ..nodes.synchroniser import SynchroniserNode
-    factories = {
-        'plant': lambda: PlantNode(parameter_overrides=[Parameter('use_sim_time', value=False)]),
-        'displacement_filter': DisplacementFilterNode,
-        'lift_manager': LiftManagerNode,
-        'smc_left': lambda: SMCControllerNode('smc_left'),
-        'smc_right': lambda: SMCControllerNode('smc_right'),
-        'synchroniser': SynchroniserNode,
-    }
-    if 'identifier' in names:
-        from ..nodes.identifier import IdentifierNode
-        factories['identifier'] = IdentifierNode
-    return [factories[name]() for name in names]
+    """The nodes ``names`` (in that order; ``loop_timing`` takes the plant's period)."""
+    unknown = [n for n in names if n not in LOOP + OPTIONAL]
+    if unknown:
+        raise ValueError(f'unknown nodes {unknown}; known: {", ".join(LOOP + OPTIONAL)}')
+    nodes = []
+    for name in names:
+        if name == 'plant':
+            from ..nodes.plant import PlantNode
+            nodes.append(PlantNode(parameter_overrides=[Parameter('use_sim_time', value=False)]))
+        elif name == 'displacement_filter':
+            from ..nodes.displacement_filter import DisplacementFilterNode
+            nodes.append(DisplacementFilterNode())
+        elif name == 'lift_manager':
+            from ..nodes.lift_manager import LiftManagerNode
+            nodes.append(LiftManagerNode())
+        elif name in ('smc_left', 'smc_right'):
+            from ..nodes.smc_controller import SMCControllerNode
+            nodes.append(SMCControllerNode(name))
+        elif name == 'synchroniser':
+            from ..nodes.synchroniser import SynchroniserNode
+            nodes.append(SynchroniserNode())
+        elif name == 'identifier':
+            from ..nodes.identifier import IdentifierNode
+            nodes.append(IdentifierNode())
+        elif name == 'loop_timing':
+            from .loop_timing import make_node
+            plant = next((n for n in nodes if n.get_name() == 'plant'), None)
+            nodes.append(make_node(period=plant.period if plant is not None else None))
+        elif name == 'link_watch':
+            from .link_watch import make_node as make_link_watch
+            nodes.append(make_link_watch())
+    return nodes
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
-    names = ['plant', 'displacement_filter', 'lift_manager', 'smc_left', 'smc_right',
-             'synchroniser']
+    names = list(LOOP)
     if '--nodes' in argv:
         i = argv.index('--nodes')
         names = argv[i + 1].split(',')
         del argv[i:i + 2]
+    intra = '--no-intra-process' not in argv
+    argv = [a for a in argv if a != '--no-intra-process']
+    if intra:
+        from . import intra_process
+        intra_process.install()          # before the nodes keep bound publish methods
     stop = init_with_stop_flag(argv)
-    nodes = []
+    nodes, bus = [], None
     try:
         nodes = build_nodes(names)
-        spin_nodes(nodes, should_stop=stop.is_set)
+        if intra:
+            bus = intra_process.IntraProcessBus(nodes)
+            routed = ', '.join(f'{t} ({n})' for t, n in sorted(bus.routes.items()))
+            nodes[0].get_logger().info(f'intra-process delivery: {routed or "none"}')
+        pacer = realtime_ready(nodes[0])
+        spin_nodes(nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if bus is not None:
+            bus.close()
         for node in nodes:
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,0 +1,144 @@
+"""Intra-process delivery for nodes composed in one process (what rclcpp calls intra-process
+communication): a message published by one node of the process reaches the other nodes of the
+process as the same Python object, without serialising, the DDS round trip and an executor
+dispatch per subscriber; DDS still carries it to every other process.
+
+Why: in one process a DDS hop costs about 50-100 µs here (take, convert to a Python message,
+dispatch); the loop has about 15 of them per step, more than the nodes' own computation.
+
+What is routed: a topic with at least one publisher and one subscription in the process,
+where the subscription is volatile (a latched topic keeps its DDS semantics for late joiners)
+and hands its callback the message: a plain subscription whose callback takes only the
+message, or a raw one made by ``nodes._runtime.bounded_subscription`` (size check, then
+deserialise), whose message callback is called directly (a message from a node of this
+process needs neither check). Such a subscription is
+taken out of its node's executor list but kept alive, so it still counts in the graph
+(``get_subscription_count`` / ``get_publisher_count`` and discovery see it as before); its DDS
+copy is never taken, and a publisher whose only matched readers are such hidden ones skips
+the DDS write (a reader in another process, e.g. the recorder or ``ros2 topic echo``, turns
+it back on as soon as it matches). Consequence, by design: a subscriber in the container hears the
+container's own publisher of that topic, not another process publishing the same topic.
+
+Order: deliveries are queued first in, first out (the order DDS would deliver them) and run
+by :meth:`IntraProcessBus.drain` from the container's spin loop, never nested inside the
+publishing callback. A publisher must not modify a message after publishing it (as with
+rclcpp's unique_ptr publish); the loop nodes build a new message per publish.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Iterable
+
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy
+from rclpy.subscription import Subscription
+
+class _Route:
+    """The in-process subscribers of one publisher."""
+
+    __slots__ = ('callbacks', 'local', 'always')
+
+    def __init__(self, always: bool) -> None:
+        self.callbacks: list = []
+        self.local = 0            # hidden DDS readers of the topic (they match this writer)
+        self.always = always      # a latched writer always publishes (late joiners)
+
+
+_ROUTES: dict[int, _Route] = {}    # id(publisher) -> its route
+_QUEUE: deque = deque()
+_original_publish = Publisher.publish
+
+
+def _publish(self: Publisher, msg) -> None:
+    route = _ROUTES.get(id(self))
+    if route is None or isinstance(msg, bytes):
+        _original_publish(self, msg)
+        return
+    # DDS only when a reader outside this container listens: the hidden readers are
+    # matched but never read, so with no one else a DDS write would only be thrown away.
+    if route.always or self.get_subscription_count() > route.local:
+        _original_publish(self, msg)
+    for callback in route.callbacks:
+        _QUEUE.append((callback, msg))
+
+
+def install() -> None:
+    """Route ``Publisher.publish`` through the bus (idempotent). Call before building the
+    nodes: a node may keep ``publisher.publish`` as a bound method from its constructor."""
+    Publisher.publish = _publish
+
+
+def message_callback(subscription: Subscription):
+    """The callback that takes the message object, or None (a raw or message-info one)."""
+    if subscription.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+        return None
+    callback = subscription.callback
+    if not subscription.raw:
+        if subscription._callback_type == Subscription.CallbackType.MessageOnly:
+            return callback
+        return None
+    inner = getattr(callback, 'message_callback', None)
+    if inner is None and getattr(callback, '__qualname__', '').startswith(
+            'bounded_subscription.'):
+        cells = dict(zip(callback.__code__.co_freevars,
+                         (cell.cell_contents for cell in callback.__closure__ or ())))
+        inner = cells.get('callback')
+    return inner if callable(inner) else None
+
+
+class IntraProcessBus:
+    """Routes the topics the given nodes both publish and subscribe; see the module text."""
+
+    def __init__(self, nodes: Iterable) -> None:
+        if Publisher.publish is not _publish:
+            raise RuntimeError('intra_process.install() must run before the nodes are built')
+        nodes = list(nodes)
+        publishers: dict[str, list[Publisher]] = {}
+        for node in nodes:
+            for publisher in node.publishers:
+                publishers.setdefault(publisher.topic_name, []).append(publisher)
+        self.hidden: list[tuple[object, Subscription]] = []
+        self.routes: dict[str, int] = {}          # topic -> number of routed subscriptions
+        for node in nodes:
+            for subscription in list(node.subscriptions):
+                topic = subscription.topic_name
+                pubs = [p for p in publishers.get(topic, ())
+                        if p.msg_type is subscription.msg_type]
+                callback = message_callback(subscription) if pubs else None
+                if callback is None:
+                    continue
+                node._subscriptions.remove(subscription)   # the executor never takes it
+                self.hidden.append((node, subscription))
+                self.routes[topic] = self.routes.get(topic, 0) + 1
+                for publisher in pubs:
+                    route = _ROUTES.get(id(publisher))
+                    if route is None:
+                        route = _ROUTES[id(publisher)] = _Route(
+                            publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+                    route.callbacks.append(callback)
+                    route.local += 1
+        self._publishers = [p for pubs in publishers.values() for p in pubs]
+        self.delivered = 0
+
+    @property
+    def pending(self) -> bool:
+        return bool(_QUEUE)
+
+    def drain(self, limit: int = 1 << 30) -> int:
+        """Run up to ``limit`` queued deliveries (first in, first out); return how many ran."""
+        done = 0
+        while _QUEUE and done < limit:
+            callback, msg = _QUEUE.popleft()
+            callback(msg)
+            done += 1
+        self.delivered += done
+        return done
+
+    def close(self) -> None:
+        """Unroute and destroy the hidden subscriptions (before the nodes are destroyed)."""
+        for publisher in self._publishers:
+            _ROUTES.pop(id(publisher), None)
+        _QUEUE.clear()
+        for node, subscription in self.hidden:
+            node._subscriptions.append(subscription)      # destroy_node() destroys it
+        self.hidden.clear()

@@ -1,0 +1,130 @@
+"""``segment-lift up`` degrades instead of dying: a killed recorder is restarted into a new bag
+while the loop runs on; a killed loop node is reported and nothing else is torn down."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from segment_lift_ros.tools.two_hosts import wait_for_line
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _pids(up_line: str) -> dict[str, int]:
+    """Process name -> pid from the launcher's 'suite up ... (..., host all: name pid, ...)'."""
+    listed = re.search(r'host \w+: ([^)]*)\)', up_line).group(1)
+    return {name: int(pid) for name, pid in (part.split() for part in listed.split(', '))}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+
+
+class LoopWatch:
+    """Receive times of valve commands, in this test's own rclpy context."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from sensor_msgs.msg import JointState
+
+        from segment_lift_ros import contract
+        from segment_lift_ros.nodes._runtime import make_executor
+        rclpy.init(args=['degrade_watch'])
+        self.node = rclpy.create_node('degrade_watch', namespace='/lift')
+        self.valve: list[float] = []
+        self.node.create_subscription(JointState, contract.VALVE_COMMAND,
+                                      lambda _m: self.valve.append(time.monotonic()),
+                                      contract.LOOP_QOS)
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def recorder_subscribed(self, topic: str) -> bool:
+        return any(info.node_name == 'recorder'
+                   for info in self.node.get_subscriptions_info_by_topic(topic))
+
+    def rate(self, t0: float, t1: float) -> float:
+        return sum(t0 <= t <= t1 for t in self.valve) / (t1 - t0)
+
+    def worst_gap(self, t0: float, t1: float) -> float:
+        times = [t for t in self.valve if t0 <= t <= t1]
+        return max((b - a for a, b in zip(times, times[1:])), default=float('inf'))
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_reported(
+        ros_env, tmp_path):
+    from segment_lift_ros.bagio import read_topic_messages
+
+    bag = tmp_path / 'bag'
+    log = tmp_path / 'launcher.log'
+    launcher = subprocess.Popen(
+        [sys.executable, '-m', 'segment_lift_ros.tools.cli', 'up', '--mode', 'realtime',
+         '--bag', str(bag), '--restarts', '2'],
+        stdout=open(log, 'w'), stderr=subprocess.STDOUT, env=ros_env, start_new_session=True)
+    watch = None
+    try:
+        children = _pids(wait_for_line(log, 'suite up', 60.0, launcher))
+        assert {'recorder', 'plant', 'smc_left', 'synchroniser'} <= set(children), children
+        watch = LoopWatch()
+        watch.spin(2.0)
+
+        # 1. the recorder dies: restarted into <bag>-2, the loop never pauses
+        killed_at = time.monotonic()
+        os.kill(children['recorder'], signal.SIGKILL)
+        line = wait_for_line(log, 'recorder exited', 10.0, launcher)
+        assert 'restarted (1/2)' in line and f'{bag}-2' in line, line
+        deadline = time.monotonic() + 30.0
+        while not watch.recorder_subscribed('/lift/plant/displacement'):
+            assert time.monotonic() < deadline, 'the restarted recorder never subscribed'
+            watch.spin(0.2)
+        watch.spin(3.0)
+        assert launcher.poll() is None
+        assert watch.rate(killed_at, time.monotonic()) > 80.0        # 100 Hz loop
+        # no pause for the restart (this watcher is an ordinary process on a busy machine:
+        # its own gaps, not the loop's, set the bound)
+        assert watch.worst_gap(killed_at, time.monotonic()) < 0.5
+        restarted = int(re.search(r'as pid (\d+)', line).group(1))
+        assert restarted != children['recorder'] and _alive(restarted)
+
+        # 2. a loop node dies: reported clearly, nothing else is stopped
+        os.kill(children['smc_left'], signal.SIGKILL)
+        line = wait_for_line(log, 'loop node smc_left exited', 10.0, launcher)
+        assert 'keeps running' in line
+        watch.spin(1.0)
+        assert launcher.poll() is None
+        for name in ('plant', 'smc_right', 'synchroniser', 'lift_manager'):
+            assert _alive(children[name]), name
+        assert _alive(restarted)
+    finally:
+        if watch is not None:
+            watch.close()
+        if launcher.poll() is None:
+            os.killpg(launcher.pid, signal.SIGINT)
+        code = launcher.wait(30.0)
+    assert code == 0, log.read_text()[-3000:]
+    # the restarted recorder's bag is closed cleanly and holds the loop after the kill
+    second = read_topic_messages(Path(f'{bag}-2'), ['plant/displacement', 'valve_command'])
+    assert len(second.records['plant/displacement']) > 250      # > 2.5 s at 100 Hz
+    assert len(second.records['valve_command']) > 250
