@@ -230,7 +230,6 @@ class GcPacer:
     def idle(self) -> None:
         if not self.enabled:
             return
-        now = time.monotonic()
-        if now >= self._next:
+        if time.monotonic() >= self._next:
             gc.collect()
-            self._next = now + self.period
+            self._next = time.monotonic() + self.period

@@ -24,8 +24,9 @@ time of every ``plant/displacement`` and ``valve_command``. Figures, per mode:
 * at the plant (``loop_timing``, beside the plant in its process — what the valve sees):
   measurement → valve command latency median/p99/max, missing commands (no command before
   the next measurement), missed periods (lost ticks), late steps (> period/4 off the grid);
-* at the probe (another process, one more hop): the same latency, the plant → probe hop,
-  measurements without a command, missed periods (stamp gaps > 1.5 periods);
+* at the probe (another process, one more hop; at the station processes' priority when the
+  loop is real-time): the same latency, the plant → probe hop, measurements without a
+  command, missed periods (stamp gaps > 1.5 periods);
 * the lift manager's states, CPU and page faults per process, warnings in the node logs,
   and the lift's control figures from the recorded bag (``analyze``).
 
@@ -188,6 +189,27 @@ def _period_overrides(period: float) -> dict:
     return {'plant': {'period': period}, 'lift_manager': {'control_period': period},
             'displacement_filter': {'period': period}, 'smc_left': {'period': period},
             'smc_right': {'period': period}, 'synchroniser': {'period': period}}
+
+
+def _start_witness(duration: float, path: Path) -> subprocess.Popen:
+    """The machine's wake-up floor over the same window (``tools.stall_witness``)."""
+    return subprocess.Popen([sys.executable, '-m', 'segment_lift_ros.tools.stall_witness',
+                             '--duration', f'{duration:g}', '--json', str(path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _finish_witness(proc: subprocess.Popen | None, path: Path) -> dict | None:
+    if proc is None:
+        return None
+    try:
+        proc.wait(30.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _control_figures(bag: Path) -> dict:
@@ -463,6 +485,25 @@ def _realtime_figures(probe, start_ns: int, end_ns: int, period: float) -> dict:
 
 # --- real time, one host --------------------------------------------------------------------
 
+def _probe_priority(loop_rt: str):
+    """With a real-time loop the probe (this thread, and the DDS threads of the context made
+    next) runs at the station's priority, so its figures are the link's and the loop's, not
+    this process's turn on a busy CPU; returns the undo."""
+    from ..nodes import _realtime
+    from .launcher import STATION_RT
+    if not loop_rt:
+        return lambda: None
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    _realtime.apply_process(_realtime.parse(STATION_RT))
+
+    def restore() -> None:
+        try:
+            os.sched_setscheduler(0, policy, param)
+        except OSError:
+            pass
+    return restore
+
+
 def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0.05,
                      single_process: bool = False, raw: Path | None = None,
                      record: bool = True, rt: str | None = None, period: float | None = None,
@@ -487,14 +528,19 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
                     'duration_s': duration, 'period_s': period, 'goal_m': goal,
                     'layout': ('composed' if single_process else 'separate processes')
                     + (' + recorder' if record else ''), 'log_dir': str(suite.log_dir)}
+    restore = _probe_priority(config.loop_rt)
     rclpy.init(args=['bench'])
     probe = executor = None
     marks: dict = {}
+
+    witness_path = bag_root / 'witness.json'
 
     def on_window(phase: str) -> None:
         pids = {name: proc.pid for name, proc in suite.processes if proc.poll() is None}
         marks[phase] = (time.monotonic(), {n: (cpu_seconds(p), _page_faults(p))
                                            for n, p in pids.items()})
+        if phase == 'start':
+            marks['witness'] = _start_witness(duration, witness_path)
     try:
         suite.start()
         suite.wait_for_nodes(40.0)
@@ -522,6 +568,8 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
             probe.destroy_node()
         suite.stop()
         rclpy.try_shutdown()
+        restore()
+    result['machine'] = _finish_witness(marks.get('witness'), witness_path)
     result['exit_codes'] = {name: proc.returncode for name, proc in suite.processes}
     result['logs'] = scan_logs(suite.log_dir)
     if record and goal is not None and 'error' not in result:
@@ -571,7 +619,7 @@ def measure_two_hosts(scenario_name: str, duration: float, goal: float = 0.05,
     if reason:
         result['skipped'] = reason
         return result
-    from .launcher import LOOP_RT
+    from .launcher import LOOP_RT, STATION_RT
     from .scenario import load_scenario, run_params
     result['rt'] = _rt_label(LOOP_RT if rt is None else rt)
     result['period_s'] = _period(run_params(load_scenario(scenario_name)))
@@ -596,11 +644,15 @@ def measure_two_hosts(scenario_name: str, duration: float, goal: float = 0.05,
             probe = net.spawn('station', [sys.executable, '-m', 'segment_lift_ros.tools.cli',
                                           'bench', 'probe', '--goals', str(goal), '--duration',
                                           str(duration), '--json', str(work / 'probe.json')],
-                              work / 'probe.log')
+                              work / 'probe.log', env=dict(os.environ, SEGMENT_LIFT_RT=(
+                                  STATION_RT if result['rt'] != 'off' else '')))
+            _wait_for_window(work / 'probe.log', probe, 60.0)
+            witness = _start_witness(duration, work / 'witness.json')
             try:
                 probe.wait(duration + 120.0)
             except subprocess.TimeoutExpired:
                 net.stop(probe)
+            result['machine'] = _finish_witness(witness, work / 'witness.json')
             net.stop(station)
             net.stop(cabinet)
         if (work / 'probe.json').exists():
@@ -619,6 +671,14 @@ def measure_two_hosts(scenario_name: str, duration: float, goal: float = 0.05,
     return result
 
 
+def _wait_for_window(log: Path, proc: subprocess.Popen, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.exists() and '"event": "window"' in log.read_text(errors='replace'):
+            return
+        time.sleep(0.05)
+
+
 def probe_main(argv: list[str]) -> int:
     """``segment-lift bench probe``: the real-time probe on its own (e.g. on the station),
     printing each event as a JSON line and the figures to ``--json``."""
@@ -635,8 +695,10 @@ def probe_main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     import rclpy
 
+    from ..nodes import _realtime
     from ..nodes._runtime import make_executor
     goals = [float(g) for g in args.goals.split(',') if g.strip()]
+    _realtime.apply_process(_realtime.from_env())      # e.g. at the station's priority
     rclpy.init(args=['bench_probe'])
     probe = _make_probe(args.namespace)
     executor = make_executor()
@@ -701,6 +763,7 @@ def summary_rows(results: dict) -> list[dict]:
                      'missed': timing.get('missed_periods'), 'late': timing.get('late_steps'),
                      'probe': entry.get('latency') or {},
                      'hop': entry.get('hop_plant_to_probe') or {},
+                     'floor': (entry.get('machine') or {}).get('max_ms'),
                      'error': entry.get('error') or entry.get('skipped')})
     return rows
 
@@ -710,10 +773,11 @@ def format_table(results: dict) -> list[str]:
     if not rows:
         return []
     lines = ['summary (real time: measurement -> valve command at the plant, ms; probe = '
-             'the same seen one hop further; hop = plant -> probe)',
+             'the same seen one hop further; hop = plant -> probe; floor = the machine\'s '
+             'worst wake-up of a FIFO thread over the same window)',
              f'  {"mode":<10}{"layout":<40}{"hosts":>5}  {"real-time set-up":<30}{"x RT":>6}'
              f'{"median":>8}{"p99":>7}{"max":>7}{"missing":>8}{"missed":>7}{"late":>5}'
-             f'   {"probe p99":>9}{"hop p50":>8}{"hop p99":>8}']
+             f'   {"probe p99":>9}{"hop p50":>8}{"hop p99":>8}{"floor":>7}']
     for r in rows:
         head = f'  {r["mode"]:<10}{r["layout"][:39]:<40}{r["hosts"]:>5}  {r["rt"][:29]:<30}'
         if r.get('error'):
@@ -728,7 +792,8 @@ def format_table(results: dict) -> list[str]:
                      + f'{r["missed"] if r["missed"] is not None else "-":>7}'
                      + f'{r["late"] if r["late"] is not None else "-":>5}'
                      + '   ' + _num(r['probe'].get('p99_ms'), 2, 9)
-                     + _num(r['hop'].get('median_ms'), 2, 8) + _num(r['hop'].get('p99_ms'), 2, 8))
+                     + _num(r['hop'].get('median_ms'), 2, 8) + _num(r['hop'].get('p99_ms'), 2, 8)
+                     + _num(r['floor'], 1, 7))
     return lines
 
 
@@ -829,6 +894,13 @@ def _format_realtime(title: str, rt: dict) -> list[str]:
                          f'{1e3 * max(control.get("final_error_m") or [math.nan]):.3f} mm')
         elif control:
             lines.append(f'  control (bag)           {control}')
+        machine = rt.get('machine')
+        if machine:
+            lines.append(f'  machine floor           a {machine["scheduler"]} thread woken every '
+                         f'{machine["interval_ms"]:g} ms: late p50 {machine["p50_ms"]:.3f} ms, '
+                         f'p99 {machine["p99_ms"]:.3f} ms, max {machine["max_ms"]:.1f} ms; '
+                         f'{machine["over_1ms"]} > 1 ms, {machine["over_5ms"]} > 5 ms, '
+                         f'{machine["over_20ms"]} > 20 ms (stall_witness)')
         if rt.get('cpu_percent'):
             lines.append('  CPU (% of one core)     ' + ', '.join(
                 f'{name} {value:.0f}' for name, value in rt['cpu_percent'].items()))

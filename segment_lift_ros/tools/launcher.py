@@ -172,6 +172,8 @@ class Suite:
         env.pop('SEGMENT_LIFT_RT', None)
         if rt:
             env['SEGMENT_LIFT_RT'] = rt
+            # no idle BLAS worker threads beside a real-time loop (its arrays are 2 x 2)
+            env.setdefault('OPENBLAS_NUM_THREADS', '1')
         self._argv[name] = (argv, env)
         restarts = self.restarts.get(name, 0)
         log = open(self.log_dir / (f'{name}.log' if not restarts else f'{name}.{restarts}.log'),

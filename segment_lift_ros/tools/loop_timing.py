@@ -60,6 +60,8 @@ class LatencyHistogram:
             return math.nan
         rank = max(1, math.ceil(q * self.n))
         index = int(np.searchsorted(np.cumsum(self.counts), rank))
+        if index >= self.counts.size - 1:          # the overflow bin: only the max is known
+            return self.max_ns * 1e-6
         return min((index + 1) * BIN_NS, self.max_ns) * 1e-6
 
     def reset(self) -> None:

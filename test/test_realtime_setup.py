@@ -1,0 +1,251 @@
+"""Real-time set-up, loop timing counts, the station's link watch and intra-process delivery."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from segment_lift_ros.nodes import _realtime
+from segment_lift_ros.tools.link_watch import LinkState
+from segment_lift_ros.tools.loop_timing import (BIN_NS, LatencyHistogram, LoopTimingStats,
+                                                figures_from_status)
+
+MS = 1_000_000
+PERIOD_NS = 10 * MS
+
+
+# --- SEGMENT_LIFT_RT ----------------------------------------------------------------------
+
+def test_rt_spec_parses_each_option_and_round_trips():
+    options = _realtime.parse('priority=80, cpus=0-1, mlock=1, timerslack=1000, gc=manual,'
+                              'gc_period=2')
+    assert options == _realtime.RealtimeOptions(priority=80, cpus=(0, 1), mlock=True,
+                                                timerslack_ns=1000, gc='manual', gc_period=2.0)
+    assert _realtime.parse(options.spec()) == options
+    for text in ('', 'off', 'none', None):
+        assert not _realtime.parse(text).active
+
+
+@pytest.mark.parametrize('text', ['priority=100', 'gc=sometimes', 'colour=red', 'priority'])
+def test_rt_spec_refuses_bad_options(text):
+    with pytest.raises(ValueError):
+        _realtime.parse(text)
+
+
+def _policy_of_threads(pid: int) -> dict[str, int]:
+    """Thread name -> scheduling policy (0 other, 1 FIFO) of every thread of ``pid``."""
+    out = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        name = (task / 'comm').read_text().strip()
+        fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+        out[f'{name}/{task.name}'] = int(fields[38])      # field 41 of stat: policy
+    return out
+
+
+def _fifo_permitted() -> bool:
+    probe = subprocess.run([sys.executable, '-c', 'import os; os.sched_setscheduler(0, '
+                            'os.SCHED_FIFO, os.sched_param(1))'], capture_output=True)
+    return probe.returncode == 0
+
+
+@pytest.mark.ros
+def test_a_node_started_with_rt_runs_its_ros_and_dds_threads_fifo_and_freezes_its_gc(
+        ros_env, tmp_path):
+    """SCHED_FIFO is set before rclpy.init, so every DDS thread inherits it (threads a library
+    started at import, before the set-up, stay ordinary)."""
+    if not _fifo_permitted():
+        pytest.skip('SCHED_FIFO not permitted here (no CAP_SYS_NICE / RT budget)')
+    log = tmp_path / 'node.log'
+    env = dict(ros_env, SEGMENT_LIFT_RT='priority=7,gc=freeze')
+    proc = subprocess.Popen([sys.executable, '-m', 'segment_lift_ros.nodes.synchroniser',
+                             '--ros-args', '-r', '__ns:=/rt_test'], env=env,
+                            stdout=open(log, 'w'), stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'real-time set-up' not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        policies = _policy_of_threads(proc.pid)
+        dds = {name: p for name, p in policies.items() if name.startswith('dds.')}
+        assert len(dds) >= 4, policies                        # receive, event, ... threads
+        assert all(p == 1 for p in dds.values()), policies
+        assert policies[f'python/{proc.pid}'] == 1            # the spin thread
+        line = next(t for t in log.read_text().splitlines() if 'real-time set-up' in t)
+        assert 'SCHED_FIFO 7' in line and 'gc frozen' in line, line
+    finally:
+        proc.terminate()
+        assert proc.wait(20.0) == 0, log.read_text()[-2000:]
+
+
+def test_refused_rt_options_are_reported_and_the_process_runs_on():
+    code = ('import json, resource; from segment_lift_ros.nodes import _realtime as r; '
+            'resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0)); '
+            'import os; os.setgid(65534); os.setuid(65534); '
+            'print(json.dumps(r.apply_process(r.parse("priority=50,cpus=0"))))')
+    if os.geteuid() != 0:
+        pytest.skip('dropping privileges needs root')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent)))
+    assert out.returncode == 0, out.stderr
+    assert 'refused' in out.stdout and '"cpus": [0]' in out.stdout, out.stdout
+
+
+def test_manual_gc_collects_only_when_due_and_idle():
+    pacer = _realtime.GcPacer(_realtime.RealtimeOptions(gc='manual', gc_period=0.3))
+    stats = _realtime.GcStats()
+    import gc
+    gc.callbacks.append(stats.callback)
+    try:
+        assert pacer.timeout(0.05) == 0.05                    # not due yet: a normal wait
+        pacer.idle()
+        assert sum(stats.collections) == 0
+        time.sleep(0.35)
+        assert pacer.timeout(0.05) == pacer.IDLE_PROBE        # due: look for an idle moment
+        pacer.idle()
+        assert stats.collections[2] == 1 and stats.max_pause_ns > 0
+        assert pacer.timeout(0.05) == 0.05
+    finally:
+        gc.callbacks.remove(stats.callback)
+
+
+# --- loop timing counts -------------------------------------------------------------------
+
+def _loop(stats: LoopTimingStats, steps: int, latency_ns, t0: int = 10**18) -> int:
+    for k in range(steps):
+        stamp = t0 + k * PERIOD_NS
+        stats.measurement(stamp)
+        if latency_ns(k) is not None:
+            stats.command(stamp, stamp + latency_ns(k))
+    return t0 + steps * PERIOD_NS
+
+
+def test_latency_quantiles_come_from_the_histogram_to_one_bin():
+    rng = np.random.default_rng(3)
+    values = (rng.gamma(4.0, 0.4, 5000) * MS).astype(np.int64)
+    stats = LoopTimingStats(0.01)
+    _loop(stats, values.size, lambda k: int(values[k]))
+    fig = stats.figures()['latency']
+    assert fig['n'] == values.size
+    for q, key in ((50, 'p50_ms'), (99, 'p99_ms')):
+        assert abs(fig[key] - np.percentile(values, q) / MS) <= BIN_NS / MS
+    assert fig['max_ms'] == pytest.approx(values.max() / MS)
+
+
+def test_a_measurement_without_its_command_before_the_next_one_is_a_missing_command():
+    stats = LoopTimingStats(0.01)
+    _loop(stats, 100, lambda k: None if k in (10, 11, 50) else 2 * MS)
+    stats.measurement(10**18 + 100 * PERIOD_NS)        # closes step 99
+    fig = stats.figures()
+    assert fig['missing_commands'] == 3
+    assert fig['latency']['n'] == 97
+    stats.command(10**18 + 10 * PERIOD_NS, 10**18 + 12 * PERIOD_NS)  # it comes, too late
+    assert stats.figures()['late_commands'] == 1
+
+
+def test_skipped_ticks_are_missed_periods_and_a_late_tick_is_a_late_step():
+    stats = LoopTimingStats(0.01)
+    t0 = 10**18
+    stamps = [t0 + k * PERIOD_NS for k in range(10)]
+    stamps += [t0 + 13 * PERIOD_NS]                    # ticks 10, 11, 12 never came
+    stamps += [t0 + 14 * PERIOD_NS + 4 * MS]           # tick 14 late by 4 ms (> period/4)
+    stamps += [t0 + 15 * PERIOD_NS + 1 * MS]           # ordinary jitter
+    for stamp in stamps:
+        stats.measurement(stamp)
+        stats.command(stamp, stamp + MS)
+    fig = stats.figures()
+    assert fig['missed_periods'] == 3
+    assert fig['late_steps'] == 1
+    assert fig['max_lateness_ms'] == pytest.approx(4.0)
+    assert fig['worst_gap_ms'] == pytest.approx(40.0)
+    assert fig['missing_commands'] == 0
+
+
+def test_latency_histogram_keeps_an_exact_max_beyond_its_range():
+    h = LatencyHistogram()
+    h.add(3 * MS)
+    h.add(250 * MS)                                    # beyond the 100 ms range
+    assert h.max_ns == 250 * MS and h.quantile_ms(1.0) == pytest.approx(250.0)
+    assert h.quantile_ms(0.5) == pytest.approx(3.01)
+
+
+def test_loop_timing_status_values_read_back_as_figures():
+    stats = LoopTimingStats(0.01)
+    _loop(stats, 50, lambda k: MS)
+    fig = stats.figures()
+    values = {'period_ms': '10', 'measurements': '50', 'missing_commands': '0',
+              'late_commands': '0', 'missed_periods': '0', 'late_steps': '0',
+              'max_lateness_ms': '0', 'worst_gap_ms': '10', 'gc_collections': '1/0/0',
+              'gc_max_pause_ms': '0.1'}
+    for part in ('latency', 'window'):
+        values.update({f'{part}_{k}': str(v) for k, v in fig[part].items()})
+    back = figures_from_status(values)
+    assert back['latency']['p99_ms'] == pytest.approx(fig['latency']['p99_ms'])
+    assert back['measurements'] == 50 and back['gc_collections'] == '1/0/0'
+
+
+# --- the station's link watch ---------------------------------------------------------------
+
+def test_link_watch_marks_a_gap_from_silence_and_its_end():
+    link = LinkState(timeout=0.3)
+    assert link.values(0.0)['link'] == 'waiting'
+    assert link.heard(1.0, 100)                        # waiting -> up
+    assert not link.heard(1.01, 110)
+    assert not link.check(1.2)
+    assert link.check(1.4)                             # 0.39 s silent: down
+    values = link.values(3.0)
+    assert values['link'] == 'down' and values['down_after_stamp_ns'] == '110'
+    assert float(values['down_for_s']) == pytest.approx(1.99)
+    assert link.heard(5.01, 900)                       # back: one gap of 4 s
+    values = link.values(5.1)
+    assert values['link'] == 'up' and values['gaps'] == '1'
+    assert float(values['last_gap_s']) == pytest.approx(4.0)
+    assert (values['last_before_stamp_ns'], values['first_after_stamp_ns']) == ('110', '900')
+
+
+# --- intra-process delivery ------------------------------------------------------------------
+
+@pytest.mark.ros
+def test_composed_nodes_hand_messages_over_in_process_and_still_publish_to_other_processes(
+        ros_env):
+    """Routed subscriptions get the publisher's object, FIFO, with no executor dispatch; a
+    subscriber in another context still gets every message over DDS."""
+    code = r'''
+import time, rclpy
+from std_msgs.msg import Header
+from segment_lift_ros.tools import intra_process
+intra_process.install()
+from segment_lift_ros.nodes._runtime import spin_nodes
+rclpy.init()
+a = rclpy.create_node('a', namespace='/ipt'); b = rclpy.create_node('b', namespace='/ipt')
+pub = a.create_publisher(Header, 'chain', 100)
+got, sent = [], []
+b.create_subscription(Header, 'chain', got.append, 100)
+outside = rclpy.Context(); rclpy.init(context=outside)
+c = rclpy.create_node('c', namespace='/ipt', context=outside)
+far = []
+c.create_subscription(Header, 'chain', far.append, 100)
+bus = intra_process.IntraProcessBus([a, b])
+assert bus.routes == {'/ipt/chain': 1}, bus.routes
+deadline = time.monotonic() + 10
+while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+    time.sleep(0.05)
+from rclpy.experimental import EventsExecutor
+far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
+for i in range(50):
+    msg = Header(frame_id=str(i)); sent.append(msg); pub.publish(msg)
+spin_nodes([a, b], should_stop=lambda: len(got) >= 50, bus=bus)
+end = time.monotonic() + 5
+while len(far) < 50 and time.monotonic() < end:
+    far_ex.spin_once(timeout_sec=0.05)
+assert all(g is s for g, s in zip(got, sent)) and len(got) == 50
+assert [m.frame_id for m in far] == [str(i) for i in range(50)], len(far)
+print('OK', bus.delivered)
+'''
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=ros_env, timeout=60)
+    assert out.returncode == 0 and 'OK 50' in out.stdout, out.stdout + out.stderr[-3000:]
