@@ -85,7 +85,8 @@ class SynchroniserNode(Node):
         status.values = [KeyValue(key='sync_error', value=f'{self.stage.sync_error:.6g}'),
                          KeyValue(key='max_sync_error', value=f'{self.stage.max_sync_error:.6g}'),
                          KeyValue(key='method', value=str(self.params['method'])),
-                         KeyValue(key='refused_inputs', value=str(self._problems.total()))]
+                         KeyValue(key='refused_inputs', value=str(self._problems.total())),
+                         KeyValue(key='refused_stamps', value=str(self.joiner.gate.refused_total))]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.pub_status.publish(array)
