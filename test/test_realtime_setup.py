@@ -154,13 +154,15 @@ def test_skipped_ticks_are_missed_periods_and_a_late_tick_is_a_late_step():
     stamps += [t0 + 13 * PERIOD_NS]                    # ticks 10, 11, 12 never came
     stamps += [t0 + 14 * PERIOD_NS + 4 * MS]           # tick 14 late by 4 ms (> period/4)
     stamps += [t0 + 15 * PERIOD_NS + 1 * MS]           # ordinary jitter
+    stamps += [t0 + 16 * PERIOD_NS + 7 * MS]           # late by 7 ms: late, not skipped
+    stamps += [t0 + 17 * PERIOD_NS]                    # back on the grid
     for stamp in stamps:
         stats.measurement(stamp)
         stats.command(stamp, stamp + MS)
     fig = stats.figures()
     assert fig['missed_periods'] == 3
-    assert fig['late_steps'] == 1
-    assert fig['max_lateness_ms'] == pytest.approx(4.0)
+    assert fig['late_steps'] == 2
+    assert fig['max_lateness_ms'] == pytest.approx(7.0)
     assert fig['worst_gap_ms'] == pytest.approx(40.0)
     assert fig['missing_commands'] == 0
 

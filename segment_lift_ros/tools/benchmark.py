@@ -1,7 +1,7 @@
 """Suite benchmark, every mode side by side (prints figures; not a test).
 
     segment-lift bench [--scenario bench_loaded] [--duration 20] [--rt SPEC]
-                       [--parts lockstep,realtime,two-hosts,rates] [--rates 100,200,400,1000]
+                       [--parts lockstep,realtime,two-hosts,rates] [--rates 100,125,150,200,400]
                        [--rates-duration 10] [--rt-variants] [--json FILE] [--domain-id N]
     segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
 
@@ -36,9 +36,9 @@ probe runs on the station, so its plant → probe hop is the cross-host hop.
 
 Rates (``rates``): the composed loop holding at each rate of ``--rates`` (every node's
 period set to match) for ``--rates-duration`` s: the highest rate whose p99 at the plant stays
-below a quarter period is stated. ``--rt-variants``: the composed real-time run once per
-real-time set-up (none, FIFO, FIFO + memory lock, FIFO + one CPU, gc modes), to see what
-helps. A 10-minute run: ``--parts realtime --duration 600``.
+below a quarter period (with under 1 % missing commands) is stated. ``--rt-variants``: the
+composed real-time run once per real-time set-up (none, FIFO, FIFO + memory lock, FIFO + one
+CPU, gc modes), to see what helps. A 10-minute run: ``--parts realtime --duration 600``.
 
 The machine is shared: numbers are noisy; run it more than once.
 """
@@ -591,15 +591,16 @@ def measure_rates(scenario_name: str, rates: list[float], duration: float,
 
 
 def highest_sustained_rate(entries: list[dict]) -> float | None:
-    """The highest rate whose p99 at the plant is below a quarter period with nothing
-    missed (None when no rate qualifies)."""
+    """The highest rate whose p99 at the plant is below a quarter period and whose missing
+    commands stay below 1 % (None when no rate qualifies). Missed periods are reported
+    beside it: they follow the machine's stalls (the floor), not the rate."""
     best = None
     for e in entries:
         timing = e.get('loop_timing') or {}
         p99 = timing.get('latency', {}).get('p99_ms', math.nan)
+        n = max(1, timing.get('measurements', 0))
         if ('error' not in e and p99 < 0.25 * e['period_s'] * 1e3
-                and timing.get('missing_commands', 1) == 0
-                and timing.get('missed_periods', 1) == 0):
+                and timing.get('missing_commands', n) < 0.01 * n):
             best = max(best or 0.0, e['rate_hz'])
     return best
 
@@ -946,9 +947,8 @@ def format_report(results: dict) -> str:
                          f'missing {timing.get("missing_commands")}  missed '
                          f'{timing.get("missed_periods")}  late {timing.get("late_steps")}')
         best = highest_sustained_rate(rates)
-        lines.append(f'  highest rate with p99 below a quarter period and nothing missed: '
-                     f'{best:.0f} Hz' if best else '  no rate met p99 < period/4 with nothing '
-                     'missed')
+        lines.append(f'  highest rate with p99 below a quarter period (missing commands < 1 %): '
+                     f'{best:.0f} Hz' if best else '  no rate met p99 < period/4')
     return '\n'.join(lines)
 
 
@@ -969,7 +969,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rt', default=LOOP_RT,
                         help=f"real-time set-up of the loop processes (default '{LOOP_RT}'; "
                         "'off' = none)")
-    parser.add_argument('--rates', default='100,200,400,1000',
+    parser.add_argument('--rates', default='100,125,150,200,400',
                         help='loop rates (Hz) of the rate sweep')
     parser.add_argument('--rates-duration', type=float, default=10.0,
                         help='s held at each rate of the sweep')

@@ -20,7 +20,8 @@ commands from there too); ``all`` (default) is both on one computer.
 Real time: every loop process gets the real-time set-up ``--rt`` (``SEGMENT_LIFT_RT``,
 ``nodes._realtime``; default ``LOOP_RT``: SCHED_FIFO above ordinary work, frozen gc), the
 station processes ``STATION_RT`` (FIFO below the loop), and the plant's process hosts the
-``loop_timing`` monitor (``tools.loop_timing``). Lockstep runs without it unless ``--rt``.
+``loop_timing`` monitor (``tools.loop_timing``). Lockstep runs without it unless ``--rt``;
+so does a :class:`Suite` built in Python (tests) unless ``RunConfig.realtime`` asks.
 
 ``up`` degrades instead of dying: a recorder, identifier or link watch that exits is
 restarted (at most ``--restarts`` times; the recorder into a new bag ``<bag>-2``, ...,
@@ -68,6 +69,12 @@ RESTARTABLE = STATION_NODES          # what `up` restarts; a loop process is onl
 LOOP_RT = 'priority=80,gc=freeze'    # real-time set-up of every loop process (real time)
 STATION_RT = 'priority=40'           # recorder, identifier, link watch: FIFO below the loop
 PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder has died
+# The composed process hands messages over in-process; its DDS writes only serve other
+# processes (recorder, orchestrator, another host), so they are sent from Fast DDS's own
+# thread, off the loop's path (measured: p99 at the plant 2.1-2.9 -> 1.6-1.9 ms with the
+# recorder on another host). Between separate processes every write is a hop of the loop:
+# there the default synchronous write is kept.
+COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
 
 # What the recorder must have subscribed before a lockstep run is released.
 RECORDED_LOOP_TOPICS = (contract.PLANT_DISPLACEMENT, 'plant/true_displacement',
@@ -90,17 +97,16 @@ class RunConfig:
     log_dir: Path | None = None
     with_identifier: bool = False
     host: str = 'all'                  # 'all' | 'cabinet' (the loop) | 'station'
-    realtime: str | None = None        # SEGMENT_LIFT_RT of the loop processes; None: LOOP_RT
-                                       # in real time, none in lockstep; '' = off
+    realtime: str | None = None        # SEGMENT_LIFT_RT of the loop processes; None/'' = off
+                                       # (`up --mode realtime` and `bench` pass LOOP_RT)
     intra_process: bool = True         # composed: hand messages over in-process
     loop_timing: bool | None = None    # the loop_timing monitor (default: in real time)
     restarts: int = 3                  # up: restarts of a station process
 
     @property
     def loop_rt(self) -> str:
-        if self.realtime is not None:
-            return '' if self.realtime.lower() in ('', 'off', 'none') else self.realtime
-        return LOOP_RT if self.mode == 'realtime' else ''
+        text = (self.realtime or '').strip()
+        return '' if text.lower() in ('', 'off', 'none') else text
 
     @property
     def has_loop(self) -> bool:
@@ -167,8 +173,11 @@ class Suite:
             args += ['-p', 'use_sim_time:=true']
         return args
 
-    def _spawn(self, name: str, argv: list[str], rt: str = '') -> None:
+    def _spawn(self, name: str, argv: list[str], rt: str = '',
+               env_extra: dict[str, str] | None = None) -> None:
         env = dict(os.environ, PYTHONUNBUFFERED='1')
+        for key, value in (env_extra or {}).items():
+            env.setdefault(key, value)
         env.pop('SEGMENT_LIFT_RT', None)
         if rt:
             env['SEGMENT_LIFT_RT'] = rt
@@ -216,7 +225,7 @@ class Suite:
                                   '--nodes', names]
                         + ([] if config.intra_process else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
-                        config.loop_rt)
+                        config.loop_rt, COMPOSED_ENV)
         elif config.has_loop:
             for name, module, extra in LOOP_NODES:
                 node_sim = sim and name != 'plant'
@@ -418,11 +427,12 @@ def _config(args, mode: str) -> RunConfig:
         from .scenario import method_overlay
         overrides = method_overlay(args.method)
     host = getattr(args, 'host', 'all')
+    realtime = args.rt if args.rt is not None else (LOOP_RT if mode == 'realtime' else '')
     record = not args.no_record and (host != 'cabinet' or args.record or args.bag is not None)
     return RunConfig(scenario=load_scenario(args.scenario), namespace=args.namespace, mode=mode,
                      single_process=args.single_process, record=record,
                      bag_dir=args.bag, seed=args.seed, overrides=overrides,
-                     with_identifier=args.identifier, host=host, realtime=args.rt,
+                     with_identifier=args.identifier, host=host, realtime=realtime,
                      intra_process=not args.no_intra_process,
                      restarts=getattr(args, 'restarts', 3))
 

@@ -12,10 +12,9 @@ counts, per measurement k with stamp s_k:
 * missing command: no valve command stamped s_k had arrived when measurement k+1 did (the
   plant then integrated a period on an old command; a command that comes later still is
   also counted as ``late_commands``);
-* missed period: a gap between successive stamps of more than 1.5 periods (one count per
-  lost tick);
-* late step: a measurement more than a quarter period after its slot on the grid
-  s_0 + n·period kept by the plant's timer (a late tick that the timer did not skip).
+* missed period: a slot of the grid s_0 + n·period kept by the plant's timer without a
+  measurement (the timer skips the slots a tick later than a period has passed);
+* late step: a measurement more than a quarter period after its slot (a late tick).
 
 Published every ``publish_period`` s (steady clock, latched, in phase with the end of a
 step): totals since start (latency
@@ -34,7 +33,6 @@ import numpy as np
 LOOP_TIMING = 'loop_timing'           # diagnostic_msgs/DiagnosticArray, latched
 BIN_NS = 10_000                       # histogram bin: 10 µs
 MAX_NS = 100_000_000                  # latencies above 100 ms land in the last bin (max exact)
-GAP_FACTOR = 1.5
 LATE_FRACTION = 0.25
 
 
@@ -94,11 +92,12 @@ class LoopTimingStats:
                 return                       # a resend or a reordered message
             if not self._answered:
                 self.missing_commands += 1
-            gap = stamp_ns - self._last_stamp
-            self.worst_gap_ns = max(self.worst_gap_ns, gap)
-            if gap > GAP_FACTOR * self.period_ns:
-                self.missed_periods += int(round(gap / self.period_ns)) - 1
-            slots = max(1, int(round((stamp_ns - self._grid_ns) / self.period_ns)))
+            self.worst_gap_ns = max(self.worst_gap_ns, stamp_ns - self._last_stamp)
+            # A timer tick is never early, only late: the slot is the last grid point at or
+            # before the stamp (10 % of a period of jitter allowed); rcl skips the slots a
+            # tick later than a period has passed.
+            slots = max(1, (stamp_ns - self._grid_ns + self.period_ns // 10) // self.period_ns)
+            self.missed_periods += slots - 1
             self._grid_ns += slots * self.period_ns
             lateness = stamp_ns - self._grid_ns
             if lateness < 0:                 # the grid was anchored on a late tick
