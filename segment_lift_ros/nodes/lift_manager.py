@@ -85,7 +85,7 @@ class LiftManagerNode(Node):
                               (contract.SRV_STOP, self.supervisor.stop),
                               (contract.SRV_ESTOP, self.supervisor.estop),
                               (contract.SRV_RESET, self.supervisor.reset)):
-            self.create_service(Trigger, name, lambda req, res, r=request: self._answer(res, r()))
+            self.create_service(Trigger, name, lambda req, res, r=request: self._serve(res, r))
         check_period = min(0.1, self._p['measurement_timeout'] / 5.0)
         self.create_timer(self._p['status_period'], self._publish_status)
         self.create_timer(check_period, self._check_measurement_age)
@@ -238,8 +238,17 @@ class LiftManagerNode(Node):
         self._flush()
         return response
 
+    def _serve(self, response, request):
+        """A service call: the supervisor's answer; an internal error refuses, never kills."""
+        try:
+            return self._answer(response, request())
+        except Exception as err:  # noqa: BLE001 - a request never takes the node down
+            response.success, response.message = False, f'internal error: {err!r}'
+            self.get_logger().error(response.message)
+            return response
+
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
-        return self._answer(response, self.supervisor.enable(bool(request.data)))
+        return self._serve(response, lambda: self.supervisor.enable(bool(request.data)))
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         changed = {p.name: p.value for p in parameters}

@@ -337,14 +337,19 @@ class LiftSupervisor:
     def commission(self, config=None) -> Transition:
         """``commission``: from a hold, identify the plant with a bounded open-loop stimulus
         (``core.commissioning``); the result is in :attr:`commissioned` when it ends."""
+        if self.machine.state is LiftState.HOLDING:
+            try:
+                from .. import commissioning
+                from .commissioning_run import CommissioningRun
+                config = config or commissioning.CommissioningConfig(
+                    period=self.config.validation.control_period)
+                run = CommissioningRun(config, self._latest_stamp_ns, self._position)
+            except Exception as err:  # noqa: BLE001 - a request never takes the lift down
+                return self._answer(Transition(False, f'commissioning unavailable: {err!r}',
+                                               self.machine.state, self.machine.state))
         transition = self.machine.start_commissioning()
         if transition.accepted:
-            from .. import commissioning
-            from .commissioning_run import CommissioningRun
-            config = config or commissioning.CommissioningConfig(
-                period=self.config.validation.control_period)
-            self._commissioning = CommissioningRun(config, self._latest_stamp_ns,
-                                                   self._position)
+            self._commissioning = run
             self._log('info', f'commissioning: at most {self._commissioning.plan.duration_bound:.0f}'
                       f' s, ±{config.max_travel * 1e3:.0f} mm, |i| <= '
                       f'{config.max_current * 1e3:.0f} mA')
