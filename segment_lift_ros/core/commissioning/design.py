@@ -1,0 +1,186 @@
+"""Controller, observer, synchroniser and filter parameters derived from an identified plant.
+
+The design rule (docs/design.md §5; gains per node params section, keys of
+config/segment_lift.yaml). Per cylinder i, from the commissioning result:
+
+* **Model figures.** K_i = max(K_extend, K_retract) (m/(s·A) beyond the dead zone): the ESO of
+  the SMC works with b₀ ≥ b (an overestimated input gain only slows the direction with the
+  smaller gain, by K_small/K_large, and the observer takes up the difference as disturbance;
+  an underestimated one raises the loop gain beyond the margins designed below). Dead zone
+  w_i = min(w_extend, w_retract): the compensator has one width per valve, and a width above
+  the real one throws the valve open at every sign change of a dithering demand (a relay in the
+  loop), one below it leaves only a small dead band for the ESO. The valve's dead time and lag
+  D_i, τ_i (the same spool drive moves it both ways); a figure of quality 0 is replaced by the
+  other direction's.
+* **Loop delay.** θ_i = D_i + τ_i + T/2 + T_s/2 (T control period, the zero-order hold of the
+  command costs T/2; a sensor that samples every T_s > T holds its reading T_s/2 on average,
+  0 for a sensor as fast as the loop).
+* **Nominal model** (``smc.NominalModel.valve_cylinder``): the valve lag and dead time as the
+  second-order lag of eq. 6 with the same first moment, 2ζ_m/ω_m = D_i + τ_i + T/2, ζ_m = 0.8:
+  ω_m = 1.6/(D_i + τ_i + T/2). A hydraulic mode seen in the data (ω_h, quality ≥ 0.3, above
+  2π·15 rad/s; a lower peak is the frame or an alias) caps ω_m at ω_h/2.
+* **ESO bandwidth** ω_o = min(ω_m, 2/(T/2 + T_s/2)): the observer must be as fast as the model
+  dynamics it inverts (slower, the model's ω_m² velocity term is cancelled with estimates that
+  lag and the loop limit-cycles: seen below ω_o ≈ 0.6 ω_m), and no faster than the samples
+  carry information.
+* **Closed-loop bandwidth**, common to both sides (equal error dynamics keep the cylinders
+  together: the synchronisation error is the difference of the tracking errors):
+
+      ω_c = min_i min(κ/θ_i, ω_o,i/4),   κ = 0.6
+
+  κ/θ: an integrating loop L = (ω_c/s)·e^{−θs} has phase margin 90° − ω_c θ = 90° − 34° = 56°;
+  ω_o/4: the observer four times faster than the loop it serves.
+* **SMC** (``smc.py``): error poles (s + ω_c)² for the surface, c1 = ω_c², c2 = 2ω_c; the
+  reaching law's rate k1 = ω_c/2 (for |s| ≫ 1 mm/s² the law is ṡ ≈ −k1 s: a third pole at
+  ω_c/2) and k0 = ω_c/2 mm/s³ with boundary layer φ = 1 mm/s² (a small switching term; with
+  s = ω_c² e it acts below e ≈ 1/ω_c² mm).
+* **Synchroniser** (deviation coupling): the coupling error ε = e_L − e_R closes through both
+  valves at rate 1000·K0·(K_L + K_R) (K0 in A/mm); K0 is chosen for a rate of ω_c/5, below the
+  position loops it couples: sync_gain = ω_c/(5000 (K_L + K_R)).
+* **Displacement filter** (``filtering.py``): sensor_period = T_s (0 for a sensor as fast as
+  the loop), measurement_noise = σ, process_noise = q_ref (σ/50 µm)² with q_ref = 3e-5 m²/s⁵
+  (100 Hz) or 1e-5 (slow sensor) — the tuning table's choices, scaled so the filter's
+  bandwidth (q/(σ² T_s))^{1/6} stays the tuned one for another noise; a slow sensor of unknown
+  phase uses sample_detection 'change' and max_rejections 2.
+* **Identifier**: dead_zone_left/right = w, so its b1 is per ampere beyond the dead zone.
+
+The AFC stays off (afc_step 0): its phase window needs a measurement of the loop's phase at
+ω_d (``observers.py``), which this commissioning does not make.
+"""
+from __future__ import annotations
+
+import math
+
+from .analysis import DIRECTIONS, CommissioningResult
+from .plan import SIDES
+
+ZETA_MODEL = 0.8          # nominal model damping ζ_m
+KAPPA = 0.6               # ω_c θ: phase margin 90° − 34°
+OBSERVER_RATIO = 4.0      # ω_o / ω_c
+SYNC_RATIO = 5.0          # ω_c / coupling rate
+NOISE_REF = 5e-5          # m: σ of the filter's tuning table
+Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz and 10 Hz
+MIN_HYDRAULIC = 2 * math.pi * 15.0   # rad/s: a lower peak is not taken for the hydraulic mode
+
+
+def _pick(result: CommissioningResult, name: str, side: str) -> dict[str, float]:
+    """{direction: value} of the directions whose figure has a positive quality."""
+    out = {}
+    for d in DIRECTIONS:
+        value, quality = getattr(result, name)[side][d]
+        if math.isfinite(value) and quality > 0:
+            out[d] = float(value)
+    return out
+
+
+def plant_figures(result: CommissioningResult, period: float) -> dict[str, dict]:
+    """Per side the figures the rule uses: K, w, D, τ (SI); ValueError if one is missing."""
+    out = {}
+    for side in SIDES:
+        figures = {name: _pick(result, name, side)
+                   for name in ('velocity_gain', 'dead_zone', 'delay', 'lag')}
+        missing = [name for name, values in figures.items() if not values]
+        if missing:
+            raise ValueError(f'commissioning identified no {", ".join(missing)} of the {side} '
+                             'cylinder: cannot derive its gains')
+        hydraulic = (result.hydraulic_frequency or {}).get(side)
+        out[side] = {
+            'velocity_gain': max(figures['velocity_gain'].values()),
+            'dead_zone': min(figures['dead_zone'].values()),
+            'delay': max(figures['delay'].values()),
+            'lag': max(figures['lag'].values()),
+            'hydraulic_frequency': (hydraulic[0] if hydraulic and hydraulic[1] >= 0.3
+                                    and hydraulic[0] >= MIN_HYDRAULIC else math.inf),
+        }
+    return out
+
+
+def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
+    """Per node params sections ('smc_left', 'smc_right', 'synchroniser',
+    'displacement_filter', 'identifier') derived by the rule of the module docstring."""
+    T = float(period)
+    plant = plant_figures(result, T)
+    sensor_period, _ = result.sensor_period
+    sensor_period = float(sensor_period) if math.isfinite(sensor_period) else T
+    slow = sensor_period > 1.5 * T
+    hold = 0.5 * sensor_period if slow else 0.0
+    sigma, _ = result.sensor_noise
+    sigma = float(sigma) if math.isfinite(sigma) and sigma > 0 else NOISE_REF
+    sigma = max(sigma, 1e-6)
+
+    model, limits = {}, []
+    for side in SIDES:
+        p = plant[side]
+        dead_time = p['delay'] + p['lag'] + 0.5 * T
+        omega_m = min(2.0 * ZETA_MODEL / dead_time, 0.5 * p['hydraulic_frequency'])
+        omega_o = min(omega_m, 2.0 / (0.5 * T + hold))
+        theta = dead_time + hold
+        model[side] = (omega_m, omega_o)
+        limits += [KAPPA / theta, omega_o / OBSERVER_RATIO]
+    omega_c = min(limits)
+    widths = {f'dead_zone_{side}': _round(plant[side]['dead_zone']) for side in SIDES}
+
+    def controller(side: str) -> dict:
+        omega_m, omega_o = model[side]
+        return {
+            'velocity_gain': _round(plant[side]['velocity_gain']),
+            'model_bandwidth': _round(omega_m),
+            'model_damping': ZETA_MODEL,
+            'observer_bandwidth': _round(omega_o),
+            'c1': _round(omega_c ** 2),
+            'c2': _round(2.0 * omega_c),
+            'k0': _round(0.5 * omega_c),
+            'k1': _round(0.5 * omega_c),
+            'phi': 1.0,
+            'afc_step': 0.0,
+            **widths,
+        }
+
+    gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
+    filter_section = {
+        'measurement_noise': _round(sigma),
+        'process_noise': _round((Q_SLOW if slow else Q_FAST) * (sigma / NOISE_REF) ** 2),
+        'sensor_period': _round(sensor_period) if slow else 0.0,
+        'max_rejections': 2 if slow else 5,
+    }
+    if slow:
+        filter_section['sample_detection'] = 'change'
+    return {
+        'smc_left': controller('left'),
+        'smc_right': controller('right'),
+        'synchroniser': {'sync_gain': _round(omega_c / (SYNC_RATIO * 1000.0 * gains_sum)),
+                         'afc_step': 0.0, **widths},
+        'displacement_filter': filter_section,
+        'identifier': dict(widths),
+    }
+
+
+def overlay(result: CommissioningResult, gains: dict[str, dict]) -> dict:
+    """A params file structure ``{'/**/<node>': {'ros__parameters': {...}}}`` for
+    ``yaml.safe_dump`` (plain floats, ints and strings), plus ``/**/commissioning_record``
+    with the identified figures and their qualities (no node of the suite has that name, so
+    none reads it)."""
+    out = {f'/**/{node}': {'ros__parameters': {key: _plain(value)
+                                                 for key, value in section.items()}}
+           for node, section in gains.items()}
+    out['/**/commissioning_record'] = {'ros__parameters': _plain(result.record())}
+    return out
+
+
+def _round(value: float) -> float:
+    """A float with 4 significant digits (readable in the YAML, far below the figures'
+    accuracy)."""
+    return float(f'{float(value):.4g}')
+
+
+def _plain(value):
+    """Builtin types only (numpy scalars, tuples and nested dicts converted)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, bool) or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return int(value)
+    return float(value)

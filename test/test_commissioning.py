@@ -1,0 +1,291 @@
+"""Commissioning (core/commissioning/) without ROS: the bounded open-loop stimulus against the
+plant simulator and its sensor, the identification of each cylinder and direction, and the
+gains derived from it closing the loop on the same plant.
+
+Three deliberately different plants (start 0.25 m, a hold):
+
+* ``nominal``: the paper's 3.3 t segment, 0.15 m off centre, 100 Hz sensor;
+* ``slow``: the same load, valve gains ×0.5 left / ×1.6 right lifting (×0.6 / ×1.4 lowering),
+  dead zones 8 % / 7 % lifting and 12 % / 13 % lowering, 30 ms transport delay, 35 ms spool
+  lag, a 10 Hz sensor (reading held ten control periods);
+* ``fast``: no segment, valve gains ×2, 5 ms delay, dead zones 12 % left / 2 % right.
+
+The true velocity gain follows from the valve: its pressure-compensated meter-in edge passes
+Q_r·g·opening whatever the load, into the rod (lifting) chamber when extending and into the
+cap chamber when retracting, so K = Q_r g / (A I_r) per ampere of effective current
+(``core/deadzone.py``), A = A_rod lifting, A_cap lowering.
+
+Tolerances: gain 10 % (a 20 % error changes the tracking error by ~0.1 mm, measured);
+dead zone 0.25 mA (0.3 mA of over-compensation doubles the tracking error, measured);
+delay + lag 10 ms, the loop's dead time that the design rule uses, and delay 10 ms. The
+identified delay is "command to motion onset beyond the spool lag": it takes in the rise of
+the lightly damped hydraulic mode and the Stribeck breakaway, which the split between delay
+and lag feels most (over 12 noise seeds at this start: delay within 8.3 ms, delay + lag
+within 6.2 ms, gain within 4.5 %, dead zone within 0.05 mA).
+"""
+import functools
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from segment_lift_ros.core.closed_loop import ClosedLoop
+from segment_lift_ros.core.commissioning import (CommissioningConfig, CommissioningPlan,
+                                                 CommissioningResult, analyse, design_gains,
+                                                 overlay)
+from segment_lift_ros.core.filtering import DisplacementKalman, KalmanConfig
+from segment_lift_ros.core.hydraulics import LPM, DualCylinderPlant, PlantParams
+from segment_lift_ros.core.methods import PARAMETER_DOC
+from segment_lift_ros.core.sensor import DisplacementSensor, SensorParams
+from segment_lift_ros.core.stages.filter import FILTER_PARAMETERS
+from segment_lift_ros.core.stages.identifier import ESTIMATOR_PARAMETERS, PUBLISH_PARAMETERS
+from segment_lift_ros.core.trajectory import (KinematicLimits, MotionState, TrajectoryPlanner,
+                                              Waypoint)
+
+START = (0.25, 0.25)
+SIDES = ('left', 'right')
+PLANTS = {
+    'nominal': (PlantParams(segment_mass=3300.0, com_offset=0.15), SensorParams()),
+    'slow': (PlantParams(segment_mass=3300.0, com_offset=0.15,
+                         valve_gain_extend=[0.5, 1.6], valve_gain_retract=[0.6, 1.4],
+                         dead_zone=[0.08, 0.10], dead_zone_extend_factor=[1.0, 0.7],
+                         dead_zone_retract_factor=[1.5, 1.3], valve_delay=[0.03, 0.03],
+                         spool_tau=[0.035, 0.035]),
+             SensorParams(sample_period=0.1)),
+    'fast': (PlantParams(segment_mass=0.0, valve_gain_extend=[2.0, 2.0],
+                         valve_gain_retract=[2.0, 2.0], dead_zone=[0.12, 0.02],
+                         valve_delay=[0.005, 0.005]),
+             SensorParams()),
+}
+
+
+def true_figures(params: PlantParams) -> dict:
+    """{(side, direction): (K m/(s·A), w A, D s, τ s)} of the plant (module docstring)."""
+    out = {}
+    for i, side in enumerate(SIDES):
+        for direction, area in (('extend', params.area_rod), ('retract', params.area_cap)):
+            gain = getattr(params, f'valve_gain_{direction}')[i]
+            out[side, direction] = (
+                params.rated_flow[i] * gain / (area * params.rated_current),
+                params.dead_zones(direction)[i] * params.rated_current,
+                params.valve_delay[i], params.spool_tau[i])
+    return out
+
+
+def commission(params: PlantParams, sensor: SensorParams, config=None, seed: int = 1,
+               start=START):
+    """Run a plan open loop on the plant: each period the sensor reads the plant, the plan
+    answers the currents, the plant integrates one period with them."""
+    config = config or CommissioningConfig()
+    plant = DualCylinderPlant(params)
+    plant.reset(start)
+    reader = DisplacementSensor(sensor, seed=seed)
+    plan = CommissioningPlan(config, np.array(start))
+    t, current, reading, true = [], [], [], []
+    for k in range(int(100 / config.period)):
+        stamp = k * config.period
+        y = reader.read(stamp, plant.state.position)
+        u = plan.stimulus(stamp, y)
+        if u is None:
+            break
+        t.append(stamp)
+        current.append(u)
+        reading.append(y)
+        true.append(plant.state.position)
+        plant.step(u, config.period)
+    return plan, np.array(t), np.array(current), np.array(reading), np.array(true)
+
+
+@functools.lru_cache(maxsize=None)
+def commissioned(name: str):
+    params, sensor = PLANTS[name]
+    plan, t, current, reading, true = commission(params, sensor)
+    result = analyse(t, current, reading, plan.config)
+    return plan, t, current, true, result, design_gains(result, plan.config.period)
+
+
+@pytest.mark.parametrize('name', PLANTS)
+def test_stimulus_stays_within_its_current_travel_twist_and_time_bounds_and_ends_near_start(
+        name):
+    plan, t, current, true, _, _ = commissioned(name)
+    c = plan.config
+    assert plan.reason == 'done'
+    assert plan.duration_bound < 60.0 and t[-1] <= plan.duration_bound
+    assert 10.0 < t[-1] < 30.0                                    # machine time, s
+    assert np.all(np.abs(current) <= c.max_current + 1e-12)
+    assert np.all(current[:, 0] * current[:, 1] >= 0)              # never twisting the segment
+    travel = np.abs(true - np.array(START))
+    assert travel.max() < c.max_travel                             # ±30 mm
+    assert travel.max() > 0.5 * c.max_travel                       # it used the room it had
+    twist = (true[:, 0] - true[:, 1]) - (START[0] - START[1])
+    assert np.max(np.abs(twist)) < c.max_twist
+    assert np.all(np.abs(true[-1] - np.array(START)) < 0.002)      # back at the start
+
+
+@pytest.mark.parametrize('name', PLANTS)
+def test_displacement_filter_keeps_following_the_stimulus_within_its_gate(name):
+    # The lift supervisor's interlocks (synchronisation, position) stay armed during
+    # commissioning and judge the filtered position: the speed steps must not throw the
+    # filter (tuned for the sensor, filtering.py's table) out of its 2 mm innovation gate.
+    params, sensor = PLANTS[name]
+    plan, t, current, reading, true = commission(params, sensor)
+    slow = sensor.sample_period > 0
+    kalman = DisplacementKalman(KalmanConfig(initial_position=START[0],
+                                             sensor_period=sensor.sample_period,
+                                             process_noise=1e-5 if slow else 3e-5))
+    filtered = np.array([kalman.step(stamp, y)[0] for stamp, y in zip(t, reading)])
+    assert np.max(np.abs(filtered - true)[int(0.5 / plan.config.period):]) < 1.5e-3
+
+
+@pytest.mark.parametrize('name', PLANTS)
+def test_commissioning_recovers_gain_dead_zone_and_dead_time_per_cylinder_and_direction(name):
+    _, _, _, _, result, _ = commissioned(name)
+    for (side, direction), (gain, width, delay, lag) in true_figures(PLANTS[name][0]).items():
+        k, q_k = result.velocity_gain[side][direction]
+        w, q_w = result.dead_zone[side][direction]
+        d, _ = result.delay[side][direction]
+        tau, _ = result.lag[side][direction]
+        where = f'{name} {side} {direction}'
+        assert k == pytest.approx(gain, rel=0.10), where
+        assert abs(w - width) < 2.5e-4, where
+        assert abs((d + tau) - (delay + lag)) < 0.010, where
+        assert abs(d - delay) < 0.010, where
+        assert q_k > 0.3 and q_w > 0.3, where                     # and it says it is good
+    described = result.describe()
+    assert len(described.splitlines()) == 1 + 4 * 4 + 2
+    assert 'left extend velocity gain' in described and 'quality' in described
+
+
+@pytest.mark.parametrize('name', PLANTS)
+def test_sensor_period_and_noise_are_identified_and_configure_the_filter(name):
+    _, _, _, _, result, gains = commissioned(name)
+    sensor = PLANTS[name][1]
+    period, q_period = result.sensor_period
+    assert period == pytest.approx(sensor.sample_period or 0.01, abs=1e-9)   # exact
+    assert q_period > 0.9
+    # the readings scatter by the noise and the rounding to 10 um
+    expected = math.sqrt(sensor.noise_std ** 2 + sensor.quantum ** 2 / 12)
+    assert result.sensor_noise[0] == pytest.approx(expected, rel=0.2)
+    f = gains['displacement_filter']
+    assert f['sensor_period'] == pytest.approx(sensor.sample_period)
+    assert f['measurement_noise'] == pytest.approx(result.sensor_noise[0], rel=1e-3)
+    assert f['process_noise'] >= (1e-5 if sensor.sample_period else 3e-5) * 0.6
+
+
+def lift(params: PlantParams, sensor: SensorParams, gains: dict, seed: int = 3):
+    """A 20 mm lift at 7 mm/s from the start position with the derived parameters."""
+    planner = TrajectoryPlanner(KinematicLimits.uniform(0.007, 0.05, 0.5))
+    trajectory = planner.plan(MotionState.at_rest(list(START)),
+                              [Waypoint(np.array(START) + 0.02)], 1.0)
+    loop = ClosedLoop(params, sensor_params=sensor, seed=seed, initial_position=START,
+                      filter_config=KalmanConfig(initial_position=START[0],
+                                                 **gains['displacement_filter']),
+                      control={'method': 'proposed_dz', **gains['synchroniser']},
+                      side_control={'left': gains['smc_left'], 'right': gains['smc_right']})
+    return loop.run(trajectory.sample, trajectory.end_time + 2.0), trajectory
+
+
+@pytest.mark.parametrize('name', PLANTS)
+def test_gains_derived_from_the_identified_model_track_a_lift_on_that_plant(name):
+    params, sensor = PLANTS[name]
+    gains = commissioned(name)[5]
+    data, trajectory = lift(params, sensor, gains)
+    t, e = data['t'], data['r'] - data['y_true']
+    assert np.all(np.isfinite(data['y_true']))
+    assert np.max(np.abs(e[t > 1.0])) < 2e-3                          # tracking, m
+    assert np.max(np.abs(data['y_true'][:, 0] - data['y_true'][:, 1])) < 1e-3   # sync, m
+    assert np.max(np.abs(e[t > trajectory.end_time + 1.0])) < 5e-4    # settled at the goal
+
+
+def _result(gain=(8.0, 5.0), width=(0.0032, 0.0040), delay=0.030, lag=0.035,
+            sensor_period=0.1, noise=5e-5, hydraulic=None) -> CommissioningResult:
+    result = CommissioningResult(sensor_period=(sensor_period, 1.0), sensor_noise=(noise, 1.0),
+                                 hydraulic_frequency=hydraulic)
+    for side in SIDES:
+        for j, direction in enumerate(('extend', 'retract')):
+            result.velocity_gain[side][direction] = (gain[j], 0.9)
+            result.dead_zone[side][direction] = (width[j], 0.9)
+            result.delay[side][direction] = (delay, 0.5)
+            result.lag[side][direction] = (lag, 0.5)
+    return result
+
+
+def test_design_rule_places_bandwidths_by_the_loop_delay_and_the_model_lag():
+    gains = design_gains(_result(), 0.01)
+    smc = gains['smc_left']
+    # θ = D + τ + T/2 + T_s/2 = 0.12 s; ω_m = 1.6/(D + τ + T/2) = 22.9 rad/s;
+    # ω_o = min(ω_m, 2/(T/2 + T_s/2)) = 22.9; ω_c = min(0.6/θ, ω_o/4) = 5 rad/s
+    assert smc['model_bandwidth'] == pytest.approx(1.6 / 0.07, rel=1e-3)
+    assert smc['observer_bandwidth'] == pytest.approx(1.6 / 0.07, rel=1e-3)
+    assert smc['c2'] == pytest.approx(10.0, rel=1e-3) and smc['c1'] == pytest.approx(25.0)
+    assert smc['k1'] == pytest.approx(2.5) and smc['k0'] == pytest.approx(2.5)
+    assert smc['velocity_gain'] == 8.0                      # the larger of the directions
+    assert smc['dead_zone_left'] == 0.0032                  # the smaller of the directions
+    assert gains['synchroniser']['sync_gain'] == pytest.approx(5.0 / (5000 * 16.0), rel=1e-3)
+    # a fast sensor, no dead time: the observer bound ω_o/4 decides
+    fast = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01), 0.01)['smc_left']
+    assert fast['model_bandwidth'] == pytest.approx(80.0)
+    assert fast['c2'] == pytest.approx(2 * 20.0)
+    # a hydraulic mode seen in the data caps the model bandwidth at half of it
+    capped = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01,
+                                  hydraulic={'left': (120.0, 0.9)}), 0.01)
+    assert capped['smc_left']['model_bandwidth'] == pytest.approx(60.0)
+    assert capped['smc_right']['model_bandwidth'] == pytest.approx(80.0)
+
+
+def test_design_refuses_a_result_without_a_moving_cylinder():
+    params, sensor = PLANTS['nominal']
+    # 3 mA never opens an 8 % (3.2 mA) dead zone: no direction moves
+    plan, t, current, reading, true = commission(params, sensor,
+                                                 CommissioningConfig(max_current=0.003))
+    assert plan.reason == 'done' and np.max(np.abs(true - np.array(START))) < 5e-4
+    result = analyse(t, current, reading, plan.config)
+    assert all(result.velocity_gain[s][d][1] == 0.0 for s in SIDES
+               for d in ('extend', 'retract'))
+    with pytest.raises(ValueError, match='no velocity_gain'):
+        design_gains(result, 0.01)
+
+
+def test_overlay_is_a_params_file_of_parameters_the_nodes_declare():
+    _, _, _, _, result, gains = commissioned('slow')
+    params = overlay(result, gains)
+    text = yaml.safe_dump(params, sort_keys=False)             # builtin types only
+    assert yaml.safe_load(text) == params
+    known = {
+        'smc_left': set(PARAMETER_DOC), 'smc_right': set(PARAMETER_DOC),
+        'synchroniser': set(PARAMETER_DOC),
+        'displacement_filter': {p.name for p in FILTER_PARAMETERS},
+        'identifier': {p.name for p in ESTIMATOR_PARAMETERS + PUBLISH_PARAMETERS},
+    }
+    for node, names in known.items():
+        values = params[f'/**/{node}']['ros__parameters']
+        assert values and set(values) <= names, node
+    assert not any('lift_manager' in key for key in params)
+    record = params['/**/commissioning_record']['ros__parameters']
+    assert record['sensor_period']['value'] == pytest.approx(0.1)
+    assert record['velocity_gain']['right']['extend']['value'] > 0
+    assert params['/**/displacement_filter']['ros__parameters']['max_rejections'] == 2
+
+
+def test_abort_and_a_lost_sensor_end_the_plan_at_once():
+    plan = CommissioningPlan(CommissioningConfig(), np.array(START))
+    assert plan.stimulus(0.0, np.array(START)) is not None
+    plan.abort('estop')
+    assert plan.stimulus(0.01, np.array(START)) is None and plan.reason == 'aborted: estop'
+    plan = CommissioningPlan(CommissioningConfig(), np.array(START))
+    answers = [plan.stimulus(k * 0.01, np.full(2, np.nan)) for k in range(80)]
+    assert answers[0] is not None and answers[-1] is None
+    assert 'no valid reading' in plan.reason
+
+
+def test_stimulus_stays_within_travel_on_a_fast_valve_with_almost_no_dead_zone():
+    params = PlantParams(segment_mass=0.0, valve_gain_extend=[3.0, 3.0],
+                         valve_gain_retract=[3.0, 3.0], dead_zone=[0.01, 0.01],
+                         rated_flow=[160 * LPM, 160 * LPM])
+    plan, t, current, reading, true = commission(params, SensorParams(sample_period=0.1))
+    assert plan.reason == 'done'
+    assert np.max(np.abs(true - np.array(START))) < plan.config.max_travel
+    result = analyse(t, current, reading, plan.config)
+    gain = true_figures(params)['left', 'extend'][0]
+    assert result.velocity_gain['left']['extend'][0] == pytest.approx(gain, rel=0.10)
