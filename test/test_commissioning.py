@@ -99,16 +99,18 @@ def commission(params: PlantParams, sensor: SensorParams, config=None, seed: int
 
 @functools.lru_cache(maxsize=None)
 def commissioned(name: str):
+    """One commissioning of a test plant (plan, t, current, reading, true position, result,
+    derived gains), shared by the tests."""
     params, sensor = PLANTS[name]
     plan, t, current, reading, true = commission(params, sensor)
     result = analyse(t, current, reading, plan.config)
-    return plan, t, current, true, result, design_gains(result, plan.config.period)
+    return plan, t, current, reading, true, result, design_gains(result, plan.config.period)
 
 
 @pytest.mark.parametrize('name', PLANTS)
 def test_stimulus_stays_within_its_current_travel_twist_and_time_bounds_and_ends_near_start(
         name):
-    plan, t, current, true, _, _ = commissioned(name)
+    plan, t, current, _, true, _, _ = commissioned(name)
     c = plan.config
     assert plan.reason == 'done'
     assert plan.duration_bound < 60.0 and t[-1] <= plan.duration_bound
@@ -128,8 +130,8 @@ def test_displacement_filter_keeps_following_the_stimulus_within_its_gate(name):
     # The lift supervisor's interlocks (synchronisation, position) stay armed during
     # commissioning and judge the filtered position: the speed steps must not throw the
     # filter (tuned for the sensor, filtering.py's table) out of its 2 mm innovation gate.
-    params, sensor = PLANTS[name]
-    plan, t, current, reading, true = commission(params, sensor)
+    sensor = PLANTS[name][1]
+    plan, t, _, reading, true, _, _ = commissioned(name)
     slow = sensor.sample_period > 0
     kalman = DisplacementKalman(KalmanConfig(initial_position=START[0],
                                              sensor_period=sensor.sample_period,
@@ -140,7 +142,7 @@ def test_displacement_filter_keeps_following_the_stimulus_within_its_gate(name):
 
 @pytest.mark.parametrize('name', PLANTS)
 def test_commissioning_recovers_gain_dead_zone_and_dead_time_per_cylinder_and_direction(name):
-    _, _, _, _, result, _ = commissioned(name)
+    result = commissioned(name)[5]
     for (side, direction), (gain, width, delay, lag) in true_figures(PLANTS[name][0]).items():
         k, q_k = result.velocity_gain[side][direction]
         w, q_w = result.dead_zone[side][direction]
@@ -159,7 +161,7 @@ def test_commissioning_recovers_gain_dead_zone_and_dead_time_per_cylinder_and_di
 
 @pytest.mark.parametrize('name', PLANTS)
 def test_sensor_period_and_noise_are_identified_and_configure_the_filter(name):
-    _, _, _, _, result, gains = commissioned(name)
+    result, gains = commissioned(name)[5:]
     sensor = PLANTS[name][1]
     period, q_period = result.sensor_period
     assert period == pytest.approx(sensor.sample_period or 0.01, abs=1e-9)   # exact
@@ -189,7 +191,7 @@ def lift(params: PlantParams, sensor: SensorParams, gains: dict, seed: int = 3):
 @pytest.mark.parametrize('name', PLANTS)
 def test_gains_derived_from_the_identified_model_track_a_lift_on_that_plant(name):
     params, sensor = PLANTS[name]
-    gains = commissioned(name)[5]
+    gains = commissioned(name)[6]
     data, trajectory = lift(params, sensor, gains)
     t, e = data['t'], data['r'] - data['y_true']
     assert np.all(np.isfinite(data['y_true']))
@@ -248,7 +250,7 @@ def test_design_refuses_a_result_without_a_moving_cylinder():
 
 
 def test_overlay_is_a_params_file_of_parameters_the_nodes_declare():
-    _, _, _, _, result, gains = commissioned('slow')
+    result, gains = commissioned('slow')[5:]
     params = overlay(result, gains)
     text = yaml.safe_dump(params, sort_keys=False)             # builtin types only
     assert yaml.safe_load(text) == params

@@ -7,8 +7,8 @@ from the record, per cylinder and direction, the velocity gain, dead zone, delay
 the hydraulic frequency where the data shows it), and the sensor's own sample period and
 noise, each with a quality 0..1. :func:`design_gains` derives every node's parameters from
 that model by a documented rule (``design.py``) and :func:`overlay` makes the params file the
-nodes load with ``--params-file``. The whole run takes 20–25 s of machine time (bound
-``CommissioningPlan.duration_bound`` < 60 s).
+nodes load with ``--params-file``. The whole run takes 20–28 s of machine time (bound
+``CommissioningPlan.duration_bound`` = 54 s < 60 s).
 
 * ``plan.py``     the stimulus (quiet hold, ramps to motion onset, speed levels, return);
 * ``analysis.py`` the sensor figures and the valve-cylinder model fit (dead zone, gain,

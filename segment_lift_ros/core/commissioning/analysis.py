@@ -4,43 +4,53 @@
 the commonest number of control periods between changes (of either cylinder), and the fresh
 readings are those at that phase (every reading for a sensor as fast as the loop). Its
 quality is the share of changes that fall on that grid. The noise σ comes from the second
-differences of the fresh readings of the quiet hold after its first quarter (zero current, before
-the first stimulus; a creeping or settling segment drops out), robustly (median absolute
-deviation, ``plan.noise_deviation``); its relative standard error is ≈ 1.17/√(2m) for m
-differences.
+differences of the fresh readings of the quiet hold (zero current, before the first
+stimulus) after its first quarter, so a creeping or settling segment drops out, spikes left
+out (``plan.noise_deviation``); its relative standard error is ≈ 1/√(2m/2.4) for m
+(correlated) differences.
 
-**Valve-cylinder model** (per cylinder and direction d = +1 extend, −1 retract), fitted to the
+**Valve-cylinder model** per cylinder, direction d = +1 extend, −1 retract, fitted to the
 fresh readings (the plant's own valve model, ``core/hydraulics.py``, reduced to its speed)::
 
     x(t) = spool, a first-order lag (time constant τ, "lag") of the normalised command
-           i(t − D)/I_r delayed by D ("delay": command → spool, beyond the lag)
-    u_eff = d · I_r · max(d·x − w/I_r, 0) / (1 − w/I_r)       (w = dead zone, A)
-    ẏ = K · u_eff                                             (K = velocity gain, m/(s·A))
-    y(t_k) = y_0,j + K ∫ u_eff dt                             (one y_0 per stimulus window j)
+           i(t − D)/I_r delayed by D ("delay": command → motion, beyond the lag)
+    u_eff = d · I_r · max(d·x − w_d/I_r, 0) / (1 − w_d/I_r)   (w_d = dead zone, A)
+    ẏ = K_d · u_eff                                           (K_d = velocity gain, m/(s·A))
+    y(t_k) = y_0,j + K_d ∫ u_eff dt                           (one y_0 per stimulus window j)
 
 u_eff is the project's effective current (``core/deadzone.py``), so K is the ``velocity_gain``
-that ``core.methods`` expects: m/s per ampere of valve current beyond the dead zone. The model
-is integrated on a grid of a tenth of the control period with the command held over each
-period (as applied); D enters by interpolating the lag's response between grid points, so
-the fit is smooth in D. K and the y_0 enter linearly and are solved for at every (w, D, τ)
-(variable projection); (w, D, τ) by bounded least squares from four starts. The start of
-each window (motion from rest: breakaway, the balance valve cracking, the cap chamber
-filling) and the ramp are left out of the residual: the fit uses the fresh readings from
-``fit_skip`` after the first level of a window to ``fit_tail`` after its last.
+that ``core.methods`` expects: m/s per ampere of valve current beyond the dead zone. K and w
+are per direction; D and τ belong to the valve's spool drive, which moves it both ways, and
+are fitted jointly over both directions (each weighted by its own residual deviation, so a
+direction that judders, e.g. lowering on the balance valve, does not pull them); they are
+reported for both directions. The model is integrated on a grid of a tenth of the control
+period with the command held over each period (as applied); D enters by interpolating the
+lag's response between grid points, so the fit is smooth in D. K and the y_0 enter linearly
+and are solved for at every (w, D, τ) (variable projection); (w_extend, w_retract, D, τ) by
+bounded least squares from four starts. The start of each window (motion from rest:
+breakaway, the balance valve cracking, the cap chamber filling) and the ramp are left out of
+the residual: the fit uses the fresh readings from ``FIT_SKIP`` after the first level of a
+window to ``FIT_TAIL`` after its last.
+
+What D measures: command to *motion*, so it takes in the rise of the lightly damped hydraulic
+mode and the Stribeck breakaway as well as the valve's transport delay; D + τ, the loop's
+dead time, is the better determined figure (the design rule uses only the sum).
 
 **Quality** of each figure, 0..1: a · 1 / (1 + (σ_p / tol)²) with σ_p the figure's standard
-error from the fit (s² (JᵀJ)⁻¹, s the residual deviation), tol its tolerance (K: 5 %,
-w: 0.25 mA, D and τ: 5 ms) and a = min(1, (2 σ_sensor / s)²) the model's adequacy (1 while the
-residual is no larger than twice the sensor noise). The dead zone's quality is cut to a third
-when the fitted w exceeds the current at which the ramp saw motion (it cannot). A slow sensor
-leaves D and τ poorly separated (their sum is well determined): their qualities say so.
+error from the fit ((Jᵀ W J)⁻¹, W the inverse residual variance of each direction), tol its
+tolerance (K: 5 %, w: 0.25 mA, D and τ: 5 ms) and a = min(1, (2 σ_sensor / s)²) the model's
+adequacy (1 while the residual deviation s is no larger than twice the sensor noise). The
+dead zone's quality is cut to a third when the fitted w exceeds the current at which the ramp
+saw motion (it cannot). A slow sensor leaves D and τ less well separated: their qualities
+say so. The qualities are statistical: they do not see the bias of the unmodelled hydraulic
+mode and friction (a few ms on D and τ, a few % on K of a 10 Hz sensor far up the stroke).
 
 **Hydraulic frequency** (a sensor at least as fast as 25 Hz): the largest peak of the fit
 residual's spectrum (Welch, 128-sample Hann segments) between 3 Hz and 0.45/T_s, reported when
 it stands out ≥ 8 times above the median of that band (a lightly damped hydraulic mode, or a
-balance-valve oscillation while lowering, near it: 124 rad/s against the linearised
-164 rad/s of the loaded nominal plant at 0.5 m). A mode above the sensor's Nyquist
-frequency would alias: its figure is only as good as its quality says.
+balance-valve oscillation while lowering near it: 124 rad/s against the linearised
+164 rad/s of the loaded nominal plant at 0.5 m; not seen at 0.25 m). A mode above the
+sensor's Nyquist frequency would alias: its figure is only as good as its quality says.
 """
 from __future__ import annotations
 
@@ -203,8 +213,9 @@ def sensor_noise(t: np.ndarray, position: np.ndarray, fresh: np.ndarray) -> tupl
             n += ys.size - 2
     if not variances:
         return math.nan, 0.0
-    # the median-based estimate of σ from m differences: relative error ≈ 1.17/√(2m)
-    relative = 1.17 / math.sqrt(max(2.0 * n, 1.0))
+    # σ from m second differences (correlated: ≈ m/2.4 independent ones): relative
+    # standard error ≈ 1/√(2 m/2.4)
+    relative = 1.0 / math.sqrt(max(2.0 * n / 2.4, 1.0))
     return float(math.sqrt(np.mean(variances))), 1.0 / (1.0 + (relative / 0.3) ** 2)
 
 

@@ -20,15 +20,15 @@ twisted segment loads the erector frame), each valve with its own magnitude. The
       ``dwell_time`` (at least three fresh samples after ``settle_time``) plus a stagger of
       (7k mod 10) control periods at dwell k, so the steps fall at different phases of a slow
       sensor's sampling. Each valve's next level steps from its measured level nearest in
-      speed along a slope m: a line's through the levels measured so far once they span
-      ``MIN_SPAN``, before that a prior from the onset (speed v_on after moving θ on a ramp
-      of acceleration m·ramp_rate: m ≈ v_on²/(2 θ ramp_rate), taken in [30, 60] m/(s·A), an
-      overestimate, so the first steps come out small).
-      The target of a cylinder that is ahead of the other is lowered (of the other raised) to
-      take the twist out within the next dwell, and a cylinder ahead by more than
-      ``max_twist``/3 is held at zero until it is back within ``max_twist``/6 (its speed of
-      that dwell is measured before the hold). A dwell's target speed is lowered so that its travel fits
-      in what is left of the budget; below v_low/2 the direction ends;
+      speed along a slope m: that of a line through the levels measured so far once they
+      span ``MIN_SPAN``, before that a prior from the onset (speed v_on after moving θ on a
+      ramp of acceleration m·ramp_rate: m ≈ v_on²/(2 θ ramp_rate), taken in [30, 60]
+      m/(s·A), an overestimate, so the first steps come out small). The target of a
+      cylinder that is ahead of the other is lowered (of the other raised) to take the twist
+      out within the next dwell, and a cylinder ahead by more than ``max_twist``/3 is held at
+      zero until it is back within ``max_twist``/6 (its speed of that dwell is measured
+      before the hold). A dwell's target speed is lowered so that its travel fits in what is
+      left of the budget; below v_low/2 the direction ends;
    d. *stop*: zero current for ``stop_time``.
 3. **retract** (lowering): the same, down to ``travel_fraction`` · ``max_travel`` below the
    start (never nearer than ``end_margin`` to the bottom of the stroke).
@@ -43,8 +43,8 @@ does not move by ``max_current`` ends that direction (its figures then have no q
 plan ends itself (``stimulus`` returns None, ``reason`` says why) after the programme, beyond
 ``abort_fraction`` · ``max_travel`` from the start, when the cylinders twist by more than
 ``max_twist``, when no valid reading comes for ``sensor_timeout``, at ``duration_bound`` or on
-:meth:`abort` (an interlock, stop or estop of the caller). Typical runs take 15–23 s and
-travel 22 mm each way.
+:meth:`abort` (an interlock, stop or estop of the caller). Typical runs take 20–28 s of
+machine time and travel 22 mm each way.
 
 Units SI: A, m, s; arrays are [left, right].
 """
@@ -131,15 +131,18 @@ class CommissioningConfig:
 
 def noise_deviation(readings: np.ndarray) -> float:
     """Standard deviation (m) of the white noise on a sequence of fresh readings of a cylinder
-    that holds or creeps: from their second differences (a line and a slow curve drop out),
-    robustly (median absolute deviation; a spike does not count): σ = 1.4826 MAD(Δ²y)/√6.
-    NaN with fewer than five readings."""
+    that holds or creeps: from their second differences (a line and a slow curve drop out;
+    var Δ²y = 6σ²), those beyond four robust deviations (1.4826 MAD) left out so a spike
+    does not count. NaN with fewer than five readings."""
     y = np.asarray(readings, dtype=float)
     y = y[np.isfinite(y)]
     if y.size < 5:
         return math.nan
     second = np.diff(y, 2)
-    return float(1.4826 * np.median(np.abs(second - np.median(second))) / math.sqrt(6.0))
+    centre = np.median(second)
+    spread = 1.4826 * np.median(np.abs(second - centre))
+    kept = second[np.abs(second - centre) <= 4.0 * spread] if spread > 0 else second
+    return float(np.sqrt(np.mean(np.square(kept - np.mean(kept)))) / math.sqrt(6.0))
 
 
 @dataclass
