@@ -353,13 +353,15 @@ class Suite:
         node = rclpy.create_node('launcher_pace')
         try:
             client = AsyncParameterClient(node, f'{self.config.namespace.rstrip("/")}/plant')
-            if not client.wait_for_services(3.0):
+            if not client.wait_for_services(10.0):
                 return 'plant parameter service not reachable: pacing left as it is'
             future = client.set_parameters([Parameter('pace_lag', value=PACE_RELEASED)])
-            rclpy.spin_until_future_complete(node, future, timeout_sec=3.0)
-            ok = future.done() and all(r.successful for r in future.result().results)
-            return ('plant no longer waits for the recorder (pace_lag '
-                    f'{PACE_RELEASED})' if ok else 'plant refused the pace_lag change')
+            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+            if not future.done() or future.result() is None:
+                return 'plant did not answer the pace_lag change'
+            refused = [r.reason for r in future.result().results if not r.successful]
+            return (f'plant refused the pace_lag change: {refused}' if refused else
+                    f'plant no longer waits for the recorder (pace_lag {PACE_RELEASED})')
         finally:
             node.destroy_node()
 
