@@ -144,6 +144,15 @@ class Rig:
     # --- start and stop -------------------------------------------------------------------
 
     def start(self) -> 'Rig':
+        """Start the suite and the probe; on any failure stop what was started (a suite
+        left running would sit on its ROS domain for every later test that draws it)."""
+        try:
+            return self._start()
+        except BaseException:
+            self.stop()
+            raise
+
+    def _start(self) -> 'Rig':
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
@@ -251,6 +260,7 @@ class Rig:
         try:
             if self.executor is not None:
                 self.executor.remove_node(self.node)
+            if self.node is not None:
                 self.node.destroy_node()
         finally:
             if self.suite is not None:
