@@ -313,12 +313,6 @@ LIFT_MANAGER_UNCOUNTED = [('command', f'{HUGE} points (huge array)'),
                           ('filtered/displacement', 'undecodable bytes')]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'lift_manager: a command or filtered measurement refused by nodes/_runtime.'
-    'bounded_subscription (over 2048/131072 bytes, undecodable) or, malformed, with a stamp '
-    'the gate refuses goes to the node ProblemLog only (logged once per 10 s); status '
-    'refusals/refused_stamps stay unchanged (measured: +0 for a 10^5-point command, '
-    'undecodable bytes, an empty or a 100- or 10^5-joint filtered/displacement)'))
 def test_the_lift_manager_counts_on_status_every_message_it_refuses(holding_fuzz):
     """STYLE: a node reports a refusal on status. The lift manager's own inputs refused
     before its supervisor sees them must move a status count too."""

@@ -211,13 +211,6 @@ def test_a_killed_recorder_leaves_the_loop_alone(rig):
     assert rate >= 95.0 and rig.state() == 'HOLDING' and moved <= MOTION_LIMIT * 1e3
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'lift_manager (nodes/lift_manager.py _on_output, core/stages/supervisor.py output): any '
-    'message on valve_command or <side>/control_effort counts as that loop output answering '
-    'its stamp, malformed or not; with the synchroniser dead, a NaN valve_command echoed for '
-    'each measurement stamp (refused by the valve driver, the valves closed) kept status '
-    'HOLDING/OK for the whole 1.5 s watched, no FAULT (measured: 0 FAULTs, the lift sinking '
-    'by leakage)'))
 def test_a_malformed_valve_command_does_not_stand_in_for_a_dead_synchroniser(rig):
     """With the synchroniser dead, only well-formed valve commands may count as its answer:
     a hostile echo of NaN currents, stamped with each measurement, must not keep the lift

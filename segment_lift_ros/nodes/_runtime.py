@@ -85,8 +85,10 @@ class ProblemLog:
     logged at most once per ``interval`` seconds of wall time (a flood of bad messages costs
     a counter increment, not a log line)."""
 
-    def __init__(self, node: Node, interval: float = 10.0, hint: str = '') -> None:
+    def __init__(self, node: Node, interval: float = 10.0, hint: str = '',
+                 on_report: Callable[[str], None] | None = None) -> None:
         self._logger = node.get_logger()
+        self._on_report = on_report
         self._interval = float(interval)
         self._hint = hint
         self._next_log: dict[str, float] = {}
@@ -96,6 +98,8 @@ class ProblemLog:
     def report(self, kind: str, text: str, level: str = 'warning') -> None:
         self.counts[kind] = self.counts.get(kind, 0) + 1
         self.last = f'{kind}: {text}'
+        if self._on_report is not None:
+            self._on_report(kind)
         now = time.monotonic()
         if now < self._next_log.get(kind, -1.0):
             return

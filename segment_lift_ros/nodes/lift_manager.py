@@ -49,7 +49,8 @@ class LiftManagerNode(Node):
         self._rx_node_ns: int | None = None   # node clock at the latest measurement
         self._rx_wall: float | None = None    # monotonic wall time of the same
         self._wall_stalled = False
-        self._problems = _runtime.ProblemLog(self)
+        # Messages refused before the supervisor sees them count on status too.
+        self._problems = _runtime.ProblemLog(self, on_report=self._refused_message)
 
         self._reference_pub = self.create_publisher(JointTrajectory, contract.REFERENCE,
                                                     contract.LOOP_QOS)
@@ -191,8 +192,22 @@ class LiftManagerNode(Node):
         nodes = _adoption.set_on_nodes(self, outcome.overlay)
         self.get_logger().info(f'commissioning overlay written to {path}, set on {nodes}')
 
+    def _refused_message(self, kind: str) -> None:
+        if kind != 'refusal':                       # the supervisor counts its own refusals
+            self.supervisor.status_changed = True
+
     def _on_output(self, name: str, msg: JointState) -> None:
-        stamp_ns = contract.stamp_to_ns(msg.header.stamp)
+        """A loop output answering a stamp: only a well-formed one counts as alive."""
+        try:
+            if name == 'valve':
+                if len(msg.name) != 2:
+                    raise contract.ContractError(f'{len(msg.name)} joints, need 2')
+                stamp_ns = contract.read_joint_state(msg, require=('effort',)).stamp_ns
+            else:
+                stamp_ns = contract.read_effort(msg, name)[0]
+        except contract.ContractError as err:
+            self._problems.report('output', f'loop output {name} refused: {err}')
+            return
         self.supervisor.output(name, stamp_ns)
         if name == 'valve':
             self._timing.answered(stamp_ns)
@@ -263,8 +278,10 @@ class LiftManagerNode(Node):
     # --- status ----------------------------------------------------------------------------
 
     def _publish_status(self) -> None:
+        refused = sum(n for kind, n in self._problems.counts.items() if kind != 'refusal')
         level, message, values = self.supervisor.status(
             {'measurement_stalled_wall': str(self._wall_stalled).lower(),
+             'refused_messages': str(refused),
              'commissioning': self._commissioning_report, **self._timing.summary()})
         status = DiagnosticStatus(name=NODE_NAME, hardware_id=HARDWARE_ID, level=LEVELS[level],
                                   message=message)

@@ -549,7 +549,10 @@ class LiftSupervisor:
             'in_position': str(self.in_position).lower(),
             'refused_stamps': str(self.gate.refused_total),
         }
-        values.update(extra or {})
+        extra = dict(extra or {})
+        refused_messages = int(extra.get('refused_messages', 0) or 0)
+        values['refusals'] = str(self._refusals + refused_messages)
+        values.update(extra)
         return level, message, values
 
 
