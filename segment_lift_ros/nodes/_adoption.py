@@ -37,8 +37,8 @@ def set_on_nodes(node, overlay: dict) -> list[str]:
     for key, section in overlay.items():
         name = key.split('/')[-1]
         values = (section or {}).get('ros__parameters') if isinstance(section, dict) else None
-        if not values or name == node.get_name():
-            continue
+        if not values or name == node.get_name() or name == 'commissioning_record':
+            continue                    # the record is for the file only: no node reads it
         client = AsyncParameterClient(node, f'{namespace}/{name}')
         parameters = [Parameter(k, value=v) for k, v in values.items()]
 
