@@ -458,8 +458,15 @@ def test_a_bad_measurement_while_moving_faults_and_the_lift_stops_on_its_path(ri
 
 # --- the hostile tester's table, row by row (real time) ---------------------------------------
 
-def _real_valve_stamps(rig, t0: float, t1: float) -> np.ndarray:
-    return np.array(sorted({s.stamp_ns for s in rig.valve if t0 <= s.t <= t1}))
+def _answers(rig, t0: float, t1: float) -> tuple[float, float, float]:
+    """Over the measurements received in [t0, t1]: the fraction answered by a valve command,
+    the largest gap (ms) between answered ones, and between the measurements themselves.
+    The simulated plant is a process of this machine too: when it stalls, its physics and
+    its measurements stall with it, so a gap in the answers counts beyond that one."""
+    measured = np.array([s.stamp_ns for s in rig.truth if t0 <= s.t <= t1])
+    answered = np.array(sorted(set(measured) & {s.stamp_ns for s in rig.valve_all}))
+    return (len(answered) / len(measured), float(np.max(np.diff(answered))) * 1e-6,
+            float(np.max(np.diff(measured))) * 1e-6)
 
 
 @pytest.mark.parametrize('ahead_s', [1e6, 5.0], ids=['1e6 s', '5 s'])
@@ -467,19 +474,20 @@ def test_one_measurement_stamped_far_ahead_while_holding_stops_nothing(rig, ahea
     """Was: one plant/displacement stamped +10⁶ s stopped the valve commands for good
     (+5 s: for 5 s) with status HOLDING/OK, and reset/enable/a new command were accepted and
     reported done with 0 mm moved. Now: refused and counted on filter/status, the valve
-    commands go on at the loop rate (no gap over 30 ms), and a +10 mm command after a
-    disable/enable moves the lift by 10 mm (ground truth, within 0.1 mm)."""
+    commands go on (>= 95 % of the measurements answered, no gap beyond the measurements'
+    own + 2 periods), and a +10 mm command after a disable/enable moves the lift by 10 mm
+    (ground truth, within 0.1 mm)."""
     c = _contract()
     rig.enable_holding()
     refused = rig.filter_counts()['refused_stamps']
     t0 = time.monotonic()
     rig.publish(c.PLANT_DISPLACEMENT, _measurement(rig, time.time_ns() + int(ahead_s * 1e9)))
     rig.spin(1.5)
-    stamps = _real_valve_stamps(rig, t0, time.monotonic())
-    gap_ms = float(np.max(np.diff(stamps))) * 1e-6
+    answered, gap_ms, measured_gap_ms = _answers(rig, t0 + 0.05, time.monotonic() - 0.05)
     assert rig.filter_counts()['refused_stamps'] >= refused + 1
     assert rig.state() == 'HOLDING' and not rig.dead()
-    assert len(stamps) >= 140 and gap_ms <= 30.0, (len(stamps), gap_ms)
+    assert answered >= 0.95 and gap_ms <= measured_gap_ms + 20.0, (answered, gap_ms,
+                                                                   measured_gap_ms)
     assert rig.call('enable', False).success
     start = rig.enable_holding()
     goal = float(start.mean()) + 0.01
@@ -487,8 +495,9 @@ def test_one_measurement_stamped_far_ahead_while_holding_stops_nothing(rig, ahea
     rig.spin_until(lambda: rig.state() == 'HOLDING', 5.0, 'the move to end')
     rig.spin(0.5)
     moved = (rig.position() - start) * 1e3
-    print(f'\n+{ahead_s:g} s stamp: {len(stamps)} valve commands in 1.5 s, largest gap '
-          f'{gap_ms:.1f} ms; then a +10 mm command moved {moved.round(3)} mm')
+    print(f'\n+{ahead_s:g} s stamp: {answered:.1%} of the measurements of 1.5 s answered by a '
+          f'valve command, largest gap {gap_ms:.1f} ms (between measurements '
+          f'{measured_gap_ms:.1f} ms); then a +10 mm command moved {moved.round(3)} mm')
     assert np.all(np.abs(rig.position() - goal) <= MOTION_LIMIT + 5e-5)
 
 
@@ -643,11 +652,8 @@ def test_large_malformed_commands_and_references_at_30_per_s_do_not_starve_the_l
         rig.spin(1 / 30 - 0.002)
     t1 = time.monotonic()
     rig.spin(0.1)
-    measured = np.array([s.stamp_ns for s in rig.truth if t0 + 0.1 <= s.t <= t1])
-    answered = np.isin(measured, [s.stamp_ns for s in rig.valve_all]).mean()
-    stamps = _real_valve_stamps(rig, t0 + 0.1, t1)
-    gap_ms = float(np.max(np.diff(stamps))) * 1e-6
-    measured_gap_ms = float(np.max(np.diff(measured))) * 1e-6
+    measured = [s for s in rig.truth if t0 + 0.1 <= s.t <= t1]
+    answered, gap_ms, measured_gap_ms = _answers(rig, t0 + 0.1, t1)
     moved = float(np.max(np.abs(rig.truth_between(t0) - y0))) * 1e3
     grown = rig.log_bytes() - log0
     print(f'\n{sent} x 560 kB in 3 s: {answered:.1%} of {len(measured)} measurements answered'

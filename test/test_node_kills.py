@@ -125,8 +125,9 @@ def _recover(rig, name: str) -> None:
         faults.append(rig.values().get('fault', ''))
     if faults:
         print(f'  (after restarting {name}: {len(faults)} FAULT(s) on enabling: {faults})')
-    assert rig.state() == 'HOLDING' and not rig.dead(), (
-        f'after restarting {name}: {rig.state()} {faults}; dead {rig.dead()}')
+    dead = [n for n in rig.dead() if n != 'recorder']       # killed on purpose, not restarted
+    assert rig.state() == 'HOLDING' and not dead, (
+        f'after restarting {name}: {rig.state()} {faults}; dead {dead}')
 
 
 @pytest.mark.parametrize('phase', ['holding', 'moving'])
