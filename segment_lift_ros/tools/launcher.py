@@ -69,11 +69,11 @@ RESTARTABLE = STATION_NODES          # what `up` restarts; a loop process is onl
 LOOP_RT = 'priority=80,gc=freeze'    # real-time set-up of every loop process (real time)
 STATION_RT = 'priority=40'           # recorder, identifier, link watch: FIFO below the loop
 PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder has died
-# The composed process hands messages over in-process; its DDS writes only serve other
-# processes (recorder, orchestrator, another host), so they are sent from Fast DDS's own
-# thread, off the loop's path (measured: p99 at the plant 2.1-2.9 -> 1.6-1.9 ms with the
-# recorder on another host). Between separate processes every write is a hop of the loop:
-# there the default synchronous write is kept.
+# In real time the composed process hands messages over in-process; its DDS writes only
+# serve other processes (recorder, orchestrator, another host), so they are sent from Fast
+# DDS's own thread, off the loop's path (measured: p99 at the plant 2.1-2.9 -> 1.6-1.9 ms with
+# the recorder on another host). Between separate processes every write is a hop of the loop,
+# and in lockstep the bag must hold every step: there the default synchronous write is kept.
 COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
 
 # What the recorder must have subscribed before a lockstep run is released.
@@ -227,7 +227,7 @@ class Suite:
                         # (the hand-over changed the results of a lockstep run, see the note)
                         + ([] if config.intra_process and not sim else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
-                        config.loop_rt, COMPOSED_ENV)
+                        config.loop_rt, {} if sim else COMPOSED_ENV)
         elif config.has_loop:
             for name, module, extra in LOOP_NODES:
                 node_sim = sim and name != 'plant'
