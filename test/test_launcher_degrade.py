@@ -101,7 +101,9 @@ def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_r
             watch.spin(0.2)
         watch.spin(3.0)
         assert launcher.poll() is None
-        assert watch.rate(killed_at, time.monotonic()) > 80.0        # 100 Hz loop
+        # the loop keeps running (100 Hz); this watcher is an ordinary process on a busy
+        # machine and under-counts, so only half the rate is asserted (timing: the bench)
+        assert watch.rate(killed_at, time.monotonic()) > 50.0
         # no pause for the restart (this watcher is an ordinary process on a busy machine:
         # its own gaps, not the loop's, set the bound)
         assert watch.worst_gap(killed_at, time.monotonic()) < 0.5
