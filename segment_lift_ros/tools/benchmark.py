@@ -6,8 +6,8 @@
     segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
 
 Lockstep (``lockstep``): the scenario's script run with :func:`launcher.run` (no bag), every
-node as its own process and composed in one process, each without and with the real-time
-set-up (``--rt``, default ``launcher.LOOP_RT``). Wall time is taken from the moment every
+node as its own process and composed in one process (in-process DDS, no hand-over: the
+launcher keeps lockstep bit-identical), each without and with the real-time set-up (``--rt``, default ``launcher.LOOP_RT``). Wall time is taken from the moment every
 node is visible in the graph (``Suite.nodes_up_at``, so process start-up is not counted) to
 the script's ``end`` step (``Suite.script_done_at``); simulated seconds per wall second
 (× real time) and the ring rate (steps/s) follow. A best-effort ``/clock`` monitor in its own
@@ -239,9 +239,10 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
     config = RunConfig(scenario=scenario, single_process=single_process, record=False,
                        realtime=rt, intra_process=intra_process)
     monitor = ClockMonitor() if clock_monitor else None
+    # the launcher keeps in-process DDS for a composed lockstep run (bit-identical results)
     result: dict = {'mode': 'lockstep', 'hosts': 1, 'rt': _rt_label(rt),
-                    'layout': ('composed' if single_process else 'separate processes')
-                    + ('' if intra_process or not single_process else ', DDS hops')}
+                    'layout': 'composed, in-process DDS' if single_process
+                    else 'separate processes'}
     try:
         suite, orchestrator = run(config)
     finally:
