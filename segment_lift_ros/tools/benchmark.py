@@ -7,13 +7,14 @@
 
 Lockstep (``lockstep``): the scenario's script run with :func:`launcher.run` (no bag), every
 node as its own process and composed in one process (in-process DDS, no hand-over: the
-launcher keeps lockstep bit-identical), each without and with the real-time set-up (``--rt``, default ``launcher.LOOP_RT``). Wall time is taken from the moment every
-node is visible in the graph (``Suite.nodes_up_at``, so process start-up is not counted) to
-the script's ``end`` step (``Suite.script_done_at``); simulated seconds per wall second
-(× real time) and the ring rate (steps/s) follow. A best-effort ``/clock`` monitor in its own
-rclpy context also gives the steady ring rate from ``/clock`` (sim 1 s to the end: without
-the discovery wait and the first-step resend before it) and the start-up (wall time from
-nodes up to the plant's first step, extrapolated) — ``--no-clock-monitor`` drops it.
+launcher keeps lockstep bit-identical), each without and with the real-time set-up
+(``--rt``, default ``launcher.LOOP_RT``). Wall time is taken from the moment every node is
+visible in the graph (``Suite.nodes_up_at``, so process start-up is not counted) to the
+script's ``end`` step (``Suite.script_done_at``); simulated seconds per wall second (× real
+time) and the ring rate (steps/s) follow. A best-effort ``/clock`` monitor in its own rclpy
+context also gives the steady ring rate from ``/clock`` (sim 1 s to the end: without the
+discovery wait and the first-step resend before it) and the start-up (wall time from nodes
+up to the plant's first step, extrapolated) — ``--no-clock-monitor`` drops it.
 
 Real time (``realtime``): the suite in ``mode: realtime`` with the recorder (the plant
 integrates on a wall timer and stamps each measurement with the wall clock), separate
