@@ -23,6 +23,10 @@ def _pids(up_line: str) -> dict[str, int]:
     return {name: int(pid) for name, pid in (part.split() for part in listed.split(', '))}
 
 
+def _text(path: Path) -> str:
+    return path.read_text(errors='replace') if path.exists() else ''
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -54,10 +58,6 @@ class LoopWatch:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.05)
 
-    def recorder_subscribed(self, topic: str) -> bool:
-        return any(info.node_name == 'recorder'
-                   for info in self.node.get_subscriptions_info_by_topic(topic))
-
     def rate(self, t0: float, t1: float) -> float:
         return sum(t0 <= t <= t1 for t in self.valve) / (t1 - t0)
 
@@ -85,7 +85,9 @@ def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_r
         stdout=open(log, 'w'), stderr=subprocess.STDOUT, env=ros_env, start_new_session=True)
     watch = None
     try:
-        children = _pids(wait_for_line(log, 'suite up', 60.0, launcher))
+        up_line = wait_for_line(log, 'suite up', 60.0, launcher)
+        children = _pids(up_line)
+        logs = Path(re.search(r'logs in (\S+?);', up_line).group(1))
         assert {'recorder', 'plant', 'smc_left', 'synchroniser'} <= set(children), children
         watch = LoopWatch()
         watch.spin(2.0)
@@ -95,8 +97,9 @@ def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_r
         os.kill(children['recorder'], signal.SIGKILL)
         line = wait_for_line(log, 'recorder exited', 10.0, launcher)
         assert 'restarted (1/2)' in line and f'{bag}-2' in line, line
+        # the new recorder's own log (the graph may still list the killed one for a while)
         deadline = time.monotonic() + 30.0
-        while not watch.recorder_subscribed('/lift/plant/displacement'):
+        while 'recording /lift/plant/displacement' not in _text(logs / 'recorder.1.log'):
             assert time.monotonic() < deadline, 'the restarted recorder never subscribed'
             watch.spin(0.2)
         watch.spin(3.0)
