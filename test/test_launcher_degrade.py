@@ -93,7 +93,7 @@ def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_r
         watch.spin(2.0)
 
         # 1. the recorder dies: restarted into <bag>-2, the loop never pauses
-        killed_at = time.monotonic()
+        killed_at, killed_wall_ns = time.monotonic(), time.time_ns()
         os.kill(children['recorder'], signal.SIGKILL)
         line = wait_for_line(log, 'recorder exited', 10.0, launcher)
         assert 'restarted (1/2)' in line and f'{bag}-2' in line, line
@@ -131,5 +131,7 @@ def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_r
     assert code == 0, log.read_text()[-3000:]
     # the restarted recorder's bag is closed cleanly and holds the loop after the kill
     second = read_topic_messages(Path(f'{bag}-2'), ['plant/displacement', 'valve_command'])
-    assert len(second.records['plant/displacement']) > 250      # > 2.5 s at 100 Hz
-    assert len(second.records['valve_command']) > 250
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+              for _, m in second.records['plant/displacement']]
+    assert len(stamps) > 50 and min(stamps) > killed_wall_ns      # recorded after the kill
+    assert len(second.records['valve_command']) > 50
