@@ -24,8 +24,19 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 GOALS = (0.05, 0.10)          # m: first lift, then the lift the link fails in
 DOWN_AFTER = 1.5              # s after the second move command
 DOWN_FOR = 8.0                # s: longer than the rest of the move (50 mm at 7 mm/s)
-UP = [sys.executable, '-m', 'segment_lift_ros.tools.cli', 'up', '--mode', 'realtime',
-      '--scenario', 'bench_loaded']
+UP = [sys.executable, '-m', 'segment_lift_ros.tools.cli', 'up', '--mode', 'realtime']
+# bench_loaded's segment (3.3 t, uneven); the lift manager's output liveness measures stamp
+# distance, so a stall of this shared machine (a missed plant period) would fault the lift:
+# this test is about the link, so the liveness gets 0.2 s instead of 0.03 s.
+SCENARIO = '''name: two_hosts
+description: bench_loaded's segment, lifted from the station
+duration: 120.0
+params:
+  plant: {hydraulics: {segment_mass: 3300.0, com_offset: 0.15}}
+  lift_manager: {default_speed: 0.007, output_timeout_periods: 20}
+script:
+  - {at: 120.0, action: end}
+'''
 
 
 def _events(log: Path) -> list[dict]:
@@ -61,10 +72,13 @@ def test_station_lifts_over_the_link_and_the_cabinet_holds_safely_while_it_is_do
 
     cabinet_bag, station_bag = tmp_path / 'cabinet_bag', tmp_path / 'station_bag'
     logs = {name: tmp_path / f'{name}.log' for name in ('cabinet', 'station', 'client')}
+    scenario = tmp_path / 'two_hosts.yaml'
+    scenario.write_text(SCENARIO)
+    up = UP + ['--scenario', str(scenario)]
     with two_hosts.TwoHosts(fresh_domain_id()) as net:
-        cabinet = net.spawn('cabinet', UP + ['--host', 'cabinet', '--composed',
+        cabinet = net.spawn('cabinet', up + ['--host', 'cabinet', '--composed',
                                              '--bag', str(cabinet_bag)], logs['cabinet'])
-        station = net.spawn('station', UP + ['--host', 'station', '--identifier',
+        station = net.spawn('station', up + ['--host', 'station', '--identifier',
                                              '--bag', str(station_bag)], logs['station'])
         two_hosts.wait_for_line(logs['cabinet'], 'suite up', 60.0, cabinet)
         two_hosts.wait_for_line(logs['station'], 'suite up', 60.0, station)
