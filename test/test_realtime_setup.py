@@ -23,15 +23,17 @@ PERIOD_NS = 10 * MS
 
 def test_rt_spec_parses_each_option_and_round_trips():
     options = _realtime.parse('priority=80, cpus=0-1, mlock=1, timerslack=1000, gc=manual,'
-                              'gc_period=2')
+                              'gc_period=2, cpu_latency=0')
     assert options == _realtime.RealtimeOptions(priority=80, cpus=(0, 1), mlock=True,
-                                                timerslack_ns=1000, gc='manual', gc_period=2.0)
+                                                timerslack_ns=1000, gc='manual', gc_period=2.0,
+                                                cpu_latency_us=0)
     assert _realtime.parse(options.spec()) == options
     for text in ('', 'off', 'none', None):
         assert not _realtime.parse(text).active
 
 
-@pytest.mark.parametrize('text', ['priority=100', 'gc=sometimes', 'colour=red', 'priority'])
+@pytest.mark.parametrize('text', ['priority=100', 'gc=sometimes', 'colour=red', 'priority',
+                                  'cpu_latency=-1'])
 def test_rt_spec_refuses_bad_options(text):
     with pytest.raises(ValueError):
         _realtime.parse(text)

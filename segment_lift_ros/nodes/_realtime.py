@@ -11,6 +11,9 @@ What a real-time Linux program does to bound its worst case, for an rclpy proces
 * ``mlock``: ``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page fault on the hot path.
 * ``timerslack``: the thread's timer slack in ns (default 50 µs for an ordinary thread;
   ignored by the kernel for FIFO threads).
+* ``cpu_latency``: hold ``/dev/cpu_dma_latency`` at this many µs while the process runs (the
+  PM QoS request every real-time program makes): 0 keeps idle CPUs polling instead of
+  halting, so a wake-up does not wait for the CPU (on a VM: the host) to bring it back.
 * ``gc``: ``auto`` leaves Python's collector alone; ``freeze`` collects once after start-up
   and freezes the start-up heap (``gc.freeze``), so later collections scan only objects made
   since; ``manual`` also disables automatic collection and collects explicitly, at most every
@@ -29,6 +32,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import struct
 import time
 from dataclasses import dataclass, field
 
@@ -44,6 +48,7 @@ class RealtimeOptions:
     cpus: tuple[int, ...] = ()            # CPU affinity; () = untouched
     mlock: bool = False
     timerslack_ns: int = 0                # 0 = untouched
+    cpu_latency_us: int = -1              # /dev/cpu_dma_latency request; -1 = none
     gc: str = 'auto'
     gc_period: float = 1.0                # manual: explicit collection at most this often, s
 
@@ -62,6 +67,8 @@ class RealtimeOptions:
             parts.append('mlock=1')
         if self.timerslack_ns:
             parts.append(f'timerslack={self.timerslack_ns}')
+        if self.cpu_latency_us >= 0:
+            parts.append(f'cpu_latency={self.cpu_latency_us}')
         if self.gc != 'auto':
             parts.append(f'gc={self.gc}')
         if self.gc == 'manual' and self.gc_period != 1.0:
@@ -103,6 +110,10 @@ def parse(text: str | None) -> RealtimeOptions:
             values['mlock'] = value.lower() in ('1', 'true', 'yes', 'on')
         elif key == 'timerslack':
             values['timerslack_ns'] = int(value)
+        elif key == 'cpu_latency':
+            values['cpu_latency_us'] = int(value)
+            if values['cpu_latency_us'] < 0:
+                raise ValueError(f'{ENV}: cpu_latency must be >= 0 µs, got {value}')
         elif key == 'gc':
             if value not in GC_MODES:
                 raise ValueError(f'{ENV}: gc must be one of {GC_MODES}, got {value!r}')
@@ -122,6 +133,9 @@ def from_env(environ=None) -> RealtimeOptions:
 
 def _libc():
     return ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
+
+
+_PM_QOS: list[int] = []     # the open /dev/cpu_dma_latency (the request lasts while it is open)
 
 
 def apply_process(options: RealtimeOptions) -> dict:
@@ -145,6 +159,14 @@ def apply_process(options: RealtimeOptions) -> dict:
             report['timerslack'] = f'refused: {os.strerror(ctypes.get_errno())}'
         else:
             report['timerslack'] = f'{options.timerslack_ns} ns'
+    if options.cpu_latency_us >= 0:
+        try:
+            fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY)
+            os.write(fd, struct.pack('i', options.cpu_latency_us))
+            _PM_QOS.append(fd)
+            report['cpu_latency'] = f'{options.cpu_latency_us} us'
+        except OSError as err:
+            report['cpu_latency'] = f'refused: {err.strerror}'
     if options.mlock:
         if _libc().mlockall(_MCL_CURRENT | _MCL_FUTURE):
             report['mlock'] = f'refused: {os.strerror(ctypes.get_errno())}'

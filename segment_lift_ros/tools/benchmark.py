@@ -39,7 +39,7 @@ Rates (``rates``): the composed loop holding at each rate of ``--rates`` (every 
 period set to match) for ``--rates-duration`` s: the highest rate whose p99 at the plant stays
 below a quarter period (with under 1 % missing commands) is stated. ``--rt-variants``: the
 composed real-time run once per real-time set-up (none, FIFO, FIFO + memory lock, FIFO + one
-CPU, gc modes), to see what helps. A 10-minute run: ``--parts realtime --duration 600``.
+CPU, gc modes, PM QoS), to see what helps. A 10-minute run: ``--parts realtime --duration 600``.
 
 The machine is shared: numbers are noisy; run it more than once.
 """
@@ -66,7 +66,8 @@ STEADY_FROM = 1.0         # s of sim time: the /clock ring rate is taken from he
 LOG_LEVEL = re.compile(r'^\[(WARN|ERROR|FATAL)\]')
 PARTS = ('lockstep', 'realtime', 'two-hosts', 'rates')
 RT_VARIANTS = ('off', 'priority=80', 'priority=80,gc=freeze', 'priority=80,gc=manual',
-               'priority=80,gc=freeze,mlock=1', 'priority=80,gc=freeze,cpus=1')
+               'priority=80,gc=freeze,mlock=1', 'priority=80,gc=freeze,cpus=1',
+               'priority=80,gc=freeze,cpu_latency=0')
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -174,11 +175,13 @@ class ClockMonitor:
         self.context.try_shutdown()
 
 
-def _page_faults(pid: int) -> int:
-    """Minor + major page faults of a process so far (``/proc/<pid>/stat``)."""
+def _page_faults(pid: int) -> tuple[int, int]:
+    """(minor, major) page faults of a process so far (``/proc/<pid>/stat``). A major fault
+    reads a page back from disk: on this VM DAMON pages cold file pages out (kdamond action
+    ``pageout``), so library code the loop has not run for a while can stall it."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
         fields = stream.read().rsplit(')', 1)[1].split()
-    return int(fields[7]) + int(fields[9])      # minflt, majflt (fields 10, 12 of stat)
+    return int(fields[7]), int(fields[9])        # minflt, majflt (fields 10, 12 of stat)
 
 
 def _rt_label(spec: str) -> str:
@@ -555,7 +558,10 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
             (t0, before), (t1, after) = marks['start'], marks['end']
             result['cpu_percent'] = {n: 100.0 * (after[n][0] - before[n][0]) / (t1 - t0)
                                      for n in after if n in before}
-            result['page_faults'] = {n: after[n][1] - before[n][1] for n in after if n in before}
+            result['page_faults'] = {n: after[n][1][0] - before[n][1][0]
+                                     for n in after if n in before}
+            result['major_page_faults'] = {n: after[n][1][1] - before[n][1][1]
+                                           for n in after if n in before}
         if raw is not None:
             window = result['window']
             np.savez(raw, start_ns=window['start_ns'], end_ns=window['end_ns'],
@@ -909,7 +915,8 @@ def _format_realtime(title: str, rt: dict) -> list[str]:
                 f'{name} {value:.0f}' for name, value in rt['cpu_percent'].items()))
         if rt.get('page_faults'):
             lines.append('  page faults (window)    ' + ', '.join(
-                f'{name} {value}' for name, value in rt['page_faults'].items()))
+                f'{name} {value} minor, {rt.get("major_page_faults", {}).get(name, 0)} major'
+                for name, value in rt['page_faults'].items()))
         if rt.get('dead_processes'):
             lines.append(f'  DIED during the window: {rt["dead_processes"]}')
     codes = rt.get('exit_codes', {})
