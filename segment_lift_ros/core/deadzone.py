@@ -23,6 +23,41 @@ a real reversal; the price is that a reversal smaller than h is not delivered (h
 0.05 % of the rated current). ``hold_hysteresis`` applies the remembered side only while the
 reference is at rest (a hold), where a demand that dithers around zero would otherwise
 chatter the coil, and keeps the smooth inverse (no undelivered reversals) during motion.
+
+**The hold mode** (``hold_hysteresis`` > 0; off by default, see the cost below). On the
+loaded bench the tuned SMC's demand at rest is the lift current that replaces the leakage
+(≈ 10–20 µA; with the valve closed the load sags ≈ 0.07 mm/s) plus ≈ 19 µA rms of noise,
+53 % of it at 2–5 Hz (the closed loop's own band: the ESO at ω_o ≈ 22 rad/s and the
+reaching law at ≈ 14 s⁻¹ amplify the 0.05 mm sensor noise there, so no filter outside the
+loop can take it out), and the smooth inverse reverses the coil ≈ 10 times a second. In the
+hold mode the valve sits on the lifting edge (``hold_side`` +1, what a carried load needs
+against leakage) and a demand reverses it only beyond h = 0.2 mA, ten times the noise; it
+returns to the lifting edge as soon as the demand stops lowering. A positive demand opens the
+valve, a negative one closes it and the leakage lowers the load: the noise becomes a
+one-sided dither and the coil does not reverse. The mode starts only when a cylinder has
+stayed within ``hold_band`` b of its reference for ``hold_dwell`` s at rest (low-passed
+|r − y|, τ = 0.2 s), and a cylinder more than 2b off goes back to the smooth inverse.
+
+Why each piece (measured, batch, proposed_dz): with ``hold_hysteresis`` alone a hold starts
+on no side after enable (σ = 0) or on the lowering side after a lowering move, so the valve
+stays closed until the ESO has wound the demand past h, after ≈ 0.3 mm of sag (the 0.09–0.4
+mm drift seen before), and in the short hold before a lift the two sides reach the breakaway
+from different states (bench_loaded sync 0.087 → 0.148 mm, seed 12). Starting at once on
+the lifting edge fixes the drift but still changes the start: paper_sim e_ss +11 % (mean
+over seeds 1–8), slow_sensor sync max 0.28 → 0.31 mm. The dwell (1.5 s, longer than the
+scripts' pre-lift holds) leaves every motion bit for bit as it was and lets the smooth
+inverse finish the end-of-motion overshoot (≈ 0.08 mm, 0.14 mm with the 10 Hz sensor), which
+the lifting edge could only correct by winding the demand past −h and overshooting back (a
+±0.5 mm limit cycle with the paper's gains: that is what 2b hands back too).
+
+The cost: one-sided delivery of a noisy demand is biased (E[max(u, 0)] ≈ 0.4 σ_u ≈ 8 µA of
+lift even at zero mean demand), which a light load's small leakage does not cancel, and the
+leakage is the only way down. The final error after a short hold grows (seeds 1–8, mean):
+bench_unloaded 0.033 → 0.060 mm, paper_sim 0.015 → 0.021, slow_sensor 0.031 → 0.036;
+bench_loaded 0.013 → 0.008 improves. Drift over a 30 s loaded hold after in-position is the
+tuned SMC's own either way (≈ 0.04 mm; its surface corrects position with c1/c2 ≈ 0.15 s⁻¹,
+and a lift leaves ≈ 0.05 mm of friction-release creep over the first seconds).
+
 The paper could not handle the dead zone; here it is compensated (and can be identified
 from a current sweep, ``identify_dead_zone``).
 """
@@ -31,6 +66,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+ERROR_TIME = 0.2   # s, low-pass of the tracking error for ``hold_band``
 
 
 def dead_zone_output(current: np.ndarray | float, width: np.ndarray | float,
@@ -50,30 +87,60 @@ class DeadZoneCompensator:
     smoothing: float = 2.0e-6  # δ, A
     hysteresis: float = 0.0    # h, A (> 0: remembered overlap side instead of tanh)
     hold_hysteresis: float = 0.0  # h while the reference is at rest (a hold), A
+    hold_side: float = 0.0        # side a hold starts on: +1 lifting, −1 lowering, 0 as it ended
+    hold_band: float = 0.0        # b, m: hold mode after |r − y| ≤ b for hold_dwell, left > 2b
+    hold_dwell: float = 1.5       # s
+    period: float = 0.01          # s, the control period (low-pass of the tracking error)
 
     def __post_init__(self) -> None:
         self.width = np.asarray(self.width, dtype=float).reshape(-1)
         if np.any(self.width < 0) or np.any(self.width >= self.rated):
             raise ValueError(f'dead-zone width must lie in [0, rated), got {self.width}')
-        if self.hysteresis < 0 or self.hold_hysteresis < 0 or self.smoothing <= 0:
-            raise ValueError('hysteresis must be >= 0 and smoothing > 0')
+        if (self.hysteresis < 0 or self.hold_hysteresis < 0 or self.hold_band < 0
+                or self.smoothing <= 0):
+            raise ValueError('hysteresis and band must be >= 0 and smoothing > 0')
         self.reset()
 
     def reset(self) -> None:
         self._side = np.zeros_like(self.width)
+        self._holding = np.zeros(self.width.shape, dtype=bool)   # in the hold mode
+        self._settled = np.zeros_like(self.width)                # s within the band at rest
+        self._error = np.zeros_like(self.width)
 
-    def compensate(self, effective: np.ndarray, holding: bool = False) -> np.ndarray:
-        """C(u): valve current (A) to command so the valve delivers ``effective`` (A);
-        ``holding`` (the reference at rest) selects ``hold_hysteresis``."""
+    def compensate(self, effective: np.ndarray, holding: bool = False,
+                   error: np.ndarray | None = None) -> np.ndarray:
+        """C(u): valve current (A) to command so the valve delivers ``effective`` (A).
+
+        ``holding`` (the reference at rest) selects ``hold_hysteresis``, starting on
+        ``hold_side``; with ``hold_band`` b > 0 a cylinder whose low-passed tracking error
+        ``error`` = r − y (m) exceeds 2b leaves the hold mode (smooth inverse) and resumes it,
+        on ``hold_side``, within b."""
         u = np.asarray(effective, dtype=float)
-        h = self.hold_hysteresis if holding and self.hold_hysteresis > 0 else self.hysteresis
+        if error is not None:
+            self._error += min(1.0, self.period / ERROR_TIME) * (np.asarray(error) - self._error)
+        hold = np.full(self.width.shape, bool(holding and self.hold_hysteresis > 0))
+        if self.hold_band > 0 and error is not None:
+            near = np.abs(self._error) <= self.hold_band
+            far = np.abs(self._error) > 2.0 * self.hold_band
+            self._settled = np.where(hold & near, self._settled + self.period, 0.0)
+            settled = self._settled >= self.hold_dwell - 0.5 * self.period
+            hold &= np.where(self._holding, ~far, settled)
+        if self.hold_side != 0:
+            self._side = np.where(hold & ~self._holding, float(np.sign(self.hold_side)),
+                                  self._side)
+        self._holding = hold
         smooth = np.tanh(u / self.smoothing)
-        if h > 0:
-            self._side = np.where(u > h, 1.0, np.where(u < -h, -1.0, self._side))
-            return u * (1.0 - self.width / self.rated) + self.width * self._side
+        h = np.where(hold, self.hold_hysteresis, self.hysteresis)
+        remembered = np.where(u > h, 1.0, np.where(u < -h, -1.0, self._side))
+        if self.hold_side != 0:
+            # back to the hold side as soon as the demand stops pulling away from it
+            s = float(np.sign(self.hold_side))
+            remembered = np.where(hold & (s * u > 0), s, remembered)
         # In motion the side follows the demand, so a hold starts on the side it ended on.
-        self._side = np.where(u > 0, 1.0, np.where(u < 0, -1.0, self._side))
-        return u * (1.0 - self.width / self.rated) + self.width * smooth
+        following = np.where(u > 0, 1.0, np.where(u < 0, -1.0, self._side))
+        self._side = np.where(h > 0, remembered, following)
+        return u * (1.0 - self.width / self.rated) + self.width * np.where(h > 0, self._side,
+                                                                            smooth)
 
 
 def identify_dead_zone(current: np.ndarray, velocity: np.ndarray, threshold: float = 5e-4,

@@ -25,9 +25,11 @@ from .excitation import PRBS
 from .observers import AdaptiveFeedforward
 from .smc import (ClassicSMC, NominalModel, SlidingModeController, SMCGains,
                   adapt_velocity_gain, plausible_model)
-from .synchronisation import DeviationCoupling, SingleNeuronPID, ValveMixer
+from .synchronisation import (DeviationCoupling, ReferenceCoupling, SingleNeuronPID,
+                              ValveMixer)
 
 METHODS = ('pid', 'smc', 'proposed', 'proposed_dz')
+SYNC_MODES = ('current', 'reference')
 
 # One controller node per side reads these from its own params section (the shipped file
 # gives smc_left k0 = k1 = 2.4 and smc_right 2.9, the paper's gains); the synchroniser, which
@@ -51,9 +53,16 @@ DEFAULTS: dict[str, Any] = {
     # single-neuron PID coupling (paper kp = ki = 0.01, kd = 0 as learning rates)
     'sync_gain': 2.0e-4, 'sync_gain_rate': 0.0, 'sync_eta_p': 0.01, 'sync_eta_i': 0.01,
     'sync_eta_d': 0.0, 'sync_limit': 0.008,
+    # where the coupling acts: 'current' (added to the valve currents by the synchroniser, the
+    # paper's arrangement) or 'reference' (in each controller's reference, stages.controller)
+    'sync_mode': 'current', 'sync_ref_gain': 5.0, 'sync_ref_limit': 0.002,
+    'sync_ref_offset_limit': 0.002, 'sync_ref_release': 1.0,
     # dead zone (identified width, A) and compensation smoothing
     'dead_zone_left': 0.0032, 'dead_zone_right': 0.0032, 'dead_zone_smoothing': 2.0e-6,
-    'dead_zone_hysteresis': 0.0, 'dead_zone_hold_hysteresis': 0.0,
+    # hold mode, off (0 A): deadzone.py says what dead_zone_hold_hysteresis = 0.2 mA does
+    # (no coil reversals at rest) and costs (final error after short holds)
+    'dead_zone_hysteresis': 0.0, 'dead_zone_hold_hysteresis': 0.0, 'dead_zone_hold_side': 1.0,
+    'dead_zone_hold_band': 1.0e-4, 'dead_zone_hold_dwell': 1.5,
     # identification excitation added to the valve demand (synchroniser; 0 A = off)
     'excitation_amplitude': 0.0, 'excitation_bit_period': 0.05, 'excitation_start': 0.0,
     'excitation_stop': 0.0, 'excitation_seed': 0,
@@ -75,6 +84,8 @@ def merged(params: dict[str, Any] | None) -> dict[str, Any]:
     values.update(params or {})
     if values['method'] not in METHODS:
         raise ValueError(f'method must be one of {METHODS}, got {values["method"]!r}')
+    if values['sync_mode'] not in SYNC_MODES:
+        raise ValueError(f'sync_mode must be one of {SYNC_MODES}, got {values["sync_mode"]!r}')
     return values
 
 
@@ -158,12 +169,33 @@ def build_controller(params: dict[str, Any] | None, side: str):
                                  output_limit=limit, afc=afc)
 
 
+def build_reference_coupling(params: dict[str, Any] | None,
+                             side: str) -> ReferenceCoupling | None:
+    """One side's deviation coupling in its reference (``sync_mode: reference``, methods
+    proposed and proposed_dz; None otherwise). The neuron has gain ``sync_ref_gain`` (mm/s of
+    reference velocity per mm of coupling error, i.e. 1/s), output limit ``sync_ref_limit``
+    (m/s), the synchroniser's η_P, η_D and no integral weight (the reference integrates
+    already: ``synchronisation.ReferenceCoupling``)."""
+    p = merged(params)
+    if p['sync_mode'] != 'reference' or p['method'] not in ('proposed', 'proposed_dz'):
+        return None
+    neuron = SingleNeuronPID(gain=float(_get(p, 'sync_ref_gain', side)) * 1e-3,
+                             learning=(float(_get(p, 'sync_eta_p', side)), 0.0,
+                                       float(_get(p, 'sync_eta_d', side))),
+                             initial_weights=(1.0, 0.0, 0.0),
+                             period=float(p['period']),
+                             output_limit=float(_get(p, 'sync_ref_limit', side)))
+    return ReferenceCoupling(neuron, period=float(p['period']),
+                             offset_limit=float(_get(p, 'sync_ref_offset_limit', side)),
+                             release=float(_get(p, 'sync_ref_release', side)))
+
+
 def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
     """The synchroniser's output stage for ``params['method']``."""
     p = merged(params)
     method = p['method']
     coupling = None
-    if method in ('proposed', 'proposed_dz'):
+    if method in ('proposed', 'proposed_dz') and p['sync_mode'] == 'current':
         def neuron(side: str) -> SingleNeuronPID:
             return SingleNeuronPID(gain=float(_get(p, 'sync_gain', side)),
                                    gain_rate=float(_get(p, 'sync_gain_rate', side)),
@@ -179,7 +211,10 @@ def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
             np.array([float(_get(p, 'dead_zone', 'left')), float(_get(p, 'dead_zone', 'right'))]),
             rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']),
             hysteresis=float(p['dead_zone_hysteresis']),
-            hold_hysteresis=float(p['dead_zone_hold_hysteresis']))
+            hold_hysteresis=float(p['dead_zone_hold_hysteresis']),
+            hold_side=float(p['dead_zone_hold_side']),
+            hold_band=float(p['dead_zone_hold_band']),
+            hold_dwell=float(p['dead_zone_hold_dwell']), period=float(p['period']))
     excitation = ()
     if float(p['excitation_amplitude']) > 0:
         excitation = tuple(PRBS(float(p['excitation_amplitude']), float(p['excitation_bit_period']),
@@ -222,6 +257,18 @@ PARAMETER_DOC: dict[str, tuple[str, str, float | None, float | None]] = {
     'sync_eta_i': ('single-neuron learning rate η_I (paper ki)', '-', 0.0, 10.0),
     'sync_eta_d': ('single-neuron learning rate η_D (paper kd)', '-', 0.0, 10.0),
     'sync_limit': ('synchronising current limit', 'A', 0.0, 1.0),
+    'sync_mode': ("where the deviation coupling acts: 'current' (added to the valve currents by "
+                  "the synchroniser; the controllers' observers cancel most of it) or "
+                  "'reference' (in each controller's reference: r + Δr, ṙ + Δṙ)", '', None,
+                  None),
+    'sync_ref_gain': ('reference coupling: single-neuron gain, reference velocity per '
+                      'coupling error (mm/s per mm)', '1/s', 0.0, 100.0),
+    'sync_ref_limit': ('reference coupling: bound on the reference velocity correction |Δṙ|',
+                       'm/s', 0.0, 1.0),
+    'sync_ref_offset_limit': ('reference coupling: bound on the reference offset |Δr|', 'm', 0.0,
+                              1.0),
+    'sync_ref_release': ('reference coupling: at rest (a hold) the offset Δr returns to 0 with '
+                         'this time constant', 's', 0.0, 100.0),
     'dead_zone_left': ('identified dead-zone width of the left valve', 'A', 0.0, 1.0),
     'dead_zone_right': ('identified dead-zone width of the right valve', 'A', 0.0, 1.0),
     'dead_zone_smoothing': ('dead-zone compensation smoothing δ', 'A', 1e-9, 1.0),
@@ -235,8 +282,20 @@ PARAMETER_DOC: dict[str, tuple[str, str, float | None, float | None]] = {
                              '±h; 0 = smooth tanh inverse', 'A', 0.0, 1.0),
     'dead_zone_hold_hysteresis': ('dead-zone compensation while the reference is at rest '
                                   '(holding): remembered overlap side, switched beyond ±h, so '
-                                  'a dithering hold demand does not chatter the coil; 0 = as '
-                                  'in motion', 'A', 0.0, 1.0),
+                                  'a dithering hold demand does not chatter the coil (0.2 mA: '
+                                  'no reversals on the loaded bench); 0 = as in motion', 'A',
+                                  0.0, 1.0),
+    'dead_zone_hold_side': ('side of the overlap a hold starts on: +1 lifting (what a carried '
+                            'load needs against leakage), -1 lowering, 0 the side the motion '
+                            'ended on', '-', -1.0, 1.0),
+    'dead_zone_hold_band': ('hold hysteresis left by a cylinder while its low-passed |r - y| '
+                            'exceeds twice this (an overshoot, a disturbance: the smooth '
+                            'inverse corrects both ways), taken within it; 0 = never left',
+                            'm', 0.0, 0.1),
+    'dead_zone_hold_dwell': ('hold hysteresis taken only after the cylinder has stayed within '
+                             'dead_zone_hold_band for this long at rest (0 = at once): short '
+                             'holds and the end-of-motion overshoot keep the smooth inverse',
+                             's', 0.0, 100.0),
 }
 
 

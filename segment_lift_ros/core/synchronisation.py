@@ -95,6 +95,73 @@ class DeviationCoupling:
         return np.array([self.left.update(e_left - e_right), self.right.update(e_right - e_left)])
 
 
+@dataclass
+class ReferenceCoupling:
+    """Deviation coupling in one cylinder's reference: the side tracks (r + Δr, ṙ + Δṙ, r̈).
+
+    **Why here.** Added to the valve current (``ValveMixer``, the paper's arrangement) the
+    coupling is undone by the controller it bypasses: that side's ESO is told only its own
+    demand, sees the coupling current's effect as a disturbance and, within its bandwidth
+    (ω_o ≈ 22 rad/s tuned), cancels it through −d̂/bb0. Measured (``tools/ablation.py``,
+    bench_loaded ×0.5): the shipped coupling moves the sync error by a few per cent either
+    way, −10 % with one valve 30 % weaker (the valves then carry ≈ 21 µA rms of coupling
+    current that the two ESOs oppose). Telling the ESO the coupling current ends the
+    observer's cancellation but not the law's: the coupling's effect on y is then a
+    tracking error of the SMC, ṡ = −reach(s) − bb0·u_sync, and two laws with different
+    goals (e_i → 0 against y_L = y_R) drive one valve; measured (seeds 1, 2) the breakaway
+    transient grows: sync 0.24 against 0.19 mm at the shipped gain, 0.40–0.49 mm at the
+    core default 2e-4 A/mm. In the reference both goals agree: each SMC tracks the
+    synchronised reference, and its ESO sees no input it was not told of.
+
+    **The law.** ε = e_own − e_other with e = r̄ − y against the common reference r̄ (the
+    mean of the two: the lift manager latches each side's measured position when a hold
+    starts, and two single readings differ by the sensor noise, up to ≈ 0.1 mm, which a
+    coupling on e_i = r_i − y_i would turn into a tilt). The neuron (``SingleNeuronPID``, gain
+    K in m/s per mm) gives a reference *velocity* correction Δṙ = K ε, integrated into Δr
+    (|Δr| ≤ ``offset_limit``). The velocity form matters: the tuned surface
+    s = c1 e1 + c2 ė1 + ë1 (c1 ≈ 26, c2 ≈ 175) corrects a position offset only with its slow
+    pole c1/c2 ≈ 0.15 s⁻¹ but a velocity error at the reaching-law rate (k0/φ ≈ 14 s⁻¹), so
+    the lagging side speeds up, the leading one slows down and the difference closes as
+    ε̇ ≈ −2K ε. Because Δr already integrates, the neuron's integral weight is held at 0 (an
+    integral on top would make the loop a double integrator); with η_D = 0 (paper) the neuron
+    is then the P law K ε within its output limit. Both sides run the same law on opposite
+    errors, so Δr_L = −Δr_R: the mean of the references is untouched.
+
+    **At rest** (a hold) the coupling stands aside: the neuron restarts and Δr returns to 0
+    over ``release`` s. In a hold the tuned SMC has almost no position stiffness and the
+    cylinder creeps through the friction's low-velocity knee; acting there the coupling made
+    Δr and y_L − y_R oscillate by ±0.02–0.04 mm (final error 0.02–0.05 mm against ≤ 0.024 mm
+    without coupling).
+    """
+
+    neuron: SingleNeuronPID          # output Δṙ in m/s
+    period: float = 0.01             # s
+    offset_limit: float = 0.002      # m, bound on |Δr|
+    release: float = 1.0             # τ_r, s: at rest Δr returns to 0 with this time constant
+    offset: float = 0.0              # Δr, m
+    rate: float = 0.0                # Δṙ, m/s
+
+    def reset(self) -> None:
+        self.neuron.reset()
+        self.offset = self.rate = 0.0
+
+    def update(self, own_error: float, other_error: float,
+               moving: bool = True) -> tuple[float, float]:
+        """(Δr m, Δṙ m/s) for this period from both errors e = r̄ − y (m).
+        ``moving``: the reference moves; at rest (a hold) the neuron restarts and Δr returns
+        to 0 over ``release`` s."""
+        if moving:
+            rate = self.neuron.update(own_error - other_error)
+        else:
+            self.neuron.reset()
+            rate = -self.offset / max(self.release, self.period)
+        offset = float(np.clip(self.offset + self.period * rate,
+                               -self.offset_limit, self.offset_limit))
+        self.rate = (offset - self.offset) / self.period
+        self.offset = offset
+        return self.offset, self.rate
+
+
 def synchronisation_error(position: np.ndarray) -> float:
     """y_L − y_R (m)."""
     return float(position[0] - position[1])
@@ -109,7 +176,8 @@ class ValveMixer:
     Each controller's observer is told its own demand only (``stages.ControllerStage``): told
     the total, the SMC cancelled the coupling and the two loops oscillated against each other.
     So without compensation the dead zone is part of the disturbance the ESO absorbs (as in the
-    paper).
+    paper). The same ESO absorbs most of the coupling current, too: ``ReferenceCoupling``
+    (``sync_mode: reference``) puts the coupling where it acts, and the mixer has none then.
     """
 
     coupling: DeviationCoupling | None
@@ -133,6 +201,6 @@ class ValveMixer:
         effective = np.asarray(demand, dtype=float) + sync
         if self.excitation and t is not None:
             effective = effective + np.array([prbs.value(t) for prbs in self.excitation])
-        current = (self.compensator.compensate(effective, holding)
+        current = (self.compensator.compensate(effective, holding, tracking_error)
                    if self.compensator is not None else effective)
         return np.clip(current, -self.rated, self.rated), sync

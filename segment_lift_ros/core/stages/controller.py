@@ -5,6 +5,12 @@ stamp: no reference (no motion authority) resets the controller and answers 0 A;
 the method's law (``core.methods.build_controller``) gives the valve-current demand from the
 filtered state, the reference and the demand applied over the previous period. An adaptive
 controller takes identified models through :meth:`adopt_model`.
+
+With ``sync_mode: reference`` (``core.synchronisation.ReferenceCoupling``) the deviation
+coupling lives here instead of in the synchroniser: given both cylinders' filtered positions
+and reference positions (``pair``, which the smc_controller node and the batch loop hold
+anyway), the side tracks r + Δr, ṙ + Δṙ. Without ``pair`` it tracks its own reference (and
+the synchroniser, in that mode, adds no coupling current).
 """
 from __future__ import annotations
 
@@ -30,22 +36,41 @@ class ControllerStage:
         self.controller = methods.build_controller(self.params, side)
         self.nominal = methods.nominal_model(self.params, side)
         self.demand_factor = methods.demand_gain_factor(self.params, side)
+        self.coupling = methods.build_reference_coupling(self.params, side)
+        self.index = 0 if side == 'left' else 1
         self.demand = 0.0
         self.model_switches = 0
 
     def step(self, position: float, velocity: float,
-             reference: tuple[float, float, float] | None, open_loop: bool = False) -> float:
+             reference: tuple[float, float, float] | None, open_loop: bool = False,
+             pair: tuple[np.ndarray, np.ndarray] | None = None) -> float:
         """Demand (A) for the filtered position (m), velocity (m/s) and the reference (r m,
         ṙ m/s, r̈ m/s²) of this side; None = no motion authority (reset, 0 A). ``open_loop``
         (a commissioning stimulus drives the valve): the controller stands aside (reset,
-        0 A) and restarts from the measured state afterwards."""
+        0 A) and restarts from the measured state afterwards. ``pair`` = (filtered positions,
+        reference positions) of both cylinders [left, right] (m), for the reference coupling
+        (``sync_mode: reference``; ignored otherwise)."""
         if reference is None or open_loop:
             self.controller.reset()
+            if self.coupling is not None:
+                self.coupling.reset()
             self.demand = 0.0
-        else:
-            r, dr, ddr = reference
-            self.demand = self.controller.update(float(position), float(velocity), float(r),
-                                                 float(dr), float(ddr), self.demand)
+            return self.demand
+        r, dr, ddr = (float(v) for v in reference)
+        if self.coupling is None or pair is None:
+            self.demand = self.controller.update(float(position), float(velocity), r, dr, ddr,
+                                                 self.demand)
+            return self.demand
+        # Errors against the common reference (the mean of the two): the lift manager latches
+        # each side's measured position when it starts a hold, and those two readings differ
+        # by the sensor noise (up to ≈ 0.1 mm), which e_i − e_j would reproduce as a tilt.
+        positions = np.asarray(pair[0], dtype=float)
+        error = float(np.mean(pair[1])) - positions
+        offset, rate = self.coupling.update(float(error[self.index]),
+                                            float(error[1 - self.index]),
+                                            moving=dr != 0.0 or ddr != 0.0)
+        self.demand = self.controller.update(float(position), float(velocity), r + offset,
+                                             dr + rate, ddr, self.demand)
         return self.demand
 
     def configure(self, params: dict[str, Any]) -> None:
@@ -58,7 +83,10 @@ class ControllerStage:
             raise ValueError(f'{", ".join(sorted(fixed))} cannot change while running')
         fresh = methods.build_controller(merged, self.side)
         _carry_state(self.controller, fresh)
-        self.params, self.controller = merged, fresh
+        coupling = methods.build_reference_coupling(merged, self.side)
+        if coupling is not None and self.coupling is not None:
+            coupling.offset = self.coupling.offset     # the neuron's weights restart
+        self.params, self.controller, self.coupling = merged, fresh, coupling
         self.nominal = methods.nominal_model(merged, self.side)
         self.demand_factor = methods.demand_gain_factor(merged, self.side)
 
