@@ -192,12 +192,8 @@ class PlantNode(Node):
     def _on_command(self, msg: JointState) -> None:
         stamp_ns = contract.stamp_to_ns(msg.header.stamp)
         now = time.monotonic()
-        if len(msg.name) > contract.MAX_JOINTS or len(msg.effort) > contract.MAX_JOINTS:
-            current, reason = None, f'joints: {max(len(msg.name), len(msg.effort))} elements'
-        else:
-            current, reason = self.guard.check_command(
-                list(msg.name), list(msg.effort), stamp_ns,
-                now if self.mode == 'realtime' else None)
+        current, reason = self.guard.check_command(list(msg.name), list(msg.effort), stamp_ns,
+                                                   now if self.mode == 'realtime' else None)
         if current is None:
             self._problems.report('command', f'{contract.VALVE_COMMAND} refused: {reason}')
             return
