@@ -105,7 +105,8 @@ class ClosedLoop:
         open_loop = None if ref is None or len(ref) < 4 else ref[3]
         demand = np.array([stage.step(position[i], velocity[i],
                                       None if ref is None else (ref[0][i], ref[1][i], ref[2][i]),
-                                      open_loop is not None)
+                                      open_loop is not None,
+                                      None if ref is None else (position, ref[0]))
                            for i, stage in enumerate(self.sides)])
         current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand,
                                   ref is not None and not (np.any(ref[1]) or np.any(ref[2])),

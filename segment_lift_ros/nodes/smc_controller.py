@@ -68,8 +68,9 @@ class SMCControllerNode(Node):
         i = self.index
         side_ref = None if ref is None else (ref.position[i], ref.velocity[i],
                                              ref.acceleration[i])
+        pair = None if ref is None else (sample.position, ref.position)
         demand = self.stage.step(sample.position[i], sample.velocity[i], side_ref,
-                                 ref is not None and ref.effort is not None)
+                                 ref is not None and ref.effort is not None, pair)
         return contract.make_effort(stamp, self.side, demand)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
