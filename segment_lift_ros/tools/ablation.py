@@ -20,11 +20,9 @@ from the onset of a step disturbance (the motion start for the others), and the 
 cylinder's steady-state error (what the coupling costs the leading side); p50 and max over
 the seeds.
 
-The reference coupling needs both cylinders' filtered and reference positions in each
-controller stage (``ControllerStage.step(..., pair=...)``). Until ``core/closed_loop.py``
-passes them, :func:`pair_sides` taps the two values the loop computes anyway (the filter
-stage's output and the supervisor's reference of the same step) and hands them to the
-controller stages; it changes nothing else in the loop.
+The reference coupling takes both cylinders' filtered and reference positions in each
+controller stage (``ControllerStage.step(..., pair=...)``), which ``core/closed_loop.py`` and
+the smc_controller node pass.
 
 Python API: :func:`run_case`, :func:`ablation` -> dict, :func:`format_table`; :func:`main`
 prints the table (``python -m segment_lift_ros.tools.ablation``).
@@ -39,11 +37,11 @@ from typing import Any, Callable
 import numpy as np
 
 from segment_lift_ros.core.batch import BatchRun
-from segment_lift_ros.core.closed_loop import ClosedLoop, RunLog
+from segment_lift_ros.core.closed_loop import RunLog
 from segment_lift_ros.tools.batch import node_params_of, resolve_scenario, run_data_from_arrays
 from segment_lift_ros.tools.scenario import merge_overlays, method_overlay
 
-__all__ = ['CASES', 'FIGURES', 'VARIANTS', 'Case', 'pair_sides', 'run_case', 'ablation',
+__all__ = ['CASES', 'FIGURES', 'VARIANTS', 'Case', 'run_case', 'ablation',
            'format_table', 'main']
 
 
@@ -89,31 +87,6 @@ VARIANTS: dict[str, dict] = {
 }
 
 
-def pair_sides(loop: ClosedLoop) -> None:
-    """Give ``loop``'s controller stages both sides' filtered and reference positions
-    (``pair``) each step, tapped from its filter stage and lift supervisor (see module doc)."""
-    seen: dict[str, Any] = {}
-    filter_step, supervisor_step = loop.filter.step, loop.supervisor.step
-
-    def tap_filter(*args, **kwargs):
-        out = filter_step(*args, **kwargs)
-        seen['position'] = None if out is None else out[0]
-        return out
-
-    def tap_supervisor(*args, **kwargs):
-        seen['reference'] = ref = supervisor_step(*args, **kwargs)
-        return ref
-
-    loop.filter.step, loop.supervisor.step = tap_filter, tap_supervisor
-    for stage in loop.sides:
-        def side_step(position, velocity, reference, open_loop=False, _own=stage.step):
-            ref = seen.get('reference')
-            pair = (None if ref is None or seen.get('position') is None
-                    else (seen['position'], ref[0]))
-            return _own(position, velocity, reference, open_loop, pair=pair)
-        stage.step = side_step
-
-
 def run_case(case: Case | str | None, variant: str, seed: int, *,
              scenario: str = 'bench_loaded', short: float = 0.5,
              control: dict | None = None) -> dict[str, Any]:
@@ -139,7 +112,6 @@ def run_case(case: Case | str | None, variant: str, seed: int, *,
         layers.insert(1, {'plant': {'hydraulics': case.hydraulics}})
     params = node_params_of(sc, merge_overlays(*layers))
     runner = BatchRun(params, sc.script, sc.duration)
-    pair_sides(runner.loop)
     moves = [s for s in sc.script if s.get('action') == 'move']
     t_move = float(moves[0]['at']) if moves else 0.0
     speed = float(params.get('lift_manager', {}).get('default_speed', 0.007))
