@@ -87,6 +87,7 @@ All quantities SI: m, m/s, m/s², s.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,6 +98,8 @@ SAMPLE_DETECTIONS = ('clock', 'change')
 _UNKNOWN_POSITION_VARIANCE = 1.0
 # A sample due "sensor_period after the last one" may come this much early (s).
 _PERIOD_TOLERANCE = 1e-6
+# Distinct step lengths whose transition matrices are kept.
+_TRANSITION_CACHE_SIZE = 16
 
 
 class Outcome(enum.IntEnum):
@@ -249,7 +252,8 @@ class DisplacementKalman:
         self.config = config if config is not None else KalmanConfig()
         self.n = int(n)
         self.last_outcome = np.full(self.n, _IGNORED, dtype=np.int64)
-        self._transition_cache: tuple = (None, None)
+        self._transitions: dict = {}
+        self._eye = np.zeros((0, 0, 0))
         self.reset()
 
     # --- state -------------------------------------------------------------------------
@@ -311,35 +315,44 @@ class DisplacementKalman:
 
     # --- one step ------------------------------------------------------------------------
 
-    def _fresh_samples(self, t: float, y: np.ndarray) -> np.ndarray:
+    def _fresh_samples(self, t: float, y: list[float]) -> list[bool]:
         """sensor_period logic: which cylinders carry a new sensor sample at stamp t?"""
         c, s = self.config, self.state
         period = c.sensor_period
         if period <= 0:
-            return np.ones(self.n, dtype=bool)
+            return [True] * self.n
         if c.sample_detection == 'clock':
             # Integer nanoseconds, so that t = 0.3 with T = 0.1 is sample 3, not 2.999...
             index = int(round(t * 1e9)) // max(int(round(period * 1e9)), 1)
             fresh = s.sample_index is None or index > s.sample_index
             s.sample_index = index
-            return np.full(self.n, fresh)
-        # 'change': a held repeat is bit-identical to the previous reading.
-        with np.errstate(invalid='ignore'):
-            changed = ~(y == s.last_reading)
-        due = ~(t - s.last_fresh < period - _PERIOD_TOLERANCE)   # NaN (never) -> due
-        fresh = changed | due
-        s.last_reading = y.copy()
-        s.last_fresh = np.where(fresh, t, s.last_fresh)
+            return [fresh] * self.n
+        # 'change': a held repeat is bit-identical to the previous reading (NaN never is);
+        # a cylinder never fresh before (last_fresh NaN) is due.
+        last_reading, last_fresh = s.last_reading.tolist(), s.last_fresh.tolist()
+        fresh = [not (v == last) or not (t - when < period - _PERIOD_TOLERANCE)
+                 for v, last, when in zip(y, last_reading, last_fresh)]
+        s.last_reading = np.array(y)
+        s.last_fresh = np.array([t if f else when for f, when in zip(fresh, last_fresh)])
         return fresh
 
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, q·Q/q)`` for step dt, from a small cache: the stamps' float differences take
+        a handful of values around the loop period."""
+        key = (self.config.model, self.config.process_noise, dt)
+        cached = self._transitions.get(key)
+        if cached is None:
+            if len(self._transitions) >= _TRANSITION_CACHE_SIZE:
+                self._transitions.clear()
+            F, Qn = transition(key[0], dt)
+            cached = self._transitions[key] = (F, key[1] * Qn)
+        return cached
+
     def _predict(self, dt: float) -> None:
-        key = (self.config.model, dt)
-        if self._transition_cache[0] != key:         # dt is nearly always the loop period
-            self._transition_cache = (key, transition(*key))
-        F, Qn = self._transition_cache[1]
+        F, Q = self._transition(dt)
         s = self.state
         s.x = s.x @ F.T
-        s.P = F @ s.P @ F.T + self.config.process_noise * Qn
+        s.P = F @ s.P @ F.T + Q
 
     def step(self, t: float, y, valid_mask=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance to stamp ``t`` (s) with measured displacements ``y`` (m), shape (n,).
@@ -349,92 +362,117 @@ class DisplacementKalman:
         ``accepted_mask`` is True where the sample was used for a measurement update.
         ``self.last_outcome`` holds the per-cylinder ``Outcome`` of this step.
         """
-        s = self.state
+        s, n = self.state, self.n
         y = np.asarray(y, dtype=float).reshape(-1)
-        if y.shape != (self.n,):
-            raise ValueError(f'y must have {self.n} values, got shape {y.shape}')
-        valid = np.isfinite(y)
+        if y.shape != (n,):
+            raise ValueError(f'y must have {n} values, got shape {y.shape}')
+        ys = y.tolist()
+        valid = [math.isfinite(v) for v in ys]
         if valid_mask is not None:
             mask = np.asarray(valid_mask, dtype=bool).reshape(-1)
-            if mask.shape != (self.n,):
-                raise ValueError(f'valid_mask must have {self.n} values, got {mask.shape}')
-            valid &= mask
+            if mask.shape != (n,):
+                raise ValueError(f'valid_mask must have {n} values, got {mask.shape}')
+            valid = [v and m for v, m in zip(valid, mask.tolist())]
         t = float(t)
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise ValueError(f'stamp must be finite, got {t!r}')
 
-        accepted = np.zeros(self.n, dtype=bool)
         if s.t is not None and t - s.t <= 0.0:
             s.counts.ignored_steps += 1
             self.last_outcome[:] = _IGNORED
-            return self.position, self.velocity, accepted
+            return self.position, self.velocity, np.zeros(n, dtype=bool)
 
-        fresh = self._fresh_samples(t, y)
+        fresh = self._fresh_samples(t, ys)
         if s.t is not None:
             self._predict(t - s.t)
         s.t = t
 
-        outcome = np.where(fresh, _INVALID, _HELD).astype(np.int64)
-        valid &= fresh
-        if np.any(fresh):
-            self._fresh_update(t, y, valid, outcome)
-            accepted = outcome <= _REINITIALISED
-            s.counts.accepted += accepted
-            s.counts.invalid += outcome == _INVALID
-        s.counts.held += ~fresh
+        outcome = [_INVALID if f else _HELD for f in fresh]
+        if any(fresh):
+            self._fresh_update(t, ys, [v and f for v, f in zip(valid, fresh)], outcome)
+        counts = s.counts
+        for i, (f, o) in enumerate(zip(fresh, outcome)):
+            if o <= _REINITIALISED:
+                counts.accepted[i] += 1
+            elif o == _INVALID:
+                counts.invalid[i] += 1
+            elif not f:
+                counts.held[i] += 1
         self.last_outcome[:] = outcome
-        return self.position, self.velocity, accepted
+        return self.position, self.velocity, np.array([o <= _REINITIALISED for o in outcome])
 
-    def _fresh_update(self, t: float, y: np.ndarray, valid: np.ndarray,
-                      outcome: np.ndarray) -> None:
+    def _fresh_update(self, t: float, y: list[float], valid: list[bool],
+                      outcome: list[int]) -> None:
         """Measurement update of the cylinders with a valid fresh sample: the first one
         initialises, a spike is gated (and after ``max_rejections`` re-initialises), the rest
         update; ``outcome`` is filled in place."""
-        c, s = self.config, self.state
-        first = valid & ~s.initialised
-        if np.any(first):
-            self._reinitialise(first, y)
+        c, s, n = self.config, self.state, self.n
+        initialised = s.initialised.tolist()
+        first = [v and not seen for v, seen in zip(valid, initialised)]
+        if any(first):
+            self._reinitialise(np.array(first), np.array(y))
             s.initialised |= first
-            outcome[first] = _INITIALISED
-        candidate = valid & ~first
-        if not np.any(candidate):
+            outcome[:] = [_INITIALISED if f else o for f, o in zip(first, outcome)]
+        candidate = [v and not f for v, f in zip(valid, first)]
+        if not any(candidate):
             return
         r = c.measurement_noise ** 2
-        S = s.P[:, 0, 0] + r
-        nu = np.where(candidate, y - s.x[:, 0], 0.0)
-        spike = (np.abs(nu) > c.gate_sigma * np.sqrt(S)) & (np.abs(nu) > c.gate_min_abs)
-        reject = candidate & spike
-        reinit = reject & (s.consecutive_rejections >= c.max_rejections)
-        reject &= ~reinit
-        update = candidate & ~spike
-        if np.any(update):
+        S = [p + r for p in s.P[:, 0, 0].tolist()]
+        nu = [(v - x if ok else 0.0) for v, x, ok in zip(y, s.x[:, 0].tolist(), candidate)]
+        rejections = s.consecutive_rejections.tolist()
+        update, reject, reinit = [False] * n, [False] * n, [False] * n
+        for i in range(n):
+            if not candidate[i]:
+                continue
+            size = abs(nu[i])
+            if size > c.gate_sigma * math.sqrt(S[i]) and size > c.gate_min_abs:
+                if rejections[i] >= c.max_rejections:
+                    reinit[i] = True
+                else:
+                    reject[i] = True
+            else:
+                update[i] = True
+        if any(update):
             self._update(update, nu, S, r)
-        if np.any(reinit):
-            self._reinitialise(reinit, y, t)
-        s.consecutive_rejections[reject] += 1
-        s.consecutive_rejections[update | reinit] = 0
-        for i in range(self.n):
+        if any(reinit):
+            self._reinitialise(np.array(reinit), np.array(y), t)
+        for i in range(n):
             if reject[i]:
-                s.rejected_run[i].append((t, float(y[i])))
+                s.consecutive_rejections[i] += 1
+                s.rejected_run[i].append((t, y[i]))
+                outcome[i] = _REJECTED
+                s.counts.rejected[i] += 1
             elif update[i] or reinit[i]:
+                if rejections[i]:
+                    s.consecutive_rejections[i] = 0
                 s.rejected_run[i].clear()
-        outcome[update] = _ACCEPTED
-        outcome[reject] = _REJECTED
-        outcome[reinit] = _REINITIALISED
-        s.counts.rejected += reject
-        s.counts.reinitialised += reinit
+                if update[i]:
+                    outcome[i] = _ACCEPTED
+                else:
+                    outcome[i] = _REINITIALISED
+                    s.counts.reinitialised[i] += 1
 
-    def _update(self, mask: np.ndarray, nu: np.ndarray, S: np.ndarray, r: float) -> None:
+    def _update(self, mask: list[bool], nu: list[float], S: list[float], r: float) -> None:
         """Measurement update (Joseph form) for the cylinders in ``mask``."""
         s = self.state
-        m = self.config.order
-        P = s.P[mask]
-        K = P[:, :, 0] / S[mask, None]                      # (k, m)
-        s.x[mask] = s.x[mask] + K * nu[mask, None]
-        A = np.broadcast_to(np.eye(m), P.shape).copy()      # I - K H, H = [1, 0(, 0)]
+        every = all(mask)
+        rows = slice(None) if every else np.flatnonzero(mask)
+        pick = (lambda values: values) if every else (
+            lambda values: [v for v, m in zip(values, mask) if m])
+        P = s.P[rows]
+        K = P[:, :, 0] / np.array(pick(S))[:, None]         # (k, m)
+        s.x[rows] = s.x[rows] + K * np.array(pick(nu))[:, None]
+        A = self._identity(P.shape[0])                      # I - K H, H = [1, 0(, 0)]
         A[:, :, 0] -= K
         P = A @ P @ np.swapaxes(A, 1, 2) + r * K[:, :, None] * K[:, None, :]
-        s.P[mask] = 0.5 * (P + np.swapaxes(P, 1, 2))
+        s.P[rows] = 0.5 * (P + np.swapaxes(P, 1, 2))
+
+    def _identity(self, k: int) -> np.ndarray:
+        """A fresh (k, m, m) stack of identity matrices (m = model order)."""
+        m = self.config.order
+        if self._eye.shape[1:] != (m, m) or self._eye.shape[0] < k:
+            self._eye = np.broadcast_to(np.eye(m), (max(k, self.n), m, m)).copy()
+        return self._eye[:k].copy()
 
     def _reinitialise(self, mask: np.ndarray, y: np.ndarray, t: float | None = None) -> None:
         """Position := measurement, covariance reset.

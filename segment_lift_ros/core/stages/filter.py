@@ -13,13 +13,21 @@ drifts. One output per accepted or repeated stamp, none for a refused one.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from ..filtering import DisplacementKalman, KalmanConfig, Outcome, was_used
+from ..filtering import DisplacementKalman, KalmanConfig, Outcome
 from .stamps import StampGate, StampWindow, Verdict
 from ...parameters import Param
 
 COUNTED_OUTCOMES = ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')
+# Plain ints on the per-step path (an Enum member lookup costs a microsecond there).
+_ACCEPTED, _INITIALISED, _REINITIALISED, _REJECTED, _INVALID, _HELD, _IGNORED = (
+    int(o) for o in Outcome)
+# The tally besides 'accepted' that an outcome adds to (INITIALISED: none).
+_COUNTED_NAME = {_REJECTED: 'rejected', _INVALID: 'invalid', _HELD: 'held',
+                 _REINITIALISED: 'reinitialised'}
 
 
 class FilterStage:
@@ -67,19 +75,25 @@ class FilterStage:
         self.last_stamp_ns = stamp_ns
         y = np.asarray(y, dtype=float)
         low, high = self.position_range
-        outside = np.isfinite(y) & ((y < low) | (y > high))
-        if np.any(outside):
-            self.problems.append(('outside', f'reading {y.tolist()} m outside the stroke '
+        readings = y.tolist()
+        outside = [math.isfinite(v) and not low <= v <= high for v in readings]
+        if any(outside):
+            self.problems.append(('outside', f'reading {readings} m outside the stroke '
                                   f'[{low}, {high}] m: treated as missing'))
-        position, velocity, _ = self.kalman.step(stamp_ns * 1e-9, y,
-                                                 np.asarray(valid, dtype=bool) & ~outside)
-        outcome = self.kalman.last_outcome
+        usable = [ok and not out
+                  for ok, out in zip(np.asarray(valid, dtype=bool).tolist(), outside)]
+        position, velocity, _ = self.kalman.step(stamp_ns * 1e-9, y, usable)
+        outcome = self.kalman.last_outcome.tolist()
         self._count(outcome)
-        self.invalid_run = np.where(outcome == Outcome.INVALID, self.invalid_run + 1,
-                                    np.where(outcome == Outcome.HELD, self.invalid_run, 0))
-        lost = (self.invalid_run >= self.max_invalid) & (self.max_invalid > 0)
-        if np.any(lost):
-            self.problems.append(('sensor_lost', f'{int(self.invalid_run.max())} unusable '
+        run = self.invalid_run
+        for i, o in enumerate(outcome):
+            if o == _INVALID:
+                run[i] += 1
+            elif o != _HELD and run[i]:
+                run[i] = 0
+        lost = [count >= self.max_invalid for count in run.tolist()] if self.max_invalid > 0 else ()
+        if any(lost):
+            self.problems.append(('sensor_lost', f'{int(run.max())} unusable '
                                   'samples in a row: output NaN (sensor lost)'))
             position = np.where(lost, np.nan, position)
             velocity = np.where(lost, np.nan, velocity)
@@ -93,21 +107,24 @@ class FilterStage:
         problems, self.problems = self.problems, []
         return problems
 
-    def _count(self, outcome: np.ndarray) -> None:
-        self.last_outcome = outcome.copy()
+    def _count(self, outcome: list[int]) -> None:
+        """Tally this step's ``Outcome`` codes (one per cylinder) and note spikes and
+        re-initialisations."""
+        self.last_outcome = np.array(outcome)
         c = self.per_cylinder
-        c['accepted'] += was_used(outcome)
-        c['rejected'] += outcome == Outcome.REJECTED
-        c['invalid'] += outcome == Outcome.INVALID
-        c['held'] += outcome == Outcome.HELD
-        c['reinitialised'] += outcome == Outcome.REINITIALISED
-        if np.any(outcome == Outcome.REJECTED):
+        for i, o in enumerate(outcome):
+            if o <= _REINITIALISED:                   # used: was_used()
+                c['accepted'][i] += 1
+            name = _COUNTED_NAME.get(o)
+            if name is not None:
+                c[name][i] += 1
+        if _REJECTED in outcome:
             self.problems.append(('spike', 'rejected a displacement spike'))
-        if np.any(outcome == Outcome.REINITIALISED):
+        if _REINITIALISED in outcome:
             self.problems.append(('reinitialised', f'{self.config.max_rejections} consecutive '
                                   'rejections: re-initialised to the measurement (a real '
                                   'jump?)'))
-        if np.all(outcome == Outcome.IGNORED):
+        if all(o == _IGNORED for o in outcome):
             self.repeated_stamps += 1
 
 
