@@ -175,11 +175,13 @@ def test_sensor_period_and_noise_are_identified_and_configure_the_filter(name):
     assert f['process_noise'] >= (1e-5 if sensor.sample_period else 3e-5) * 0.6
 
 
-def lift(params: PlantParams, sensor: SensorParams, gains: dict, seed: int = 3):
-    """A 20 mm lift at 7 mm/s from the start position with the derived parameters."""
+def lift(params: PlantParams, sensor: SensorParams, gains: dict, seed: int = 3,
+         travel: float = 0.02):
+    """A lift of ``travel`` (m; < 0 lowers) at 7 mm/s from the start position with the derived
+    parameters."""
     planner = TrajectoryPlanner(KinematicLimits.uniform(0.007, 0.05, 0.5))
     trajectory = planner.plan(MotionState.at_rest(list(START)),
-                              [Waypoint(np.array(START) + 0.02)], 1.0)
+                              [Waypoint(np.array(START) + travel)], 1.0)
     loop = ClosedLoop(params, sensor_params=sensor, seed=seed, initial_position=START,
                       filter_config=KalmanConfig(initial_position=START[0],
                                                  **gains['displacement_filter']),
@@ -195,6 +197,21 @@ def test_gains_derived_from_the_identified_model_track_a_lift_on_that_plant(name
     data, trajectory = lift(params, sensor, gains)
     t, e = data['t'], data['r'] - data['y_true']
     assert np.all(np.isfinite(data['y_true']))
+    assert np.max(np.abs(e[t > 1.0])) < 2e-3                          # tracking, m
+    assert np.max(np.abs(data['y_true'][:, 0] - data['y_true'][:, 1])) < 1e-3   # sync, m
+    assert np.max(np.abs(e[t > trajectory.end_time + 1.0])) < 5e-4    # settled at the goal
+
+
+@pytest.mark.parametrize('name', ['slow', 'fast'])
+def test_lowering_is_compensated_per_direction_on_a_valve_with_unequal_dead_zones(name):
+    # 'slow' lowers through dead zones 1.5x / 1.3x its lifting ones and gains x0.6 / x1.4:
+    # with one width per valve (the smaller) this lowering erred by 6.8 mm.
+    params, sensor = PLANTS[name]
+    gains = commissioned(name)[6]
+    valve = gains['synchroniser']
+    assert valve['dead_zone_retract_left'] > valve['dead_zone_left'] or name == 'fast'
+    data, trajectory = lift(params, sensor, gains, travel=-0.02)
+    t, e = data['t'], data['r'] - data['y_true']
     assert np.max(np.abs(e[t > 1.0])) < 2e-3                          # tracking, m
     assert np.max(np.abs(data['y_true'][:, 0] - data['y_true'][:, 1])) < 1e-3   # sync, m
     assert np.max(np.abs(e[t > trajectory.end_time + 1.0])) < 5e-4    # settled at the goal
@@ -223,7 +240,10 @@ def test_design_rule_places_bandwidths_by_the_loop_delay_and_the_model_lag():
     assert smc['c2'] == pytest.approx(10.0, rel=1e-3) and smc['c1'] == pytest.approx(25.0)
     assert smc['k1'] == pytest.approx(2.5) and smc['k0'] == pytest.approx(2.5)
     assert smc['velocity_gain'] == 8.0                      # the larger of the directions
-    assert smc['dead_zone_left'] == 0.0032                  # the smaller of the directions
+    assert smc['dead_zone_left'] == 0.0032                  # per direction in the valve inverse
+    assert smc['dead_zone_retract_left'] == 0.0040
+    assert smc['flow_gain_extend_left'] == 1.0 and smc['flow_gain_retract_left'] == 0.625
+    assert gains['identifier']['dead_zone_left'] == 0.0032   # the smaller of the directions
     assert gains['synchroniser']['sync_gain'] == pytest.approx(5.0 / (5000 * 16.0), rel=1e-3)
     # a fast sensor, no dead time: the observer bound ω_o/4 decides
     fast = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01), 0.01)['smc_left']

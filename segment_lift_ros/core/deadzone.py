@@ -58,6 +58,26 @@ bench_loaded 0.013 → 0.008 improves. Drift over a 30 s loaded hold after in-po
 tuned SMC's own either way (≈ 0.04 mm; its surface corrects position with c1/c2 ≈ 0.15 s⁻¹,
 and a lift leaves ≈ 0.05 mm of friction-release creep over the first seconds).
 
+**Per direction.** A real valve's overlap and flow gain differ between extending (i > 0,
+lifting) and retracting (i < 0): spool lands ground apart, a differential cylinder's annulus
+side. With an extending width w₊, a retracting width w₋ and per-direction flow gains g₊, g₋
+(relative to the velocity gain the controller assumes) the inverse becomes, with the side
+selector s ∈ [−1, 1] (tanh(u/δ) or the remembered side σ),
+
+    w(s) = (w₊ + w₋)/2 + s·(w₊ − w₋)/2,
+    g(u) = g_max − (g_max − g₊)·max(a, 0)² − (g_max − g₋)·min(a, 0)²,  a = tanh(u/δ_g),
+    i = u·(1 − w(s)/I_r)/g(u) + (w₊ − w₋)/2 + s·(w₊ + w₋)/2,
+
+which is C(u) per direction for |u| ≫ δ_g (s = ±1: i = u(1 − w±/I_r)/g± ± w±) and reduces to
+the symmetric form bit for bit when w₊ = w₋ and g₊ = g₋ = 1. Near zero demand the gain is
+g_max (the loop gain never above the designed one) and flat (g′(0) = 0), over δ_g = 0.2 mA:
+ten times the noise on a holding demand (≈ 19 µA rms, below) and a quarter of a 7 mm/s
+demand (≈ 0.9 mA). A sharp change of side amplifies a dithering hold demand more one way than
+the other (a biased dither). Commissioning identifies w±
+and the gains per direction (``core/commissioning``); with one width per valve the lowering
+direction of a valve whose retracting overlap is larger stays partly uncompensated (a 6.8 mm
+error on such a plant before this form).
+
 The paper could not handle the dead zone; here it is compensated (and can be identified
 from a current sweep, ``identify_dead_zone``).
 """
@@ -82,7 +102,7 @@ def dead_zone_output(current: np.ndarray | float, width: np.ndarray | float,
 class DeadZoneCompensator:
     """Smooth inverse of the dead zone, per cylinder ([left, right] widths in A)."""
 
-    width: np.ndarray          # A
+    width: np.ndarray          # A, extending (i > 0) side; both sides if width_retract is None
     rated: float = 0.040       # A
     smoothing: float = 2.0e-6  # δ, A
     hysteresis: float = 0.0    # h, A (> 0: remembered overlap side instead of tanh)
@@ -91,13 +111,30 @@ class DeadZoneCompensator:
     hold_band: float = 0.0        # b, m: hold mode after |r − y| ≤ b for hold_dwell, left > 2b
     hold_dwell: float = 1.5       # s
     period: float = 0.01          # s, the control period (low-pass of the tracking error)
+    width_retract: np.ndarray | None = None   # A, retracting (i < 0) side; None = width
+    gain_extend: np.ndarray | None = None     # flow gain extending / assumed gain; None = 1
+    gain_retract: np.ndarray | None = None    # flow gain retracting / assumed gain; None = 1
+    gain_smoothing: float = 2.0e-4            # δ_g, A: width of the gain's change of side
 
     def __post_init__(self) -> None:
         self.width = np.asarray(self.width, dtype=float).reshape(-1)
-        if np.any(self.width < 0) or np.any(self.width >= self.rated):
-            raise ValueError(f'dead-zone width must lie in [0, rated), got {self.width}')
+        retract = self.width if self.width_retract is None else self.width_retract
+        self.width_retract = np.asarray(retract, dtype=float).reshape(self.width.shape)
+        for name in ('gain_extend', 'gain_retract'):
+            value = getattr(self, name)
+            value = np.ones_like(self.width) if value is None else value
+            value = np.asarray(value, dtype=float).reshape(self.width.shape)
+            if not np.all(np.isfinite(value)) or np.any(value <= 0):
+                raise ValueError(f'{name} must be finite and > 0, got {value}')
+            setattr(self, name, value)
+        for width in (self.width, self.width_retract):
+            if np.any(width < 0) or np.any(width >= self.rated):
+                raise ValueError(f'dead-zone width must lie in [0, rated), got {width}')
+        self._w_mean = 0.5 * (self.width + self.width_retract)
+        self._w_half = 0.5 * (self.width - self.width_retract)
+        self._g_max = np.maximum(self.gain_extend, self.gain_retract)
         if (self.hysteresis < 0 or self.hold_hysteresis < 0 or self.hold_band < 0
-                or self.smoothing <= 0):
+                or self.smoothing <= 0 or self.gain_smoothing <= 0):
             raise ValueError('hysteresis and band must be >= 0 and smoothing > 0')
         self.reset()
 
@@ -139,8 +176,12 @@ class DeadZoneCompensator:
         # In motion the side follows the demand, so a hold starts on the side it ended on.
         following = np.where(u > 0, 1.0, np.where(u < 0, -1.0, self._side))
         self._side = np.where(h > 0, remembered, following)
-        return u * (1.0 - self.width / self.rated) + self.width * np.where(h > 0, self._side,
-                                                                            smooth)
+        selector = np.where(h > 0, self._side, smooth)
+        width = self._w_mean + selector * self._w_half
+        side = np.tanh(u / self.gain_smoothing)
+        gain = (self._g_max - (self._g_max - self.gain_extend) * np.maximum(side, 0.0) ** 2
+                - (self._g_max - self.gain_retract) * np.minimum(side, 0.0) ** 2)
+        return u * (1.0 - width / self.rated) / gain + (self._w_half + selector * self._w_mean)
 
 
 def identify_dead_zone(current: np.ndarray, velocity: np.ndarray, threshold: float = 5e-4,

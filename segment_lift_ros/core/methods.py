@@ -59,6 +59,11 @@ DEFAULTS: dict[str, Any] = {
     'sync_ref_offset_limit': 0.002, 'sync_ref_release': 1.0,
     # dead zone (identified width, A) and compensation smoothing
     'dead_zone_left': 0.0032, 'dead_zone_right': 0.0032, 'dead_zone_smoothing': 2.0e-6,
+    # per direction (commissioning): retracting width (< 0 = as the extending one) and each
+    # direction's flow gain relative to velocity_gain, equalised by the compensator
+    'dead_zone_retract_left': -1.0, 'dead_zone_retract_right': -1.0,
+    'flow_gain_extend_left': 1.0, 'flow_gain_extend_right': 1.0,
+    'flow_gain_retract_left': 1.0, 'flow_gain_retract_right': 1.0,
     # hold mode, off (0 A): deadzone.py says what dead_zone_hold_hysteresis = 0.2 mA does
     # (no coil reversals at rest) and costs (final error after short holds)
     'dead_zone_hysteresis': 0.0, 'dead_zone_hold_hysteresis': 0.0, 'dead_zone_hold_side': 1.0,
@@ -123,22 +128,36 @@ def controller_model(params: dict[str, Any], side: str) -> NominalModel:
 
 
 def adopt_identified(identified: NominalModel, nominal: NominalModel, mode: str,
-                     demand_factor: float, tolerance: float = 3.0) -> NominalModel:
+                     demand_factor: float, tolerance: float = 3.0,
+                     current: NominalModel | None = None, max_step: float | None = None,
+                     bounds: tuple[float, float] | None = None) -> NominalModel:
     """The controller model to switch to for an identified model (adaptive controllers).
 
-    ``identified`` and ``nominal`` are per ampere beyond the dead zone (the identifier's and
-    ``velocity_gain``'s unit); the guard ``smc.plausible_model`` compares them. ``mode``
-    'gain' keeps the nominal poles and takes the identified velocity gain
-    (``smc.adapt_velocity_gain``), 'full' takes the whole model. The result is scaled to the
-    controller's own demand by ``demand_factor`` (:func:`demand_gain_factor`). Raises
-    ValueError (the controller keeps its model) for an implausible model or unknown mode.
+    ``identified``, ``nominal`` and ``current`` are per ampere beyond the dead zone (the
+    identifier's and ``velocity_gain``'s unit); the guard ``smc.plausible_model`` compares the
+    first two. ``mode`` 'gain' keeps the nominal poles and takes the identified velocity gain
+    K = bb0/aa1 (``smc.adapt_velocity_gain``), 'full' takes the whole model. Guards:
+    ``bounds`` (K_min, K_max) in m/(s·A) (e.g. from commissioning; default nominal ÷/×
+    ``tolerance``) refuse a gain outside them; ``max_step`` limits the change against the
+    ``current`` model's gain to a factor (1 + max_step) per adoption (the gain moves toward the
+    identified one, never jumps). The result is scaled to the controller's own demand by
+    ``demand_factor`` (:func:`demand_gain_factor`). Raises ValueError (the controller keeps
+    its model) for an implausible model, a gain out of bounds or an unknown mode.
     """
     if mode not in ('gain', 'full'):
         raise ValueError(f"adapt mode must be 'gain' or 'full', got {mode!r}")
     ok, reason = plausible_model(identified, nominal, tolerance)
     if not ok:
         raise ValueError(f'identified model kept out: {reason}')
+    gain = identified.bb0 / identified.aa1
+    if bounds is not None and not bounds[0] <= gain <= bounds[1]:
+        raise ValueError(f'identified model kept out: velocity gain {gain:.3g} m/(s·A) outside '
+                         f'the bounds [{bounds[0]:.3g}, {bounds[1]:.3g}]')
     model = adapt_velocity_gain(nominal, identified) if mode == 'gain' else identified
+    if current is not None and max_step is not None and current.aa1 > 0 and current.bb0 > 0:
+        now = current.bb0 / current.aa1
+        limited = min(max(gain, now / (1.0 + max_step)), now * (1.0 + max_step))
+        model = replace(model, bb0=model.bb0 * limited / gain)
     return replace(model, bb0=model.bb0 * float(demand_factor))
 
 
@@ -207,8 +226,14 @@ def build_mixer(params: dict[str, Any] | None) -> ValveMixer:
         coupling = DeviationCoupling(neuron('left'), neuron('right'))
     compensator = None
     if method == 'proposed_dz':
+        def pair(key: str) -> np.ndarray:
+            return np.array([float(_get(p, key, 'left')), float(_get(p, key, 'right'))])
+
+        width = pair('dead_zone')
+        retract = pair('dead_zone_retract')
         compensator = DeadZoneCompensator(
-            np.array([float(_get(p, 'dead_zone', 'left')), float(_get(p, 'dead_zone', 'right'))]),
+            width, width_retract=np.where(retract < 0, width, retract),
+            gain_extend=pair('flow_gain_extend'), gain_retract=pair('flow_gain_retract'),
             rated=float(p['rated_current']), smoothing=float(p['dead_zone_smoothing']),
             hysteresis=float(p['dead_zone_hysteresis']),
             hold_hysteresis=float(p['dead_zone_hold_hysteresis']),
@@ -269,9 +294,23 @@ PARAMETER_DOC: dict[str, tuple[str, str, float | None, float | None]] = {
                               1.0),
     'sync_ref_release': ('reference coupling: at rest (a hold) the offset Δr returns to 0 with '
                          'this time constant', 's', 0.0, 100.0),
-    'dead_zone_left': ('identified dead-zone width of the left valve', 'A', 0.0, 1.0),
-    'dead_zone_right': ('identified dead-zone width of the right valve', 'A', 0.0, 1.0),
+    'dead_zone_left': ('identified dead-zone width of the left valve (extending; both ways '
+                       'unless dead_zone_retract_left >= 0)', 'A', 0.0, 1.0),
+    'dead_zone_right': ('identified dead-zone width of the right valve (extending; both ways '
+                        'unless dead_zone_retract_right >= 0)', 'A', 0.0, 1.0),
     'dead_zone_smoothing': ('dead-zone compensation smoothing δ', 'A', 1e-9, 1.0),
+    'dead_zone_retract_left': ('dead-zone width of the left valve retracting (lowering); < 0 = '
+                               'dead_zone_left', 'A', -1.0, 1.0),
+    'dead_zone_retract_right': ('dead-zone width of the right valve retracting (lowering); < 0 '
+                                '= dead_zone_right', 'A', -1.0, 1.0),
+    'flow_gain_extend_left': ('left valve extending: velocity gain / velocity_gain (the '
+                              'compensator divides the demand by it)', '-', 0.05, 20.0),
+    'flow_gain_extend_right': ('right valve extending: velocity gain / velocity_gain', '-', 0.05,
+                               20.0),
+    'flow_gain_retract_left': ('left valve retracting: velocity gain / velocity_gain', '-', 0.05,
+                               20.0),
+    'flow_gain_retract_right': ('right valve retracting: velocity gain / velocity_gain', '-',
+                                0.05, 20.0),
     'excitation_amplitude': ('PRBS identification excitation added to each valve demand; '
                              '0 = off', 'A', 0.0, 0.04),
     'excitation_bit_period': ('PRBS bit period', 's', 1e-3, 10.0),

@@ -7,9 +7,12 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   the SMC works with b₀ ≥ b (an overestimated input gain only slows the direction with the
   smaller gain, by K_small/K_large, and the observer takes up the difference as disturbance;
   an underestimated one raises the loop gain beyond the margins designed below). Dead zone
-  w_i = min(w_extend, w_retract): the compensator has one width per valve, and a width above
-  the real one throws the valve open at every sign change of a dithering demand (a relay in the
-  loop), one below it leaves only a small dead band for the ESO. The valve's dead time and lag
+  w_i = min(w_extend, w_retract) for the identifier (its effective current has one width; a
+  width above the real one would cut real flow out of its data).
+* **Valve inverse per direction** (controllers and synchroniser, ``deadzone.py``): the
+  extending and retracting widths w₊, w₋ and flow gains g± = K_± / K_i, so the compensator
+  delivers K_i per ampere of demand both ways (the slower direction's demand is raised, never
+  the faster one's: g± ≤ 1). The valve's dead time and lag
   D_i, τ_i (the same spool drive moves it both ways); a figure of quality 0 is replaced by the
   other direction's.
 * **Loop delay.** θ_i = D_i + τ_i + T/2 + T_s/2 (T control period, the zero-order hold of the
@@ -84,9 +87,14 @@ def plant_figures(result: CommissioningResult, period: float) -> dict[str, dict]
             raise ValueError(f'commissioning identified no {", ".join(missing)} of the {side} '
                              'cylinder: cannot derive its gains')
         hydraulic = (result.hydraulic_frequency or {}).get(side)
+        gains, widths = figures['velocity_gain'], figures['dead_zone']
         out[side] = {
-            'velocity_gain': max(figures['velocity_gain'].values()),
-            'dead_zone': min(figures['dead_zone'].values()),
+            'velocity_gain': max(gains.values()),
+            'dead_zone': min(widths.values()),
+            # per direction, a figure of quality 0 replaced by the other direction's
+            'gain_by_direction': {d: gains.get(d, max(gains.values())) for d in DIRECTIONS},
+            'dead_zone_by_direction': {d: widths.get(d, min(widths.values()))
+                                       for d in DIRECTIONS},
             'delay': max(figures['delay'].values()),
             'lag': max(figures['lag'].values()),
             'hydraulic_frequency': (hydraulic[0] if hydraulic and hydraulic[1] >= 0.3
@@ -119,6 +127,14 @@ def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
         limits += [KAPPA / theta, omega_o / OBSERVER_RATIO]
     omega_c = min(limits)
     widths = {f'dead_zone_{side}': _round(plant[side]['dead_zone']) for side in SIDES}
+    valve = {}
+    for side in SIDES:
+        p = plant[side]
+        valve[f'dead_zone_{side}'] = _round(p['dead_zone_by_direction']['extend'])
+        valve[f'dead_zone_retract_{side}'] = _round(p['dead_zone_by_direction']['retract'])
+        for d in DIRECTIONS:
+            valve[f'flow_gain_{d}_{side}'] = _round(p['gain_by_direction'][d]
+                                                    / p['velocity_gain'])
 
     def controller(side: str) -> dict:
         omega_m, omega_o = model[side]
@@ -133,7 +149,7 @@ def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
             'k1': _round(0.5 * omega_c),
             'phi': 1.0,
             'afc_step': 0.0,
-            **widths,
+            **valve,
         }
 
     gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
@@ -149,7 +165,7 @@ def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
         'smc_left': controller('left'),
         'smc_right': controller('right'),
         'synchroniser': {'sync_gain': _round(omega_c / (SYNC_RATIO * 1000.0 * gains_sum)),
-                         'afc_step': 0.0, **widths},
+                         'afc_step': 0.0, **valve},
         'displacement_filter': filter_section,
         'identifier': dict(widths),
     }
