@@ -30,6 +30,18 @@ def write_overlay(overlay: dict, path: str | Path) -> Path:
     return path
 
 
+def adopt(node, overlay: dict, output: str | Path = '') -> str:
+    """Write ``overlay`` to ``output`` ('' = :func:`default_path`) and set it on the nodes;
+    the path written, or why it was not (the nodes get it either way)."""
+    try:
+        path = str(write_overlay(overlay, output or default_path()))
+    except OSError as err:
+        path = f'(not written: {err})'
+    nodes = set_on_nodes(node, overlay)
+    node.get_logger().info(f'commissioning overlay written to {path}, set on {nodes}')
+    return path
+
+
 def set_on_nodes(node, overlay: dict) -> list[str]:
     """Send every ``/**/<name>`` section to ``<namespace>/<name>``; returns the node names."""
     namespace = node.get_namespace().rstrip('/')

@@ -1,26 +1,20 @@
-"""``lift_manager``: the orchestrator-facing side of the lift (docs/contract.md).
+"""``lift_manager``: the orchestrator-facing side of the lift (docs/contract.md §3, §4).
 
-Adapter of :class:`core.stages.supervisor.LiftSupervisor`, which holds the state machine,
-command validation and planning, interlocks and in-position logic:
-
-* every ``filtered/displacement`` message produces exactly one ``reference`` with the same
-  stamp (no points = no motion authority in IDLE, FAULT, ESTOP) and one ``state``;
-* ``command`` goals are validated and planned; a refusal is logged, reported on ``status``
-  (WARN) and changes nothing;
-* services ``enable``, ``stop``, ``estop``, ``reset``, ``commission``; ``estop`` and a
-  timer-found FAULT publish a no-authority reference at once (latest measurement stamp);
-* the loop outputs (both control efforts, the valve command) are watched: FAULT when one
-  stays behind, and the measurement → valve-command latency goes on ``status``;
-* a node-clock timer trips the stale-measurement FAULT; a wall-clock watchdog only flags a
-  stalled loop (a lockstep loop may legitimately pause);
-* ``status`` (latched) on every change and every ``status_period``; ``in_position`` (latched).
+Contract in, step, contract out: each ``filtered/displacement`` message is read
+(``contract``), stepped by :class:`core.stages.supervisor.LiftSupervisor` (state machine,
+command validation and planning, interlocks, in-position) through
+:class:`core.stages.manager.ManagerLogic` (loop timing, raw readings, the wall watchdog, event
+routing, status content) and answered with one ``reference`` of its stamp (no points = no
+motion authority) and one ``state``. Goals (``command``), the services ``enable``, ``stop``,
+``estop``, ``reset``, ``commission`` and the timers (stale measurement on the node clock, a
+wall-clock stall flag only, ``status`` every ``status_period``) call the same objects; a
+latched state found outside the loop publishes a no-authority reference at once.
 """
 from __future__ import annotations
 
-import time
+from functools import partial
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -29,13 +23,12 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
+from ..core.stages.manager import ManagerLogic, commissioning_report
 from ..core.stages.supervisor import PARAMETERS, LiftSupervisor, SupervisorConfig
-from ..core.stages.timing import LoopTiming
-from . import _adoption, _runtime
+from . import _adoption, _diagnostics, _lift_io, _runtime
 
 NODE_NAME = 'lift_manager'
 HARDWARE_ID = 'segment_lift'
-LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
 class LiftManagerNode(Node):
@@ -46,52 +39,38 @@ class LiftManagerNode(Node):
         self._p = _runtime.declare_table(self, PARAMETERS)
         self.supervisor = LiftSupervisor(SupervisorConfig.from_flat(self._p))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._rx_node_ns: int | None = None   # node clock at the latest measurement
-        self._rx_wall: float | None = None    # monotonic wall time of the same
-        self._wall_stalled = False
         # Messages refused before the supervisor sees them count on status too.
-        self._problems = _runtime.ProblemLog(self, on_report=self._refused_message)
-
-        self._reference_pub = self.create_publisher(JointTrajectory, contract.REFERENCE,
-                                                    contract.LOOP_QOS)
-        self._state_pub = self.create_publisher(JointState, contract.STATE, contract.LOOP_QOS)
-        self._status_pub = self.create_publisher(DiagnosticArray, contract.STATUS,
-                                                 contract.LATCHED_QOS)
-        self._in_position_pub = self.create_publisher(Bool, contract.IN_POSITION,
-                                                      contract.LATCHED_QOS)
-        self._in_position = False
-        self._commissioning_report = ''
-        _runtime.bounded_subscription(self, JointState, contract.FILTERED_DISPLACEMENT,
-                                      self._on_measurement, contract.LOOP_QOS,
-                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
-        _runtime.bounded_subscription(self, JointTrajectory, contract.COMMAND, self._on_command,
-                                      contract.LOOP_QOS, contract.MAX_COMMAND_BYTES,
-                                      self._problems)
-        # The loop outputs, watched for liveness and timed from the measurement.
-        self._timing = LoopTiming()
-        for name, topic in (('left', contract.effort_topic('left')),
-                            ('right', contract.effort_topic('right')),
-                            ('valve', contract.VALVE_COMMAND)):
-            _runtime.bounded_subscription(self, JointState, topic,
-                                          lambda msg, n=name: self._on_output(n, msg),
-                                          contract.LOOP_QOS, contract.MAX_LOOP_MESSAGE_BYTES,
+        self._problems = _runtime.ProblemLog(self, on_report=lambda k: self.logic.counted(k))
+        self.logic = ManagerLogic(self.supervisor, self._problems.report,
+                                  partial(_runtime.log_at, self.get_logger()))
+        publisher = self.create_publisher
+        self._reference_pub = publisher(JointTrajectory, contract.REFERENCE, contract.LOOP_QOS)
+        self._state_pub = publisher(JointState, contract.STATE, contract.LOOP_QOS)
+        self._status_pub = publisher(DiagnosticArray, contract.STATUS, contract.LATCHED_QOS)
+        self._in_position_pub = publisher(Bool, contract.IN_POSITION, contract.LATCHED_QOS)
+        # The loop outputs are watched for liveness and timed from the measurement; raw
+        # readings serve commissioning (the sensor's own period and noise).
+        loop_bytes = contract.MAX_LOOP_MESSAGE_BYTES
+        for kind, topic, callback, limit in (
+                (JointState, contract.FILTERED_DISPLACEMENT, self._on_measurement, loop_bytes),
+                (JointTrajectory, contract.COMMAND, self._on_command, contract.MAX_COMMAND_BYTES),
+                (JointState, contract.effort_topic('left'), self._output('left'), loop_bytes),
+                (JointState, contract.effort_topic('right'), self._output('right'), loop_bytes),
+                (JointState, contract.VALVE_COMMAND, self._output('valve'), loop_bytes),
+                (JointState, contract.PLANT_DISPLACEMENT, self._on_raw, loop_bytes)):
+            _runtime.bounded_subscription(self, kind, topic, callback, contract.LOOP_QOS, limit,
                                           self._problems)
-        self.create_service(SetBool, contract.SRV_ENABLE, self._on_enable)
-        # Raw readings, for commissioning (the sensor's own period and noise).
-        self._raw: dict[int, list[float]] = {}
-        _runtime.bounded_subscription(self, JointState, contract.PLANT_DISPLACEMENT,
-                                      self._on_raw, contract.LOOP_QOS,
-                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
-        for name, request in ((contract.SRV_COMMISSION, self.supervisor.commission),
-                              (contract.SRV_STOP, self.supervisor.stop),
-                              (contract.SRV_ESTOP, self.supervisor.estop),
-                              (contract.SRV_RESET, self.supervisor.reset)):
-            self.create_service(Trigger, name, lambda req, res, r=request: self._serve(res, r))
-        check_period = min(0.1, self._p['measurement_timeout'] / 5.0)
+        for kind, name, request in (
+                (SetBool, contract.SRV_ENABLE, lambda req: self.supervisor.enable(bool(req.data))),
+                (Trigger, contract.SRV_COMMISSION, lambda req: self.supervisor.commission()),
+                (Trigger, contract.SRV_STOP, lambda req: self.supervisor.stop()),
+                (Trigger, contract.SRV_ESTOP, lambda req: self.supervisor.estop()),
+                (Trigger, contract.SRV_RESET, lambda req: self.supervisor.reset())):
+            self.create_service(kind, name, lambda req, res, r=request: self._serve(res, r, req))
         self.create_timer(self._p['status_period'], self._publish_status)
-        self.create_timer(check_period, self._check_measurement_age)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(check_period, self._check_wall_watchdog, clock=self._steady)
+        self.create_timer(self.logic.check_period, self._check_measurement_age)
+        self.create_timer(self.logic.check_period, self._check_wall_watchdog,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._in_position_pub.publish(Bool(data=False))
         self._publish_status()
         self.get_logger().info('lift_manager ready: IDLE')
@@ -103,10 +82,6 @@ class LiftManagerNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    @property
-    def config(self):
-        return self.supervisor.config.validation
-
     # --- the loop --------------------------------------------------------------------------
 
     def _on_measurement(self, msg: JointState) -> None:
@@ -114,60 +89,36 @@ class LiftManagerNode(Node):
         try:
             sample = contract.read_joint_state(msg)
         except contract.ContractError as err:
-            if not self.supervisor.gate.judge(stamp_ns, self._now_ns()).refused:
+            if self.logic.malformed(stamp_ns, self._now_ns(), str(err)):
                 self._reference_pub.publish(contract.make_disabled_reference(stamp_ns))
-                self.supervisor.bad_measurement(str(err))
-            else:
-                self._problems.report('stamp', f'refused a malformed measurement with a '
-                                      f'stamp outside the window ({stamp_ns} ns): {err}')
-            self._flush()
-            return
-        try:
-            reference = self.supervisor.step(stamp_ns, sample.position, self._now_ns(),
-                                             self._raw.get(stamp_ns))
-        except Exception as err:  # noqa: BLE001 - never die in the loop; fail safe
-            reference = None
-            self.supervisor.fault(f'internal error: {err!r}')
-        if self.supervisor.last_verdict.refused:
-            self._flush()               # a refused stamp is not a step: nothing published
-            return
-        self._timing.measured(stamp_ns)
-        if reference is None:
-            self._reference_pub.publish(contract.make_disabled_reference(stamp_ns))
-        else:
-            self._reference_pub.publish(contract.make_reference(stamp_ns, *reference))
-        velocity = sample.velocity if sample.velocity is not None else [0.0, 0.0]
-        self._state_pub.publish(contract.make_joint_state(stamp_ns, position=sample.position,
-                                                          velocity=velocity))
-        self._rx_node_ns = self.get_clock().now().nanoseconds
-        self._rx_wall = time.monotonic()
-        if self._wall_stalled:
-            self._wall_stalled = False
-            self.get_logger().info('filtered measurements flow again (wall clock)')
-            self.supervisor.status_changed = True
+            return self._flush()
+        answered, reference = self.logic.measurement(stamp_ns, sample.position, self._now_ns())
+        if answered:           # a refused stamp is not a step: nothing published
+            self._reference_pub.publish(
+                contract.make_disabled_reference(stamp_ns) if reference is None
+                else contract.make_reference(stamp_ns, *reference))
+            velocity = sample.velocity if sample.velocity is not None else [0.0, 0.0]
+            self._state_pub.publish(contract.make_joint_state(
+                stamp_ns, position=sample.position, velocity=velocity))
+            self.logic.received(self._now_ns())
         self._flush()
 
     def _flush(self) -> None:
-        """Log the supervisor's events, publish in_position and a changed status."""
-        for event in self.supervisor.drain_events():
-            if event.kind == 'commissioning':
-                self._commissioning_report = f'aborted: {event.reason}'
-            if event.kind in ('refusal', 'stamp'):
-                self._problems.report(event.kind, event.text)
-            else:
-                _runtime.log_at(self.get_logger(), event.level, event.text)
-        if self.supervisor.commissioned is not None:
-            self._adopt()
-        if self.supervisor.in_position != self._in_position:
-            self._in_position = self.supervisor.in_position
-            self._in_position_pub.publish(Bool(data=self._in_position))
+        """Log what the calls produced, adopt a finished commissioning, publish in_position
+        and a changed status."""
+        out = self.logic.flush()
+        if out.commissioned is not None:
+            path = _adoption.adopt(self, out.commissioned.overlay, self._p['commission_output'])
+            self.logic.commissioning = commissioning_report(out.commissioned, path)
+        if out.in_position is not None:
+            self._in_position_pub.publish(Bool(data=out.in_position))
         if self.supervisor.status_changed:
             self._publish_status()
 
     def _disable_now(self) -> None:
         """A latched state found outside the loop: no motion authority at once."""
-        stamp = self.supervisor.latest_stamp_ns
-        if not self.supervisor.machine.enabled and stamp is not None:
+        stamp = self.logic.revoke_stamp()
+        if stamp is not None:
             self._reference_pub.publish(contract.make_disabled_reference(stamp))
 
     def _on_raw(self, msg: JointState) -> None:
@@ -175,122 +126,64 @@ class LiftManagerNode(Node):
             sample = contract.read_joint_state(msg, allow_nonfinite=('position', 'effort'))
         except contract.ContractError:
             return                      # the filter refuses and counts it
-        self._raw[sample.stamp_ns] = sample.position
-        if len(self._raw) > 32:
-            del self._raw[min(self._raw)]
+        self.logic.raw(sample.stamp_ns, sample.position)
 
-    def _adopt(self) -> None:
-        """A finished commissioning run: write its overlay and set it on the loop nodes."""
-        outcome, self.supervisor.commissioned = self.supervisor.commissioned, None
-        try:
-            path = _adoption.write_overlay(outcome.overlay, self._p['commission_output']
-                                           or _adoption.default_path())
-        except OSError as err:
-            path = f'(not written: {err})'
-        self._commissioning_report = (f'done in {outcome.duration:.1f} s; overlay {path}\n'
-                                      f'{outcome.result.describe()}')
-        nodes = _adoption.set_on_nodes(self, outcome.overlay)
-        self.get_logger().info(f'commissioning overlay written to {path}, set on {nodes}')
-
-    def _refused_message(self, kind: str) -> None:
-        if kind != 'refusal':                       # the supervisor counts its own refusals
-            self.supervisor.status_changed = True
-
-    def _on_output(self, name: str, msg: JointState) -> None:
-        """A loop output answering a stamp: only a well-formed one counts as alive."""
-        try:
-            if name == 'valve':
-                if len(msg.name) != 2:
-                    raise contract.ContractError(f'{len(msg.name)} joints, need 2')
-                stamp_ns = contract.read_joint_state(msg, require=('effort',)).stamp_ns
-            else:
-                stamp_ns = contract.read_effort(msg, name)[0]
-        except contract.ContractError as err:
-            self._problems.report('output', f'loop output {name} refused: {err}')
-            return
-        self.supervisor.output(name, stamp_ns)
-        if name == 'valve':
-            self._timing.answered(stamp_ns)
+    def _output(self, name: str):
+        """The callback of a loop output: only a well-formed one counts as alive."""
+        def on_output(msg: JointState) -> None:
+            try:
+                stamp_ns = _lift_io.output_stamp(name, msg)
+            except contract.ContractError as err:
+                self._problems.report('output', f'loop output {name} refused: {err}')
+                return
+            self.logic.output(name, stamp_ns)
+        return on_output
 
     # --- timers ----------------------------------------------------------------------------
 
     def _check_measurement_age(self) -> None:
-        if self._rx_node_ns is None:
+        if self.logic.rx_node_ns is None:
             return
-        was_enabled = self.supervisor.machine.enabled
-        self.supervisor.check_measurement_age(
-            (self.get_clock().now().nanoseconds - self._rx_node_ns) * 1e-9)
-        if was_enabled:
+        if self.logic.check_age(self._now_ns()):
             self._disable_now()
         self._flush()
 
     def _check_wall_watchdog(self) -> None:
-        if not self.supervisor.machine.enabled or self._rx_wall is None or self._wall_stalled:
-            return
-        age = time.monotonic() - self._rx_wall
-        if age > self._p['measurement_timeout']:
-            self._wall_stalled = True
-            self.get_logger().warn(f'no filtered measurement for {age:.2f} s of wall time '
-                                   '(flag only; the node-clock interlock decides)')
+        if self.logic.check_wall():
             self._publish_status()
 
     # --- requests --------------------------------------------------------------------------
 
     def _on_command(self, msg: JointTrajectory) -> None:
         try:
-            self.supervisor.command(
-                msg.joint_names, [p.positions for p in msg.points],
-                [p.velocities for p in msg.points], [p.accelerations for p in msg.points],
-                [contract.duration_to_sec(p.time_from_start) for p in msg.points],
-                contract.stamp_to_ns(msg.header.stamp))
+            self.supervisor.command(*_lift_io.command_arguments(msg))
         finally:
             self._flush()
 
-    def _answer(self, response, transition):
-        response.success = transition.accepted
-        response.message = transition.message
-        self._disable_now()
-        self._flush()
-        return response
-
-    def _serve(self, response, request):
+    def _serve(self, response, request, message):
         """A service call: the supervisor's answer; an internal error refuses, never kills."""
         try:
-            return self._answer(response, request())
+            transition = request(message)
+            response.success, response.message = transition.accepted, transition.message
+            self._disable_now()
+            self._flush()
         except Exception as err:  # noqa: BLE001 - a request never takes the node down
             response.success, response.message = False, f'internal error: {err!r}'
             self.get_logger().error(response.message)
-            return response
+        return response
 
-    def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
-        return self._serve(response, lambda: self.supervisor.enable(bool(request.data)))
-
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
-        changed = {p.name: p.value for p in parameters}
-        try:
-            config = self.supervisor.with_values(changed)
-        except (TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        self._p.update(changed)
-        self.supervisor.configure(config)
-        return SetParametersResult(successful=True)
-
-    # --- status ----------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters):
+        def apply(values: dict) -> None:        # refused as a whole, or applied from the next step
+            self.supervisor.configure(self.supervisor.with_values(values))
+            self._p.update(values)
+        return _runtime.configure_live(apply, {p.name: p.value for p in parameters})
 
     def _publish_status(self) -> None:
-        refused = sum(n for kind, n in self._problems.counts.items() if kind != 'refusal')
-        level, message, values = self.supervisor.status(
-            {'measurement_stalled_wall': str(self._wall_stalled).lower(),
-             'refused_messages': str(refused),
-             'commissioning': self._commissioning_report, **self._timing.summary()})
-        status = DiagnosticStatus(name=NODE_NAME, hardware_id=HARDWARE_ID, level=LEVELS[level],
-                                  message=message)
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
+        """``status``, stamped with the latest measurement (the node clock before one)."""
         stamp = self.supervisor.latest_stamp_ns
-        array.header.stamp = (contract.ns_to_stamp(stamp) if stamp is not None
-                              else self.get_clock().now().to_msg())
-        self._status_pub.publish(array)
+        self._status_pub.publish(_diagnostics.status_array(
+            NODE_NAME, HARDWARE_ID, *self.logic.status(self._problems.counts),
+            contract.ns_to_stamp(stamp) if stamp is not None else self.get_clock().now().to_msg()))
 
 
 def main(args=None) -> int:
