@@ -40,6 +40,9 @@ FILTER_STATUS = 'filter/status'                # DiagnosticArray, latched
 IDENTIFICATION_STATUS = 'identification/status'  # DiagnosticArray, latched
 SYNCHRONISER_STATUS = 'synchroniser/status'    # DiagnosticArray, latched
 RECORDER_PROGRESS = 'recorder/progress'        # std_msgs/Header, latched
+PLANT_STATUS = 'plant/status'                  # DiagnosticArray, latched (real time)
+LOOP_TIMING = 'loop_timing'                    # DiagnosticArray, latched (tools/loop_timing)
+LINK_STATUS = 'link_status'                    # DiagnosticArray, latched (tools/link_watch)
 
 # Recorded besides the namespace's topics.
 GLOBAL_RECORDED_TOPICS: tuple[str, ...] = (CLOCK, '/rosout', '/parameter_events')
@@ -81,6 +84,7 @@ SRV_ESTOP = 'estop'            # std_srvs/Trigger, valves to zero, latched
 SRV_RESET = 'reset'            # std_srvs/Trigger
 SRV_COMMISSION = 'commission'  # std_srvs/Trigger, identify the plant from a hold, adopt it
 SRV_PLANT_START = 'plant/start'  # std_srvs/Trigger, releases a paused lockstep plant
+SRV_LOOP_TIMING_RESET = 'loop_timing/reset'  # std_srvs/Trigger, restarts the loop_timing counts
 
 
 # --- message size bounds (bytes of CDR), checked before a message is deserialized ---------

@@ -169,6 +169,19 @@ def test_skipped_ticks_are_missed_periods_and_a_late_tick_is_a_late_step():
     assert fig['missing_commands'] == 0
 
 
+def test_a_measurement_stamped_on_its_slot_that_arrives_late_is_a_late_step():
+    stats = LoopTimingStats(0.01)
+    t0 = 10**18
+    arrivals = {3: 3 * MS, 7: 6 * MS}                  # late ticks of a slot-stamping plant
+    for k in range(10):
+        stamp = t0 + k * PERIOD_NS
+        stats.measurement(stamp, stamp + arrivals.get(k, MS // 5))
+        stats.command(stamp, stamp + 2 * MS)
+    fig = stats.figures()
+    assert (fig['late_steps'], fig['missed_periods']) == (2, 0)
+    assert fig['max_lateness_ms'] == pytest.approx(6.0)
+
+
 def test_latency_histogram_keeps_an_exact_max_beyond_its_range():
     h = LatencyHistogram()
     h.add(3 * MS)

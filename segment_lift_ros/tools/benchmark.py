@@ -17,14 +17,16 @@ discovery wait and the first-step resend before it) and the start-up (wall time 
 up to the plant's first step, extrapolated) — ``--no-clock-monitor`` drops it.
 
 Real time (``realtime``): the suite in ``mode: realtime`` with the recorder (the plant
-integrates on a wall timer and stamps each measurement with the wall clock), separate
+integrates one period per slot of its steady timer and stamps each measurement with its slot
+time on the wall clock, so latencies count from the slot), separate
 processes and composed. A probe node enables the lift, restarts the ``loop_timing`` counts,
 commands one move (single point, stamp 0) and for ``--duration`` s records the wall receive
 time of every ``plant/displacement`` and ``valve_command``. Figures, per mode:
 
 * at the plant (``loop_timing``, beside the plant in its process — what the valve sees):
   measurement → valve command latency median/p99/max, missing commands (no command before
-  the next measurement), missed periods (lost ticks), late steps (> period/4 off the grid);
+  the next measurement), missed periods (lost ticks), late steps (a measurement arriving
+  > period/4 after its slot);
 * at the probe (another process, one more hop; at the station processes' priority when the
   loop is real-time): the same latency, the plant → probe hop, measurements without a
   command, missed periods (stamp gaps > 1.5 periods);
@@ -135,6 +137,8 @@ class ClockMonitor:
         from rclpy.experimental import EventsExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock as ClockMsg
+
+        from ..names import CLOCK
         self.context = rclpy.Context()
         rclpy.init(args=['bench_clock_monitor'], context=self.context)
         self.node = rclpy.create_node('bench_clock_monitor', namespace='/bench',
@@ -144,7 +148,7 @@ class ClockMonitor:
         self.last: tuple[float, int] | None = None
         self.count = 0
         self.node.create_subscription(
-            ClockMsg, '/clock', self._on_clock,
+            ClockMsg, CLOCK, self._on_clock,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -289,7 +293,7 @@ def _make_probe(namespace: str):
     from trajectory_msgs.msg import JointTrajectory
 
     from .. import contract
-    from .loop_timing import LOOP_TIMING
+    from ..names import LOOP_TIMING, SRV_LOOP_TIMING_RESET
 
     class RealtimeProbe(Node):
         """Receive times (``time.time_ns()``, = the node's system clock) of the loop's ends."""
@@ -319,7 +323,7 @@ def _make_probe(namespace: str):
             self.create_subscription(DiagnosticArray, LOOP_TIMING, self._on_timing,
                                      contract.LATCHED_QOS)
             self.enable = self.create_client(SetBool, contract.SRV_ENABLE)
-            self.reset_timing = self.create_client(Trigger, LOOP_TIMING + '/reset')
+            self.reset_timing = self.create_client(Trigger, SRV_LOOP_TIMING_RESET)
             self.command = self.create_publisher(JointTrajectory, contract.COMMAND,
                                                  contract.LOOP_QOS)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 import time
 
-LINK_STATUS = 'link_status'
+from ..names import LINK_STATUS
 
 
 class LinkState:

@@ -14,7 +14,10 @@ counts, per measurement k with stamp s_k:
   also counted as ``late_commands``);
 * missed period: a slot of the grid s_0 + n·period kept by the plant's timer without a
   measurement (the timer skips the slots a tick later than a period has passed);
-* late step: a measurement more than a quarter period after its slot (a late tick).
+* late step: a measurement more than a quarter period after its slot (a late tick): its
+  stamp off the slot grid (a plant that stamps the time its tick ran), or its arrival here
+  more than a quarter period after its stamp (the shipped plant stamps the slot time, so a
+  late tick shows in the arrival; ``plant/status`` counts the plant's own late steps).
 
 Published every ``publish_period`` s (steady clock, latched, in phase with the end of a
 step): totals since start (latency
@@ -30,7 +33,8 @@ import time
 
 import numpy as np
 
-LOOP_TIMING = 'loop_timing'           # diagnostic_msgs/DiagnosticArray, latched
+from ..names import LOOP_TIMING, SRV_LOOP_TIMING_RESET
+
 BIN_NS = 10_000                       # histogram bin: 10 µs
 MAX_NS = 100_000_000                  # latencies above 100 ms land in the last bin (max exact)
 LATE_FRACTION = 0.25
@@ -86,7 +90,7 @@ class LoopTimingStats:
         self._last_stamp: int | None = None
         self._answered = True
 
-    def measurement(self, stamp_ns: int) -> None:
+    def measurement(self, stamp_ns: int, received_ns: int | None = None) -> None:
         if self._last_stamp is not None:
             if stamp_ns <= self._last_stamp:
                 return                       # a resend or a reordered message
@@ -103,14 +107,20 @@ class LoopTimingStats:
             if lateness < 0:                 # the grid was anchored on a late tick
                 self._grid_ns = stamp_ns
                 lateness = 0
-            self.max_lateness_ns = max(self.max_lateness_ns, lateness)
-            if lateness > LATE_FRACTION * self.period_ns:
-                self.late_steps += 1
+            self._late(lateness, stamp_ns, received_ns)
         else:
             self._grid_ns = stamp_ns
+            self._late(0, stamp_ns, received_ns)
         self._last_stamp = stamp_ns
         self._answered = False
         self.measurements += 1
+
+    def _late(self, lateness: int, stamp_ns: int, received_ns: int | None) -> None:
+        if received_ns is not None:
+            lateness = max(lateness, received_ns - stamp_ns)
+        self.max_lateness_ns = max(self.max_lateness_ns, lateness)
+        if lateness > LATE_FRACTION * self.period_ns:
+            self.late_steps += 1
 
     def command(self, stamp_ns: int, received_ns: int) -> None:
         if stamp_ns == self._last_stamp:
@@ -181,7 +191,7 @@ def make_node(namespace: str | None = None, period: float | None = None, **kwarg
                                      contract.LOOP_QOS)
             self.create_subscription(JointState, contract.VALVE_COMMAND, self._on_valve,
                                      contract.LOOP_QOS)
-            self.create_service(Trigger, LOOP_TIMING + '/reset', self._on_reset)
+            self.create_service(Trigger, SRV_LOOP_TIMING_RESET, self._on_reset)
             self._timer = None
             self._steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._types = (DiagnosticArray, DiagnosticStatus, KeyValue)
@@ -195,8 +205,9 @@ def make_node(namespace: str | None = None, period: float | None = None, **kwarg
                                             self.publish, clock=self._steady)
 
         def _on_meas(self, msg) -> None:
+            received = time.time_ns()
             stamp = msg.header.stamp
-            self.stats.measurement(stamp.sec * 1_000_000_000 + stamp.nanosec)
+            self.stats.measurement(stamp.sec * 1_000_000_000 + stamp.nanosec, received)
 
         def _on_valve(self, msg) -> None:
             received = time.time_ns()
