@@ -21,6 +21,7 @@ adapter to publish; the batch loop keeps them as the run's log.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple, Sequence
 
@@ -66,8 +67,8 @@ class SupervisorConfig:
     tracking_fault_limit: float = 0.03      # m, FAULT when |r - y| exceeds it, enabled
     measurement_timeout: float = 0.5        # s, FAULT when no measurement for this long
     position_slack: float = 0.005           # m, a position this far outside [0, stroke]
-    output_timeout_periods: int = 3         # FAULT when a loop output is this many periods
-                                            # behind the measurement while enabled; 0 = off
+    output_timeout_periods: int = 3         # FAULT when this many measurements in a row got
+                                            # no loop output while enabled; 0 = off
     enable_on_start: bool = False           # enable (HOLDING) at the first measurement
     stamps: StampWindow = field(default_factory=StampWindow)
 
@@ -144,7 +145,8 @@ class LiftSupervisor:
         self._enable_pending = False
         self._last_reference: Reference | None = None
         self.last_verdict = Verdict.NEW
-        self._outputs: dict[str, int] = {}
+        self._outputs: dict[str, int] = {}    # loop output -> newest stamp it answered
+        self._recent: deque[int] = deque()    # the latest measurement stamps (liveness)
         self._commissioning = None         # CommissioningRun while COMMISSIONING
         self.commissioned = None           # CommissioningOutcome of the last finished run
         self._raw: np.ndarray | None = None
@@ -159,6 +161,8 @@ class LiftSupervisor:
         """New limits, used from the next call on (a live parameter change)."""
         self.config = config
         self._planner = TrajectoryPlanner(config.validation.limits())
+        if self._recent.maxlen != config.output_timeout_periods + 2:
+            self._recent = deque(self._recent, maxlen=config.output_timeout_periods + 2)
 
     def with_values(self, values: dict[str, Any]) -> SupervisorConfig:
         """The current configuration with ``values`` (flat names) changed; raises ValueError
@@ -252,6 +256,7 @@ class LiftSupervisor:
         if verdict is Verdict.RELOCKED and self._latest_stamp_ns is not None:
             text = f'measurement time base restarted ({self._latest_stamp_ns} -> {stamp_ns} ns)'
             self._outputs.clear()
+            self._recent.clear()
             if self.machine.enabled:
                 self.fault(text)                    # the plan's time base is gone: latch
             else:
@@ -271,17 +276,24 @@ class LiftSupervisor:
             self._outputs[name] = stamp_ns
 
     def _liveness_fault(self, stamp_ns: int) -> str:
-        """The loop output furthest behind the measurement, if beyond the timeout."""
+        """The loop output that left the most measurements in a row unanswered, if at least
+        ``output_timeout_periods``: n = the measurements before ``stamp_ns`` stamped after
+        the newest one it answered (or after the start of watching). Counting measurements,
+        not stamp distance, so a measurement the plant missed (a late real-time tick) is no
+        unanswered one; at the uniform stamps of lockstep both are the same rule."""
         periods = self.config.output_timeout_periods
         if periods <= 0:
             return ''
-        limit = int(round(periods * self.config.validation.control_period * 1e9))
         for name in LOOP_OUTPUTS:
             seen = max(self._outputs.get(name, -1), self._watch_from_ns or 0)
-            if stamp_ns - seen > limit:
-                behind = (stamp_ns - seen) / (self.config.validation.control_period * 1e9)
+            unanswered = 0
+            for stamp in reversed(self._recent):
+                if stamp <= seen:
+                    break
+                unanswered += stamp < stamp_ns
+            if unanswered >= periods:
                 what = 'valve_command' if name == 'valve' else f'{name}/control_effort'
-                return (f'no {what} for {behind:.0f} periods (more than '
+                return (f'no {what} for {unanswered} measurements in a row (at least '
                         f'output_timeout_periods {periods}): a loop node is not answering')
         return ''
 
@@ -291,6 +303,7 @@ class LiftSupervisor:
         t = self.time_of(stamp_ns)
         y = np.asarray(position, dtype=float)
         self._latest_stamp_ns, self._latest_t, self._position = stamp_ns, t, y
+        self._recent.append(stamp_ns)
         self._sync_error = float(y[0] - y[1])
         if self._enable_pending:
             self._enable_pending = False
@@ -589,9 +602,10 @@ PARAMETERS = (
           '1 s', 's', 0.01, 1.0, read_only=True),
     Param('commission_output', '', 'where commissioning writes its params overlay (YAML); '
           "'' = $ROS_HOME/segment_lift_commissioned.yaml"),
-    Param('output_timeout_periods', 3, 'FAULT when a controller\'s control_effort or the '
-          'valve_command is this many control periods behind the measurement while enabled '
-          '(a dead or stalled loop node); 0 = off', '-', 0, 1000, read_only=True),
+    Param('output_timeout_periods', 3, 'FAULT when this many filtered measurements in a row '
+          'got no control_effort of a controller or no valve_command while enabled (a dead or '
+          'stalled loop node; a measurement the plant missed does not count); 0 = off', '-',
+          0, 1000, read_only=True),
     Param('enable_on_start', False, 'simulation convenience: enable (HOLDING) at the first '
           'measurement, so a lockstep run does not depend on when a service call lands; a '
           'machine keeps false and is enabled by its orchestrator', read_only=True),

@@ -4,6 +4,13 @@ For each measurement stamp the wall time of its arrival is noted; when the valve
 the same stamp arrives, the difference is one latency sample. A measurement whose command
 has not come when ``miss_after`` newer measurements have arrived is a missed command. The
 figures cover the last ``window`` samples.
+
+The plant stamps each measurement with its slot time t_0 + k·T (docs/contract.md §6.2), so a
+gap of n·T between consecutive stamps is n − 1 missed periods (slots the plant integrated
+without a measurement). T is ``period_ns`` when given, else the smallest stamp gap seen
+(the period after two on-time measurements of a plant that stamps its slots; a driver
+stamping its acquisition time jitters: give it the period); gaps are rounded to whole
+periods.
 """
 from __future__ import annotations
 
@@ -17,7 +24,7 @@ class LoopTiming:
     """Latency p50/p99/max (ms) and missed commands over a sliding window."""
 
     def __init__(self, window: int = 1000, miss_after: int = 3,
-                 clock=time.monotonic_ns) -> None:
+                 clock=time.monotonic_ns, period_ns: int = 0) -> None:
         self._clock = clock
         self._arrivals: dict[int, int] = {}
         self._order: deque[int] = deque()
@@ -25,11 +32,22 @@ class LoopTiming:
         self.miss_after = miss_after
         self.missed = 0
         self.answered_count = 0
+        self.missed_periods = 0
+        self._last_stamp: int | None = None
+        self._fixed_period = period_ns > 0
+        self._period_ns = int(period_ns)    # given, or the smallest stamp gap seen
 
     def measured(self, stamp_ns: int) -> None:
         if stamp_ns in self._arrivals:
             return
         self._arrivals[stamp_ns] = self._clock()
+        if self._last_stamp is not None and stamp_ns > self._last_stamp:
+            gap = stamp_ns - self._last_stamp
+            if not self._fixed_period and (not self._period_ns or gap < self._period_ns):
+                self._period_ns = gap
+            self.missed_periods += max(0, (gap + self._period_ns // 2) // self._period_ns - 1)
+        if self._last_stamp is None or stamp_ns > self._last_stamp:
+            self._last_stamp = stamp_ns
         self._order.append(stamp_ns)
         while len(self._order) > self.miss_after:
             old = self._order.popleft()
@@ -43,16 +61,16 @@ class LoopTiming:
             self.answered_count += 1
 
     def summary(self) -> dict[str, str]:
-        """Status key/values: latency_p50_ms, latency_p99_ms, latency_max_ms,
+        """Status key/values: missed_periods, latency_p50_ms, latency_p99_ms, latency_max_ms,
         missed_commands, answered_commands."""
+        figures = {'missed_periods': str(self.missed_periods)}
         if self._latencies:
             values = np.asarray(self._latencies)
             p50, p99, peak = np.percentile(values, 50), np.percentile(values, 99), values.max()
-            figures = {'latency_p50_ms': f'{p50:.3f}', 'latency_p99_ms': f'{p99:.3f}',
-                       'latency_max_ms': f'{peak:.3f}'}
+            figures.update(latency_p50_ms=f'{p50:.3f}', latency_p99_ms=f'{p99:.3f}',
+                           latency_max_ms=f'{peak:.3f}')
         else:
-            figures = {'latency_p50_ms': 'nan', 'latency_p99_ms': 'nan',
-                       'latency_max_ms': 'nan'}
+            figures.update(latency_p50_ms='nan', latency_p99_ms='nan', latency_max_ms='nan')
         figures.update(missed_commands=str(self.missed),
                        answered_commands=str(self.answered_count))
         return figures
