@@ -141,14 +141,14 @@ def test_end_time_raised_live_resumes_a_finished_lockstep_run(loop):
     loop['answer'](LIFT)                                   # step 0 -> 1
     loop['answer'](LIFT)                                   # step 1 -> 2 = end_time
     loop['publish'](contract.make_joint_state(loop['stamp'](), effort=LIFT))
-    assert loop['spin_until'](lambda: plant._finished)
-    assert plant.step_index == 2
+    assert loop['spin_until'](lambda: plant.pacer.finished)
+    assert plant.pacer.step_index == 2
     assert plant.set_parameters([Parameter('end_time', value=0.05)])[0].successful
     seen = len(loop['measurements'])                       # step 2 is sent again ...
     assert loop['spin_until'](lambda: len(loop['measurements']) > seen, timeout=2.0)
     assert loop['stamp']() == 2 * 10_000_000
     loop['answer'](LIFT)                                   # ... and the run goes on
-    assert plant.step_index == 3 and loop['stamp']() == 3 * 10_000_000
+    assert plant.pacer.step_index == 3 and loop['stamp']() == 3 * 10_000_000
 
 
 def test_the_machine_and_the_timing_mode_are_read_only(node):
@@ -181,14 +181,15 @@ def test_a_bad_disturbance_or_timing_value_is_refused_with_a_reason_and_changes_
     assert 'leakage_factor' in reason and '[0.0, 50.0]' in reason
     assert node.plant.disturbances == before
     assert list(node.get_parameter('disturbance.leakage_factor').value) == [1.0, 1.0]
-    assert node.resend_timeout == 0.3
+    assert node.pacer.resend_timeout == 0.3
 
 
 def test_timing_parameters_apply_live(node):
     changes = {'resend_timeout': 1.0, 'end_time': 5.0, 'pace_lag': 3, 'command_timeout': 0.5}
     results = node.set_parameters([Parameter(k, value=v) for k, v in changes.items()])
     assert all(r.successful for r in results)
-    assert {k: getattr(node, k) for k in changes} == changes
+    applied = {k: getattr(node.pacer, k) for k in changes if k != 'command_timeout'}
+    assert applied | {'command_timeout': node.guard.command_timeout} == changes
 
 
 def test_every_parameter_is_described_with_its_unit_and_range(node):

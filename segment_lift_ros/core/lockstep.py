@@ -1,0 +1,257 @@
+"""The plant node without ROS: how it keeps time (lockstep protocol, real-time slots) and the
+simulated machine it steps.
+
+:class:`LockstepPacer` is the plant's side of docs/contract.md §6.1: step 0 waits for its
+start conditions; step k (stamp t_k = k·T, integer ns) is integrated to k+1 only on the
+valve command stamped t_k and once its motion authority is known; a pace observer may lag
+``pace_lag`` steps; a measurement whose command is ``resend_timeout`` late is resent; with
+``end_time`` > 0 stepping stops there.
+
+:class:`RealtimePacer` is the plant's clock in real time (§6.2): slot k lies at
+t_0 + k·T on the steady clock of the plant's timer (t_0 the timer's start). A tick at time t
+stands for the newest slot k = ⌊(t − t_0)/T⌋; the plant integrates one period per slot
+elapsed since the last tick and stamps the measurement with the slot time, not with the
+time the tick ran. So a late tick does not shift the stamp grid (a measurement stamped late
+would make the next on-time one look early to the stamp gate, and its command would be
+lost), and a slot without a measurement of its own is counted as a missed period. A tick
+more than ``late_fraction`` of a period after its slot is a late step.
+
+:class:`SimulatedLift` is the machine (``core.hydraulics``, ``core.sensor``) with its actuator
+guard (``core.stages.actuator``), built from the node's flat parameter values
+(:data:`PLANT_PARAMETERS`).
+
+No rclpy import; numbers in, numbers out.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..names import PLANT_DISPLACEMENT, RECORDER_PROGRESS, REFERENCE, SRV_PLANT_START
+from ..parameters import Param
+from .hydraulics import Disturbances, DualCylinderPlant, PlantParams, parameter_rows
+from .sensor import DisplacementSensor, SensorParams
+from .stages.actuator import ActuatorGuard
+
+# The plant node's timing parameters (the pacers' settings; 'mode' picks the pacer).
+PACING_PARAMETERS = (
+    Param('mode', 'lockstep', "timing: 'lockstep' (owns /clock) or 'realtime'", read_only=True),
+    Param('period', 0.01, 'control and measurement period', 's', 1e-4, 1.0, True),
+    Param('start_paused', False, f'lockstep: step 0 waits for {SRV_PLANT_START}, so '
+          'an orchestrator that joins late still sees the run from t = 0', read_only=True),
+    Param('start_subscribers', 1, f'lockstep: {PLANT_DISPLACEMENT} subscribers '
+          'needed before step 0 (2 when a recorder must see t = 0)', '-', 1, 100, True),
+    Param('pace_topic', '', 'lockstep: std_msgs/Header stamps of an observer (e.g. '
+          f'{RECORDER_PROGRESS}); step k waits for its acknowledgement of step '
+          "k - pace_lag, step 0 for its first message ('' = off)", read_only=True),
+    Param('pace_lag', 20, 'lockstep: steps the pace_topic observer may lag', '-', 1, 10000),
+    Param('resend_timeout', 0.3, 'lockstep: resend the measurement when its valve command is '
+          'this late (wall time)', 's', 0.05, 60.0),
+    Param('end_time', 0.0, 'lockstep: stop stepping at this sim time (0 = never)', 's', 0.0, 1e9),
+    Param('command_timeout', 0.1, 'realtime: close the valves when the last command, or the '
+          'last reference granting motion authority, is older than this', 's', 0.001, 10.0),
+    Param('status_period', 1.0, 'realtime: period of plant/status (latched; steady clock, '
+          'phased after a step)', 's', 0.1, 60.0, True),
+)
+# The machine is fixed at start; faults and disturbances are injected live during a run.
+SECTIONS = (('hydraulics', PlantParams, True), ('disturbance', Disturbances, False),
+            ('sensor', SensorParams, True))
+PLANT_PARAMETERS = PACING_PARAMETERS + (
+    Param('seed', 0, 'random seed of the sensor model', '-', 0, 2**31 - 1, True),
+    Param('initial_position', [0.0, 0.0], 'positions at start, [left, right]', 'm',
+          read_only=True),
+    Param('require_authority', True, 'follow the lift manager\'s motion authority on '
+          f'{REFERENCE} (no valve current without it); false only for a plant driven '
+          'without a lift manager (tests)', read_only=True),
+) + tuple(Param(*row, read_only=fixed) for prefix, cls, fixed in SECTIONS
+          for row in parameter_rows(prefix, cls))
+LIVE = ('resend_timeout', 'end_time', 'pace_lag', 'command_timeout')
+LATE_FRACTION = 0.25
+
+
+def _section(values: dict, prefix: str) -> dict:
+    return {k[len(prefix) + 1:]: v for k, v in values.items() if k.startswith(prefix + '.')}
+
+
+class SimulatedLift:
+    """Physics, sensor and actuator guard of the plant node, from its parameter values."""
+
+    def __init__(self, values: dict) -> None:
+        self.plant = DualCylinderPlant(PlantParams.from_dict(_section(values, 'hydraulics')),
+                                       Disturbances.from_dict(_section(values, 'disturbance')))
+        self.plant.reset(np.asarray(values['initial_position'], dtype=float))
+        self.sensor = DisplacementSensor(SensorParams.from_dict(_section(values, 'sensor')),
+                                         seed=values['seed'])
+        self.guard = ActuatorGuard(rated=self.plant.params.rated_current,
+                                   command_timeout=values['command_timeout'],
+                                   require_authority=values['require_authority'])
+
+    def disturbances_with(self, values: dict) -> Disturbances:
+        """The disturbances with the flat ``disturbance.*`` ``values`` changed (ValueError for
+        a value the model refuses)."""
+        return Disturbances.from_dict({name: values.get(f'disturbance.{name}', value) for
+                                       name, value in vars(self.plant.disturbances).items()})
+
+    def integrate(self, current: np.ndarray, period: float, steps: int = 1) -> None:
+        """``steps`` periods (s) with the valve ``current`` (A) held."""
+        for _ in range(steps):
+            self.plant.step(current, period)
+
+    def read(self, stamp_ns: int) -> np.ndarray:
+        """The sensor reading (m) at ``stamp_ns``."""
+        return self.sensor.read(stamp_ns * 1e-9, self.plant.state.position)
+
+    def pressures(self) -> list[float]:
+        """Cap and rod pressure of each cylinder (Pa), ``names.PRESSURE_JOINTS`` order."""
+        state = self.plant.state
+        return [state.p_cap[0], state.p_rod[0], state.p_cap[1], state.p_rod[1]]
+
+
+class LockstepPacer:
+    """The lockstep plant's step protocol (module docstring); the node does the messaging.
+
+    ``stamp_ns`` is the stamp t_k of the step the plant stands at. The node asks
+    :meth:`may_start` on its watchdog, hands each valve command to :meth:`command`, asks
+    :meth:`advance` for the current of step k → k+1, calls :meth:`stepped` after integrating
+    and :meth:`acknowledge` with each pace observer stamp.
+    """
+
+    def __init__(self, period: float, *, start_paused: bool = False, paced: bool = False,
+                 pace_lag: int = 20, resend_timeout: float = 0.3, end_time: float = 0.0) -> None:
+        self.period, self.period_ns = period, int(round(period * 1e9))    # s, ns
+        self.paced, self.pace_lag = paced, pace_lag
+        self.resend_timeout, self.end_time = resend_timeout, end_time
+        self.step_index = 0
+        self.started = self.finished = self.held = False
+        self.released = not start_paused
+        self.acknowledged = -1            # newest observer stamp (ns); -1 = none yet
+        self.last_send = 0.0              # wall time (s) the step's measurement went out
+        self._pending: tuple[int, np.ndarray] | None = None
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.step_index * self.period_ns
+
+    def may_start(self, conditions_met: bool) -> bool:
+        """True once when step 0 may go out: released, the observer heard (when paced) and
+        the node's ``conditions_met`` (subscribers and publishers matched)."""
+        if self.started or not (self.released and conditions_met):
+            return False
+        if self.paced and self.acknowledged < 0:
+            return False
+        self.started = True
+        return True
+
+    def resend_due(self, now: float) -> bool:
+        """The step's measurement is due again: its command is ``resend_timeout`` late."""
+        return (self.started and not self.finished and not self.held
+                and now - self.last_send > self.resend_timeout)
+
+    def command(self, stamp_ns: int, current: np.ndarray) -> bool:
+        """A checked valve command; True if it answers the current step (kept until its
+        authority is known), False for a stale or early one (ignored)."""
+        if not self.started or stamp_ns != self.stamp_ns:
+            return False
+        self._pending = (stamp_ns, current)
+        return True
+
+    def advance(self, authorised: Callable[[int], bool | None]) -> np.ndarray | None:
+        """The current (A) of step k → k+1 once its command is in and ``authorised(t_k)`` is
+        known (0 A without authority); None while waiting or at ``end_time`` (then
+        :attr:`finished`)."""
+        if self._pending is None:
+            return None
+        stamp_ns, current = self._pending
+        granted = authorised(stamp_ns)
+        if granted is None:
+            return None                               # the reference of step k is not in yet
+        self._pending = None
+        if self.end_time > 0 and (self.step_index + 1) * self.period > self.end_time + 1e-9:
+            self.finished = True
+            return None
+        return current if granted else np.zeros(2)
+
+    def stepped(self) -> bool:
+        """Integrated to k+1; True if its measurement may go out now (else it is held until
+        the pace observer catches up)."""
+        self.step_index += 1
+        self.held = self._paced_out()
+        return not self.held
+
+    def acknowledge(self, stamp_ns: int) -> bool:
+        """A pace observer stamp; True if it releases a held step (publish it now)."""
+        self.acknowledged = max(self.acknowledged, stamp_ns)
+        if self.held and not self._paced_out():
+            self.held = False
+            return True
+        return False
+
+    def _paced_out(self) -> bool:
+        return self.paced and self.acknowledged < (self.step_index - self.pace_lag) * self.period_ns
+
+
+@dataclass(frozen=True)
+class Tick:
+    """What one timer tick stands for: ``steps`` periods to integrate (0: no new slot),
+    the ``slot`` index k, its time t_0 + k·T (ns, the pacer's clock) and the tick's lateness
+    after it (ns)."""
+
+    steps: int
+    slot: int
+    slot_ns: int
+    lateness_ns: int
+
+
+class RealtimePacer:
+    """Slot clock and late-step counts of a real-time plant (module docstring).
+
+    ``clock`` (ns) must be the clock of the timer that calls :meth:`tick` (steady);
+    :meth:`start` anchors t_0 just before that timer is created, so each tick lands in the
+    slot it was due for unless it is a period or more late.
+    """
+
+    def __init__(self, period_ns: int, clock: Callable[[], int] = time.monotonic_ns,
+                 late_fraction: float = LATE_FRACTION) -> None:
+        self.period_ns = int(period_ns)
+        self.clock = clock
+        self.late_ns = int(late_fraction * self.period_ns)
+        self.t0_ns: int | None = None
+        self.slot = 0                      # newest slot integrated to
+        self.ticks = 0
+        self.late_steps = 0                # ticks more than late_fraction after their slot
+        self.missed_periods = 0            # slots integrated without their own measurement
+        self.idle_ticks = 0                # ticks that found no new slot
+        self.max_lateness_ns = 0
+
+    def start(self) -> None:
+        self.t0_ns = self.clock()
+
+    def tick(self) -> Tick:
+        now = self.clock()
+        if self.t0_ns is None:
+            self.t0_ns = now - self.period_ns
+        slot = (now - self.t0_ns) // self.period_ns
+        slot_ns = self.t0_ns + slot * self.period_ns
+        lateness = now - slot_ns
+        steps = slot - self.slot
+        self.ticks += 1
+        if steps <= 0:
+            self.idle_ticks += 1
+            return Tick(0, self.slot, self.t0_ns + self.slot * self.period_ns, lateness)
+        self.slot = slot
+        self.missed_periods += steps - 1
+        if lateness > self.late_ns:
+            self.late_steps += 1
+        self.max_lateness_ns = max(self.max_lateness_ns, lateness)
+        return Tick(steps, slot, slot_ns, lateness)
+
+    def summary(self) -> dict[str, str]:
+        """``plant/status`` key/values: slot, ticks, late_steps, missed_periods, idle_ticks,
+        max_lateness_ms, period_ms."""
+        return {'period_ms': f'{self.period_ns * 1e-6:.3f}', 'slot': str(self.slot),
+                'ticks': str(self.ticks), 'late_steps': str(self.late_steps),
+                'missed_periods': str(self.missed_periods), 'idle_ticks': str(self.idle_ticks),
+                'max_lateness_ms': f'{self.max_lateness_ns * 1e-6:.3f}'}
