@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 
 import pytest
 from rosbags.typesys import Stores, get_typestore
@@ -9,8 +10,10 @@ from rosbags.typesys import Stores, get_typestore
 from segment_lift_ros import names
 from segment_lift_ros.bagio import BagWriter, load_metadata, read_messages
 from segment_lift_ros.bagio.reader import ScanReport, iter_records_tolerant
-from segment_lift_ros.bagio.recording import (RecordingScope, RecordingWriter,
-                                              run_custom_data)
+from segment_lift_ros.bagio.recorder_params import PARAMETERS, open_bag, scope_of, topics_of
+from segment_lift_ros.bagio.recording import (RecordingScope, RecordingTopics, RecordingWriter,
+                                              adapted_policy, describe_topic, run_custom_data,
+                                              single_type)
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
@@ -94,6 +97,8 @@ def test_a_failed_write_is_counted_and_reported_and_the_bag_still_closes(tmp_pat
     writer.write(names.CLOCK, 2, clock(2))
     assert writer.close(10.0)
     assert writer.errors == 1 and writer.written == 1 and reports == ['write /never/added']
+    assert writer.summary(0).endswith(': 1 messages on 1 topics (0 taken at shutdown), '
+                                      '1 write errors')
     assert load_metadata(tmp_path / 'bag').message_count == 1
 
 
@@ -116,3 +121,81 @@ def test_a_new_flush_period_applies_from_the_writers_next_check(tmp_path):
     with pytest.raises(ValueError):
         other.flush_period = 0.0
     other.close()
+
+
+def offer(reliability: str, durability: str) -> SimpleNamespace:
+    """A publisher's offered QoS as rclpy gives it: policies read by their enum name."""
+    return SimpleNamespace(reliability=SimpleNamespace(name=reliability),
+                           durability=SimpleNamespace(name=durability))
+
+
+def test_subscription_policy_is_reliable_or_latched_only_when_every_publisher_is():
+    reliable_latched = offer('RELIABLE', 'TRANSIENT_LOCAL')
+    assert adapted_policy([reliable_latched, reliable_latched]) == (True, True)
+    assert adapted_policy([reliable_latched, offer('BEST_EFFORT', 'TRANSIENT_LOCAL')]) == (
+        False, True)
+    assert adapted_policy([reliable_latched, offer('RELIABLE', 'VOLATILE')]) == (True, False)
+    assert adapted_policy([]) == (False, False)
+
+
+def test_subscription_policy_reads_rclpy_profiles_by_their_enum_names():
+    qos = pytest.importorskip('rclpy.qos')
+    latched = qos.QoSProfile(depth=1, reliability=qos.ReliabilityPolicy.RELIABLE,
+                             durability=qos.DurabilityPolicy.TRANSIENT_LOCAL)
+    volatile = qos.QoSProfile(depth=1, reliability=qos.ReliabilityPolicy.BEST_EFFORT,
+                              durability=qos.DurabilityPolicy.VOLATILE)
+    assert adapted_policy([latched]) == (True, True)
+    assert adapted_policy([volatile]) == (False, False)
+
+
+def test_a_topic_has_one_type_and_keeps_a_rihs_hash_its_publisher_offers():
+    assert single_type(['sensor_msgs/JointState']) == JS
+    with pytest.raises(ValueError, match='several types'):
+        single_type([JS, CLOCK_TYPE])
+    computed = describe_topic(JS, [], '')
+    assert computed.type_name == JS and computed.type_description_hash.startswith('RIHS01_')
+    assert computed.message_definition.startswith('std_msgs/Header header')
+    assert describe_topic(JS, [], 'RIHS01_' + 'ab' * 32).type_description_hash == (
+        'RIHS01_' + 'ab' * 32)
+    assert describe_topic(JS, [], 'unknown').type_description_hash == (
+        computed.type_description_hash)
+
+
+def test_discovery_subscribes_each_wanted_topic_once_and_never_retries_a_refused_one():
+    topics = RecordingTopics(RecordingScope.from_options('', '/lift'))
+    found = [('/lift/a', [JS]), ('/other/b', [JS]), ('/lift/c', [JS]), ('/lift/_h', [JS])]
+    assert topics.new(found) == [('/lift/a', [JS]), ('/lift/c', [JS])]
+    topics.subscribed['/lift/a'] = 'sub a'
+    topics.refused.add('/lift/c')
+    assert topics.new(found) == []
+    assert not topics.announce_now(lambda sub: 1)             # no progress source: never
+
+
+def test_ready_is_announced_once_when_the_source_and_every_topic_have_publishers():
+    topics = RecordingTopics(RecordingScope.from_options('', '/lift'), '/lift/d')
+    counts = {'sub a': 1, 'sub d': 0}
+    topics.subscribed['/lift/a'] = 'sub a'
+    assert not topics.announce_now(counts.get)                # the source not yet in
+    topics.subscribed['/lift/d'] = 'sub d'
+    assert not topics.announce_now(counts.get)                # d has no publisher yet
+    counts['sub d'] = 2
+    assert topics.announce_now(counts.get)
+    assert not topics.announce_now(counts.get)                # once
+
+
+def test_the_recorder_parameters_build_its_scope_and_bag(tmp_path):
+    values = {p.name: p.default for p in PARAMETERS}
+    scope = scope_of(values, '/')
+    assert scope.namespace == names.DEFAULT_NAMESPACE and scope.extra == set(
+        names.GLOBAL_RECORDED_TOPICS)
+    values.update(output_dir=str(tmp_path / 'bag'), scenario='bench', compression='none',
+                  custom_data=['method=proposed'], flush_period=0.25, exclude_regex='clock')
+    assert not scope_of(values, '/lift').wants(names.CLOCK)
+    assert topics_of(values, '/crane').progress_source == '/crane/plant/displacement'
+    assert topics_of({**values, 'progress_topic': ''}, '/crane').progress_source == ''
+    writer = RecordingWriter(open_bag(values))
+    assert writer.path == tmp_path / 'bag' and writer.flush_period == 0.25
+    assert writer.close(10.0)
+    assert writer.summary(3) == f'closed {tmp_path / "bag"}: 0 messages on 0 topics (3 taken at shutdown)'
+    custom = load_metadata(tmp_path / 'bag').custom_data
+    assert custom['scenario'] == 'bench' and custom['method'] == 'proposed'

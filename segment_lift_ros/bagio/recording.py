@@ -2,12 +2,14 @@
 
 The recorder node (``nodes/recorder.py``) is the ROS adapter: it discovers topics, subscribes
 to them raw and hands ``(topic, log time, CDR bytes)`` over. This module decides which topics
-are in the recording (:class:`RecordingScope`), builds the run's ``custom_data``
-(:func:`run_custom_data`) and owns the :class:`~.writer.BagWriter` on a thread of its own
-(:class:`RecordingWriter`): a callback only appends to a queue, the thread parses the header
-stamp (publish time = the stamp when the type's first field is a ``std_msgs/Header``, else
-the log time) and writes, so disk stalls never block the caller and no message or failing
-write stops the recording (each failure is counted and reported).
+are in the recording (:class:`RecordingScope`, :class:`RecordingTopics`: what discovery
+subscribes, when every subscription has matched), how each is described in the bag and which
+QoS its subscription takes (:func:`describe_topic`, :func:`adapted_policy`), builds the run's
+``custom_data`` (:func:`run_custom_data`) and owns the :class:`~.writer.BagWriter` on a thread
+of its own (:class:`RecordingWriter`): a callback only appends to a queue, the thread parses
+the header stamp (publish time = the stamp when the type's first field is a
+``std_msgs/Header``, else the log time) and writes, so disk stalls never block the caller and
+no message or failing write stops the recording (each failure is counted and reported).
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, NamedTuple
 
 from segment_lift_ros import names
 
@@ -70,6 +72,71 @@ class RecordingScope:
         if self.include is not None and not self.include.search(topic):
             return False
         return self.exclude is None or not self.exclude.search(topic)
+
+
+class RecordingTopics:
+    """The topics of a recording as discovery finds them: ``subscribed`` (name -> the
+    adapter's subscription), those refused once (never tried again), and when to announce
+    that the recording is ready (``progress_source``: the topic whose stamps the progress
+    topic reports, '' = no announcement)."""
+
+    def __init__(self, scope: RecordingScope, progress_source: str = '') -> None:
+        self.scope = scope
+        self.progress_source = progress_source
+        self.subscribed: dict[str, Any] = {}
+        self.refused: set[str] = set()
+        self.announced = False
+
+    def new(self, topics: Iterable[tuple[str, list[str]]]) -> list[tuple[str, list[str]]]:
+        """The discovered ``(name, types)`` to subscribe now: wanted, not yet seen."""
+        return [(name, types) for name, types in topics
+                if name not in self.subscribed and name not in self.refused
+                and self.scope.wants(name)]
+
+    def announce_now(self, publisher_count: Callable[[Any], int]) -> bool:
+        """True once: when the progress source is subscribed and every subscription has a
+        publisher (``publisher_count(subscription)``), so a run paced on the progress topic
+        that starts then misses no topic's first message."""
+        if self.announced or not self.progress_source \
+                or self.progress_source not in self.subscribed:
+            return False
+        self.announced = all(publisher_count(s) >= 1 for s in self.subscribed.values())
+        return self.announced
+
+
+class TopicEntry(NamedTuple):
+    """A topic as the bag describes it (rosbag2's ``topics_with_message_count`` fields)."""
+
+    type_name: str                # pkg/msg/Name
+    offered_qos_profiles: str     # the publishers' QoS, rosbag2 v9 YAML
+    type_description_hash: str    # RIHS01_...
+    message_definition: str       # ros2msg text with its dependencies
+
+
+def single_type(types: list[str]) -> str:
+    """The one type of a topic (``pkg/msg/Name``); ValueError when it has several: rosbag2
+    records one type per topic."""
+    if len(types) != 1:
+        raise ValueError(f'topic has several types {types}; rosbag2 records one per topic')
+    return msgdefs.normalize_type(types[0])
+
+
+def describe_topic(type_name: str, offers: Iterable[Any], offered_hash: str) -> TopicEntry:
+    """The entry of a topic of ``type_name`` with its publishers' QoS ``offers``; their
+    ``offered_hash`` when it is a RIHS hash, else the hash computed from the definition."""
+    digest = offered_hash if offered_hash.startswith('RIHS') else msgdefs.type_hash(type_name)
+    return TopicEntry(type_name, offered_qos_profiles(offers), digest,
+                      msgdefs.message_definition(type_name))
+
+
+def adapted_policy(offers: Iterable[Any]) -> tuple[bool, bool]:
+    """``(reliable, transient_local)`` of a subscription compatible with every offer
+    (rosbag2's adapt_request_to_offers): each only when every publisher offers it, so a
+    latched topic is recorded latched. Offers are read by attribute (rclpy ``QoSProfile``)."""
+    offers = list(offers)
+    reliable = bool(offers) and all(q.reliability.name == 'RELIABLE' for q in offers)
+    latched = bool(offers) and all(q.durability.name == 'TRANSIENT_LOCAL' for q in offers)
+    return reliable, latched
 
 
 def run_custom_data(scenario: str = '', scenario_file: str | None = None,
@@ -163,6 +230,12 @@ class RecordingWriter:
 
     def write(self, topic: str, log_ns: int, data: bytes) -> None:
         self._queue.append((topic, log_ns, data))
+
+    def summary(self, drained: int) -> str:
+        """What the closed bag holds, for the log (``drained``: messages taken at shutdown)."""
+        errors = f', {self.errors} write errors' if self.errors else ''
+        return (f'closed {self.path}: {self.written} messages on {len(self.bag.topics)} topics '
+                f'({drained} taken at shutdown){errors}')
 
     def close(self, timeout: float = 60.0) -> bool:
         """Write what is queued, close the bag; False if the thread did not finish in time."""
