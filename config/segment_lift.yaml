@@ -82,10 +82,10 @@
     dead_zone_right: 0.0032
 /**/identifier:
   ros__parameters:
-    method: improved
-    dead_zone_left: 0.0032    # A: identify the linear part behind the (compensated) dead zone
-    dead_zone_right: 0.0032
-    min_damping: 0.3          # keep lightly damped (poorly determined) pole pairs out
+    method: motion            # velocity gain per direction, the reference as instrument
+    dead_zone_left: 0.0032    # A: samples within the dead zone are left out (commissioning
+    dead_zone_right: 0.0032   # writes the identified widths)
+    min_damping: 0.3          # (ARX methods) keep lightly damped pole pairs out
 /**/recorder:
   ros__parameters:
     compression: zstd

@@ -34,6 +34,7 @@ def suite(ros_env, request):
     nodes = []
     try:
         node = IdentifierNode(namespace=NAMESPACE, parameter_overrides=[
+            Parameter('method', value='improved'),       # the ARX fit of eq. 7 (known ARX data)
             Parameter('min_samples', value=300), Parameter('publish_period', value=0.5)]
             + [Parameter(k, value=v) for k, v in extra.items()])
         probe = rclpy.create_node('identifier_probe', namespace=NAMESPACE)

@@ -69,6 +69,7 @@ Numerical safeguards (all estimators, over hours of data):
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -703,3 +704,210 @@ def effective_current(u: np.ndarray, dead_zone: float | np.ndarray) -> np.ndarra
     if np.any(dz < 0) or not np.all(np.isfinite(dz)):
         raise ValueError(f'dead zone must be finite and >= 0, got {dead_zone}')
     return np.sign(u) * np.maximum(np.abs(u) - dz, 0.0)
+
+
+# --- closed-loop identification of the velocity gain and the structure ------------------------
+#
+# The controllers adapt one figure, the velocity gain K (m/s per ampere beyond the dead zone,
+# ``methods.adopt_identified`` 'gain' mode). A recursive ARX fit on closed-loop lift data does
+# not deliver it on a plant it was not tuned on: the valve current varies by ~0.03 mA around
+# its operating point, driven by the feedback of the sensor noise (so regressor and equation
+# error correlate), the dead zone sits in the data as a nonlinearity, and the structure
+# (delay 1, third order) is wrong once the valve has a transport delay. What follows instead:
+#
+# * Gain: an instrumental-variable estimate with the reference as instrument. Samples count
+#   while the reference moves at a constant speed |ṙ| ≥ min_speed for at least ``settle`` s
+#   and the current is beyond the dead zone of the motion's direction by ``margin`` (so the
+#   dead zone never enters the fit). With one speed in the data the instrument is z = 1 and
+#   K̂ = Σ Δy / (dt Σ ue); ``ue`` is the current beyond the (commissioned) dead zone, and an
+#   error δ in that width biases K̂ by δ/mean(ue). Once the steady samples hold speeds that
+#   differ (relative spread ≥ ``speed_spread``) the instruments are z = [1, ṙ] and the model
+#   v = K ue + c: K̂ = cov(ṙ, v)/cov(ṙ, ue), where the offset c takes up any error of the
+#   dead-zone width (and a leakage flow), so the gain no longer depends on it. Either way z
+#   depends on the reference only, not on the sensor noise that the loop feeds back into
+#   the current, so the estimate is consistent in closed loop: the noise enters the sums
+#   as zero-mean terms, never as a product with itself.
+# * Structure: over the last ``search_window`` samples, velocity ARX models
+#   v(k) = Σ_{i≤na} c_i v(k−i) + b ue(k−d) + c0 for na = 0..max_order, d = 1..max_delay are
+#   fitted by least squares on the same dead-zone-free samples and the one with the smallest
+#   BIC = n ln σ̂² + p ln n is reported (delay and order of the identified model).
+
+@dataclass(frozen=True)
+class MotionGainConfig:
+    """Settings of :class:`MotionGainEstimator` (SI units; counts in samples).
+
+    sample_period: s. min_speed: reference speed that counts as motion (m/s). settle: time at
+    a constant reference speed before samples count (s; the acceleration transient and the
+    lag of the loop are left out). margin: current beyond the dead zone a sample needs (A).
+    memory: time constant of the exponential forgetting of the sums (s of data). min_samples:
+    steady samples (weighted) before a gain is reported. min_current: excitation check, the
+    mean effective current below which the ratio is not formed (A). search_window,
+    max_delay, max_order: the structure search. speed_spread: relative spread std(ṙ)/|mean ṙ|
+    of the steady samples from which the two-instrument estimate (dead-zone free) is used.
+    """
+
+    sample_period: float = 0.01
+    min_speed: float = 1.0e-3
+    settle: float = 1.0
+    margin: float = 1.0e-4
+    memory: float = 30.0
+    min_samples: int = 300
+    min_current: float = 1.0e-4
+    search_window: int = 1500
+    max_delay: int = 10
+    max_order: int = 2
+    speed_spread: float = 0.2
+
+    def __post_init__(self) -> None:
+        positive = ('sample_period', 'min_speed', 'memory', 'min_current', 'speed_spread')
+        for name in positive:
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f'{name} must be finite and > 0, got {getattr(self, name)}')
+        if not (self.settle >= 0 and self.margin >= 0):
+            raise ValueError('settle and margin must be >= 0')
+        if not (self.min_samples >= 1 and self.search_window >= 20 and 1 <= self.max_delay <= 50
+                and 0 <= self.max_order <= 4):
+            raise ValueError('min_samples >= 1, search_window >= 20, max_delay in 1..50, '
+                             'max_order in 0..4')
+
+
+@dataclass(frozen=True)
+class StructureChoice:
+    """The structure search's answer: output lags ``order``, input delay ``delay`` (samples),
+    the velocity gain of that model ``gain`` (m/(s·A)), the samples used, and the BIC."""
+
+    order: int
+    delay: int
+    gain: float
+    samples: int
+    bic: float
+
+
+def select_structure(v: np.ndarray, ue: np.ndarray, usable: np.ndarray, max_delay: int,
+                     max_order: int) -> StructureChoice | None:
+    """Smallest-BIC velocity ARX model over d = 1..max_delay, na = 0..max_order.
+
+    ``v[k]`` velocity (m/s) reached at sample k, ``ue[k]`` current beyond the dead zone (A)
+    applied from k to k+1, ``usable[k]`` whether sample k's current is beyond the dead zone
+    (a regressor row needs its input tap usable). Returns None without 20 usable rows.
+    """
+    v, ue, usable = np.asarray(v, float), np.asarray(ue, float), np.asarray(usable, bool)
+    best = None
+    start = max_delay + max_order
+    k = np.arange(start, v.size)
+    for delay in range(1, max_delay + 1):
+        rows = k[usable[k - delay]]
+        if rows.size < 20:
+            continue
+        for order in range(max_order + 1):
+            X = np.column_stack([ue[rows - delay]] + [v[rows - i] for i in range(1, order + 1)]
+                                + [np.ones(rows.size)])
+            theta, *_ = np.linalg.lstsq(X, v[rows], rcond=None)
+            residual = v[rows] - X @ theta
+            s2 = float(residual @ residual) / rows.size
+            if not s2 > 0:
+                continue
+            bic = rows.size * math.log(s2) + X.shape[1] * math.log(rows.size)
+            pole_sum = float(np.sum(theta[1:1 + order]))
+            gain = float(theta[0] / (1.0 - pole_sum)) if abs(1.0 - pole_sum) > 1e-6 else math.nan
+            if best is None or bic < best.bic:
+                best = StructureChoice(order, delay, gain, int(rows.size), bic)
+    return best
+
+
+class MotionGainEstimator:
+    """One cylinder's velocity gain per direction (extend = +, retract = −) from closed-loop
+    data, with the reference as instrument (see the section comment above)."""
+
+    DIRECTIONS = ('extend', 'retract')
+
+    def __init__(self, config: MotionGainConfig, dead_zone: tuple[float, float]) -> None:
+        self.config = config
+        self.set_dead_zone(dead_zone)
+        self._forget = math.exp(-config.sample_period / config.memory)
+        # per direction [n, Σ ue, Σ v, Σ ṙ, Σ ṙ ue, Σ ṙ v, Σ ṙ²] (weighted), v = Δy/dt
+        self._sums = {d: np.zeros(7) for d in self.DIRECTIONS}
+        self._buffer: deque[tuple[float, float, bool]] = deque(maxlen=config.search_window)
+        self._steady_since: float | None = None
+        self._last_speed = 0.0
+        self._y_prev: float | None = None
+        self.samples = 0            # samples seen (never decreases)
+        self.steady = 0             # samples that entered the gain sums
+        self.dead_zone_samples = 0  # steady samples left out: current not beyond the dead zone
+
+    def set_dead_zone(self, dead_zone: tuple[float, float]) -> None:
+        """Dead zone (A) of the extend and the retract direction."""
+        extend, retract = (float(v) for v in dead_zone)
+        if not (extend >= 0 and retract >= 0 and math.isfinite(extend + retract)):
+            raise ValueError(f'dead zones must be finite and >= 0, got {dead_zone}')
+        self.dead_zone = (extend, retract)
+
+    def restart(self) -> None:
+        """After a gap: the next sample has no predecessor; the sums are kept."""
+        self._y_prev = None
+        self._steady_since = None
+        self._buffer.clear()
+
+    def effective(self, u: float) -> tuple[float, bool]:
+        """(current beyond the dead zone of its direction (A), beyond it by ``margin``)."""
+        width = self.dead_zone[0] if u >= 0 else self.dead_zone[1]
+        beyond = abs(u) - width
+        return math.copysign(max(beyond, 0.0), u), beyond > self.config.margin
+
+    def step(self, t: float, y: float, u_prev: float, speed: float, accel: float) -> None:
+        """Sample k: time t (s), output y(k) (m), input u(k−1) (A), reference speed ṙ (m/s)
+        and acceleration r̈ (m/s²) at k."""
+        cfg = self.config
+        self.samples += 1
+        moving = abs(speed) >= cfg.min_speed
+        constant = abs(accel) <= 1e-9 and abs(speed - self._last_speed) <= 1e-6
+        if not (moving and constant):
+            self._steady_since = None
+        elif self._steady_since is None:
+            self._steady_since = t
+        self._last_speed = speed
+        ue, usable = self.effective(u_prev)
+        if self._y_prev is not None:
+            dy = y - self._y_prev
+            self._buffer.append((dy / cfg.sample_period, ue, usable))
+            steady = self._steady_since is not None and t - self._steady_since >= cfg.settle
+            if steady:
+                direction = 'extend' if speed > 0 else 'retract'
+                if usable and (ue > 0) == (speed > 0):
+                    sums = self._sums[direction]
+                    v = dy / cfg.sample_period
+                    sums *= self._forget
+                    sums += (1.0, ue, v, speed, speed * ue, speed * v, speed * speed)
+                    self.steady += 1
+                else:
+                    self.dead_zone_samples += 1
+        self._y_prev = y
+
+    def count(self, direction: str) -> float:
+        """Weighted steady samples behind the direction's gain (≥ 0)."""
+        return float(self._sums[direction][0])
+
+    def gain(self, direction: str) -> tuple[float, str]:
+        """(K̂ in m/(s·A), 'one speed' | 'speeds') or (nan, why not): the excitation check."""
+        n, s_u, s_v, s_r, s_ru, s_rv, s_rr = self._sums[direction]
+        cfg = self.config
+        if n < cfg.min_samples:
+            return math.nan, f'{n:.0f} of {cfg.min_samples} steady {direction} samples'
+        if abs(s_u / n) < cfg.min_current:
+            return math.nan, (f'mean current beyond the dead zone {s_u / n:.2e} A below '
+                              f'{cfg.min_current:g} A (not excited)')
+        mean_r = s_r / n
+        spread = math.sqrt(max(s_rr / n - mean_r * mean_r, 0.0)) / abs(mean_r)
+        if spread >= cfg.speed_spread:
+            cov_ru, cov_rv = s_ru / n - mean_r * s_u / n, s_rv / n - mean_r * s_v / n
+            if abs(cov_ru) > 0:
+                return float(cov_rv / cov_ru), 'speeds'
+        return float(s_v / s_u), 'one speed'
+
+    def structure(self) -> StructureChoice | None:
+        """The structure search over the recent samples (None without data)."""
+        if len(self._buffer) < 20:
+            return None
+        data = np.asarray(self._buffer, dtype=float)     # rows [v(k), u(k−1), usable]
+        return select_structure(data[:-1, 0], data[1:, 1], data[1:, 2] > 0.5,
+                                self.config.max_delay, self.config.max_order)

@@ -1,9 +1,10 @@
 """``identifier``: online identification of model (7) per cylinder (docs/design.md §5.2).
 
 Adapter of :class:`core.stages.identifier.IdentifierStage`. Subscribes
-``filtered/displacement`` (position) and ``valve_command`` (effort = valve current in A,
-header stamp = the measurement it answers); the stage pairs them by stamp and steps one
-estimator (``core.identification``) per side. Every ``publish_period`` of measurement time
+``filtered/displacement`` (position), ``valve_command`` (effort = valve current in A,
+header stamp = the measurement it answers) and ``reference`` (the instrument of method
+``motion``); the stage pairs them by stamp and steps one estimator (``core.identification``)
+per side. Every ``publish_period`` of measurement time
 each side is validated and, only if it passes, ``<side>/model`` = [a1, a2, a3, b1, d] is
 published with LATCHED_QOS so a controller that starts late still gets the last good model.
 ``identification/status`` reports per side: innovation RMS, σ̂², trace P, excitation, fit,
@@ -14,18 +15,19 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from segment_lift_ros import contract
-from segment_lift_ros.core.identification import METHODS, ArxStructure, EstimatorConfig
-from segment_lift_ros.core.model_conversion import ValidityLimits
-from segment_lift_ros.core.stages.identifier import (ESTIMATOR_PARAMETERS, PUBLISH_PARAMETERS,
-                                                    IdentifierStage, PublishRules)
+from segment_lift_ros.core.identification import METHODS
+from segment_lift_ros.core.stages.identifier import (ESTIMATOR_PARAMETERS, LIVE_KEYS, MOTION,
+                                                    PUBLISH_PARAMETERS, PublishRules,
+                                                    live_values, publish_rules,
+                                                    stage_from_parameters)
 from segment_lift_ros.nodes import _runtime
 
 NODE_NAME = 'identifier'
@@ -39,20 +41,14 @@ class IdentifierNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         est = _runtime.declare_table(self, ESTIMATOR_PARAMETERS)
         self._values = _runtime.declare_table(self, PUBLISH_PARAMETERS)
-        if est['method'] not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {est['method']!r}")
-        self.structure = ArxStructure(na=est['na'], nb=est['nb'], delay=est['delay'],
-                                      estimate_d=est['estimate_d'])
-        self.config = EstimatorConfig(
-            structure=self.structure, forgetting_factor=est['forgetting_factor'],
-            window=est['window'], p0=est['p0'], u_scale=est['u_scale'],
-            outlier_threshold=est['outlier_threshold'] or None,
-            min_input_std=est['min_input_std'] or None,
-            excitation_window=est['excitation_window'])
+        if est['method'] not in METHODS + (MOTION,):
+            raise ValueError(f"method must be one of {METHODS + (MOTION,)}, got "
+                             f"{est['method']!r}")
+        self.stage = stage_from_parameters(est, self._values)
+        self._live = {k: est[k] for k in LIVE_KEYS}
+        self.structure = self.stage.structure
+        self.config = self.stage.config
         self.method = est['method']
-        self.stage = IdentifierStage(self.method, self.config,
-                                     np.array([est['dead_zone_left'], est['dead_zone_right']]),
-                                     self._rules(self._values))
         self._problems = _runtime.ProblemLog(
             self, hint=f'see {contract.IDENTIFICATION_STATUS}')
         self._invalid_messages = 0
@@ -65,21 +61,31 @@ class IdentifierNode(Node):
                                 (contract.VALVE_COMMAND, self._on_command)):
             _runtime.bounded_subscription(self, JointState, topic, callback, contract.LOOP_QOS,
                                           contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
+        _runtime.bounded_subscription(self, JointTrajectory, contract.REFERENCE,
+                                      self._on_reference, contract.LOOP_QOS,
+                                      contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.get_logger().info(f'identifying {self.method} {self.structure} '
-                               f'λ={self.config.forgetting_factor} on '
+        what = (f'velocity gain (reference as instrument, dead zones '
+                f'{self.stage.dead_zone.tolist()} / {self.stage.retract_dead_zone.tolist()} A)'
+                if self.method == MOTION else
+                f'{self.structure} λ={self.config.forgetting_factor}')
+        self.get_logger().info(f'identifying {self.method} {what} on '
                                f'{contract.FILTERED_DISPLACEMENT} + {contract.VALVE_COMMAND}')
 
     @staticmethod
     def _rules(v: dict) -> PublishRules:
-        limits = ValidityLimits(max_pole_radius=v['max_pole_radius'],
-                                integrator_tol=v['integrator_tol'], min_b1=v['min_b1'],
-                                min_fit=v['min_fit'], min_damping=v['min_damping'])
-        return PublishRules(min_samples=v['min_samples'], publish_period=v['publish_period'],
-                            sample_period=v['sample_period'], fit_window=v['fit_window'],
-                            limits=limits)
+        return publish_rules(v)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        live = {p.name: p.value for p in parameters if p.name in LIVE_KEYS}
+        if live:                         # dead zones and flow gains (commissioning), live
+            try:
+                if not all(math.isfinite(float(v)) for v in live.values()):
+                    raise ValueError('dead zones and flow gains must be finite')
+                self.stage.set_dead_zones(live_values({**self._live, **live}))
+            except (TypeError, ValueError) as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            self._live.update(live)
         values = dict(self._values)
         values.update({p.name: p.value for p in parameters if p.name in values})
         try:
@@ -107,6 +113,19 @@ class IdentifierNode(Node):
         if sample is not None:
             self.stage.command(sample.stamp_ns, sample.effort)
             self._after_input()
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            ref = contract.read_reference(msg)
+        except contract.ContractError as exc:
+            self._invalid_messages += 1
+            self._problems.report('bad_reference', f'ignored a malformed reference: {exc}')
+            return
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        if ref is None or ref.effort is not None:       # no authority, or an open-loop stimulus
+            self.stage.reference(stamp, None)
+        else:
+            self.stage.reference(stamp, ref.velocity, ref.acceleration)
 
     def _on_measurement(self, msg: JointState) -> None:
         sample = self._read(msg, 'position', contract.FILTERED_DISPLACEMENT)
@@ -137,25 +156,32 @@ class IdentifierNode(Node):
 
     def _status(self, verdict) -> DiagnosticStatus:
         side = self.stage.sides[verdict.side]
-        est = side.estimator
-        st = est.state
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}/{verdict.side}',
                                   hardware_id='segment_lift')
         status.level = DiagnosticStatus.OK if verdict.valid else DiagnosticStatus.WARN
         status.message = 'model published' if verdict.valid else verdict.reason
         values = [('method', self.method), ('valid', str(verdict.valid).lower()),
-                  ('reason', verdict.reason), ('samples', str(est.learnt_samples)),
-                  ('gated', str(st.gated)), ('outliers', str(st.outliers)),
-                  ('p_resets', str(st.p_resets)), ('published', str(side.published)),
-                  ('innovation_rms', f'{math.sqrt(st.innovation_ms):.6g}'),
-                  ('sigma2', f'{est.sigma2:.6g}'), ('trace_p', f'{est.trace_p:.6g}'),
-                  ('excitation', f'{est.excitation():.6g}'), ('fit', f'{verdict.fit:.4f}')]
+                  ('reason', verdict.reason), ('published', str(side.published))]
+        values += self._estimator_values(side.estimator, verdict)
         if verdict.model is not None:
             values += [(k, f'{v:.9g}') for k, v in zip(contract.MODEL_FIELDS, verdict.model)]
         values += [(k, str(v)) for k, v in self.counts.items()]
         values.append(('last_problem', self._problems.last))
         status.values = [KeyValue(key=k, value=v) for k, v in values]
         return status
+
+    def _estimator_values(self, est, verdict) -> list[tuple[str, str]]:
+        if self.method == MOTION:
+            return [('samples', str(est.samples)), ('steady', str(est.steady)),
+                    ('dead_zone_samples', str(est.dead_zone_samples)),
+                    ('direction', verdict.direction), ('velocity_gain', f'{verdict.gain:.6g}'),
+                    ('delay', str(verdict.delay)), ('order', str(verdict.order))]
+        st = est.state
+        return [('samples', str(est.learnt_samples)), ('gated', str(st.gated)),
+                ('outliers', str(st.outliers)), ('p_resets', str(st.p_resets)),
+                ('innovation_rms', f'{math.sqrt(st.innovation_ms):.6g}'),
+                ('sigma2', f'{est.sigma2:.6g}'), ('trace_p', f'{est.trace_p:.6g}'),
+                ('excitation', f'{est.excitation():.6g}'), ('fit', f'{verdict.fit:.4f}')]
 
     @property
     def counts(self) -> dict[str, int]:

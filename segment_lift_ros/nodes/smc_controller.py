@@ -16,6 +16,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .. import contract
 from ..core import methods
+from ..core.adaptation import ADAPTATION_KEYS, ADAPTATION_PARAMETERS, AdaptationGuard
 from ..core.stages.controller import ControllerStage
 from ..core.stages.stamps import GATE_PARAMETERS, window_from
 from . import _runtime
@@ -25,13 +26,7 @@ from ._stamps import LoopInputs
 
 PARAMETERS = (
     Param('side', 'left', 'which cylinder this controller drives: left|right', read_only=True),
-    Param('adaptive', False, "follow the identifier's <side>/model (discrete eq. 7 -> eq. 16)"),
-    Param('model_tolerance', 3.0, 'adaptive: accept an identified model only if its velocity '
-          'gain is within this factor of the nominal one and it integrates', '-', 1.0, 100.0),
-    Param('adapt_mode', 'gain', "adaptive: 'gain' takes the identified velocity gain bb0/aa1 "
-          "and keeps the nominal bandwidth and damping (the hydraulic pole pair is poorly "
-          "determined at 10 ms sampling); 'full' takes all of aa0, aa1, aa2, bb0"),
-)
+) + ADAPTATION_PARAMETERS
 
 
 class SMCControllerNode(Node):
@@ -43,6 +38,7 @@ class SMCControllerNode(Node):
         self.params = _runtime.declare_table(self, methods.parameter_table())
         gate = _runtime.declare_table(self, GATE_PARAMETERS)
         self.stage = ControllerStage(self.params, self.side)
+        self.guard = AdaptationGuard.from_params(self.options)
         self._problems = _runtime.ProblemLog(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(JointState, contract.effort_topic(self.side),
@@ -76,30 +72,38 @@ class SMCControllerNode(Node):
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         changed = {p.name: p.value for p in parameters}
         law = {k: v for k, v in changed.items() if k in methods.DEFAULTS}
-        if changed.get('adapt_mode', 'gain') not in ('gain', 'full'):
-            return SetParametersResult(successful=False,
-                                       reason="adapt_mode must be 'gain' or 'full'")
+        guard = {k: v for k, v in changed.items() if k in ADAPTATION_KEYS}
+        try:
+            AdaptationGuard.from_params({**self.guard.settings(), **guard})
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
         result = _runtime.configure_live(self.stage.configure, law)
         if result.successful:
             self.params.update(law)
             self.options.update({k: v for k, v in changed.items() if k in self.options})
+            self.guard.configure(guard)
         return result
 
     def _on_model(self, msg: Float64MultiArray) -> None:
-        if not self.options['adaptive']:
+        if not self.guard.adaptive:
             return
         try:
-            previous = self.stage.controller.model
-            adopted = self.stage.adopt_model(contract.read_model(msg),
-                                             self.options['adapt_mode'],
-                                             self.options['model_tolerance'])
-        except (contract.ContractError, ValueError) as err:
+            theta = contract.read_model(msg)
+        except contract.ContractError as err:
             self._problems.report('model', f'model ignored: {err}')
             return
-        if self.stage.model_switches == 1 or abs(adopted.bb0 / previous.bb0 - 1.0) > 0.05:
-            gain = adopted.bb0 / adopted.aa1 / self.stage.demand_factor
-            self.get_logger().info(f'switched to identified model {adopted} (velocity gain '
-                                   f'{gain:.3g} m/(s·A))')
+        previous = self.stage.controller.model if hasattr(self.stage.controller, 'model') \
+            else None
+        outcome, text = self.guard.offer(self.stage, theta)
+        if outcome == 'rejected':
+            self._problems.report('model', text)
+        elif outcome == 'fallback':
+            self._problems.report('model_fallback', text)
+        elif outcome == 'adopted':
+            adopted = self.stage.controller.model
+            if previous is None or self.guard.counts['adopted'] == 1 \
+                    or abs(adopted.bb0 / previous.bb0 - 1.0) > 0.05:
+                self.get_logger().info(f'switched to identified model {adopted} ({text})')
 
 
 def main(args=None) -> int:

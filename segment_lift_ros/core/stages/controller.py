@@ -90,17 +90,22 @@ class ControllerStage:
         self.nominal = methods.nominal_model(merged, self.side)
         self.demand_factor = methods.demand_gain_factor(merged, self.side)
 
-    def adopt_model(self, theta: np.ndarray, mode: str, tolerance: float) -> NominalModel:
+    def adopt_model(self, theta: np.ndarray, mode: str, tolerance: float,
+                    max_step: float | None = None,
+                    bounds: tuple[float, float] | None = None) -> NominalModel:
         """Switch to the identified discrete model ``theta`` = [a1, a2, a3, b1, d] (eq. 7)
-        after the plausibility guard (``methods.adopt_identified``); ValueError keeps the
-        current model."""
+        after the guards of ``methods.adopt_identified`` (plausibility, ``bounds`` on the
+        velocity gain in m/(s·A), rate limit ``max_step`` against the present model);
+        ValueError keeps the current model."""
         if not hasattr(self.controller, 'set_model'):
             raise ValueError(f'method {self.params["method"]} has no model to adapt')
         model = discrete_to_continuous(theta, float(self.params['period']))
         identified = NominalModel(float(model.aa0), float(model.aa1), float(model.aa2),
                                   float(model.bb0))
+        present = self.controller.model
+        current = replace(present, bb0=present.bb0 / self.demand_factor)
         adopted = methods.adopt_identified(identified, self.nominal, mode, self.demand_factor,
-                                           tolerance)
+                                           tolerance, current, max_step, bounds)
         self.controller.set_model(adopted)
         self.model_switches += 1
         return adopted

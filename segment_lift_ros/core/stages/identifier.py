@@ -1,5 +1,13 @@
 """The online identifier's step: pair measurements with valve commands, learn, validate.
 
+Method ``motion`` (the default): the velocity gain per direction from closed-loop lift data
+with the reference as instrument and the dead zone of each direction kept out
+(``identification.MotionGainEstimator``), the structure (velocity-model order, delay) chosen
+by BIC; the published model is the integrator with the nominal valve lag (``model_bandwidth``,
+``model_damping``) and the identified gain, which is what the controllers' 'gain' adaptation
+takes. It needs the reference (:meth:`IdentifierStage.reference`). Methods ``rls``, ``bcrls``,
+``improved``: the recursive ARX fit of eq. 7 below.
+
 What the ``identifier`` node computes (docs/design.md §5.2). Inputs arrive as two streams:
 filtered positions y(k) stamped t_k and valve commands stamped with the measurement they
 answer (applied from that stamp to the next). The pairs learnt are ``(y(k), u(k−1))``; a
@@ -22,9 +30,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..identification import (ArxStructure, EstimatorConfig, effective_current, make_estimator,
+from ..identification import (ArxStructure, EstimatorConfig, MotionGainConfig,
+                              MotionGainEstimator, effective_current, make_estimator,
                               simulation_fit)
-from ..model_conversion import ValidityLimits, model_is_valid
+from ..model_conversion import (ContinuousModel, ValidityLimits, continuous_to_discrete,
+                                model_is_valid)
 from ...parameters import Param
 
 SIDE_NAMES: tuple[str, str] = ('left', 'right')
@@ -50,6 +60,10 @@ class SideVerdict:
     reason: str
     model: np.ndarray | None
     fit: float
+    gain: float = math.nan            # velocity gain behind the model, m/(s·A) (motion)
+    direction: str = ''               # 'extend' | 'retract' (motion)
+    delay: int = 0                    # chosen input delay, samples (motion; 0 = none yet)
+    order: int = -1                   # chosen velocity-model order (motion; -1 = none yet)
 
 
 @dataclass
@@ -60,18 +74,41 @@ class _Side:
     published: int = 0
 
 
+MOTION = 'motion'
+
+
 class IdentifierStage:
     """Both cylinders' estimators fed by stamp-paired measurements and commands."""
 
     def __init__(self, method: str, config: EstimatorConfig, dead_zone: np.ndarray,
-                 rules: PublishRules | None = None) -> None:
+                 rules: PublishRules | None = None, motion: MotionGainConfig | None = None,
+                 retract_dead_zone: np.ndarray | None = None,
+                 model_lag: tuple[float, float] = (60.0, 0.8)) -> None:
+        """``dead_zone`` [left, right] (A; the extend direction for ``motion``),
+        ``retract_dead_zone`` the retract widths (default the same), ``model_lag`` the
+        bandwidth (rad/s) and damping of the published model's valve lag (``motion``)."""
         self.method = method
         self.config = config
         self.structure: ArxStructure = config.structure
         self.dead_zone = np.asarray(dead_zone, dtype=float)
+        retract = self.dead_zone if retract_dead_zone is None else retract_dead_zone
+        self.retract_dead_zone = np.asarray(retract, dtype=float)
         self.rules = rules or PublishRules()
-        self.sides = {name: _Side(make_estimator(method, config),
-                                  deque(maxlen=self.rules.fit_window)) for name in SIDE_NAMES}
+        self.motion = motion or MotionGainConfig(sample_period=self.rules.sample_period)
+        self.model_lag = (float(model_lag[0]), float(model_lag[1]))
+        # The valve inverse's flow gain per direction (commissioning, deadzone.py): the
+        # controllers' velocity_gain is K_direction / flow_gain_direction.
+        self.flow_gain = {d: np.ones(2) for d in MotionGainEstimator.DIRECTIONS}
+
+        def estimator(i: int):
+            if method == MOTION:
+                return MotionGainEstimator(self.motion, (self.dead_zone[i],
+                                                         self.retract_dead_zone[i]))
+            return make_estimator(method, config)
+        self.sides = {name: _Side(estimator(i), deque(maxlen=self.rules.fit_window))
+                      for i, name in enumerate(SIDE_NAMES)}
+        self._references: deque[tuple[int, np.ndarray | None, np.ndarray | None]] = \
+            deque(maxlen=256)
         self._commands: deque[tuple[int, np.ndarray]] = deque(maxlen=256)
         self._pending: deque[tuple[int, np.ndarray]] = deque()
         self._last_stamp: int | None = None
@@ -87,11 +124,53 @@ class IdentifierStage:
         for side in self.sides.values():
             side.recent = deque(side.recent, maxlen=rules.fit_window)
 
+    def set_dead_zones(self, section: dict, valve: dict | None = None) -> None:
+        """New dead zones (A) from a commissioning overlay: ``valve`` (the synchroniser's
+        section: ``dead_zone_<side>`` extending, ``dead_zone_retract_<side>``) first, else
+        ``section`` (the identifier's: ``dead_zone_<side>``, optional
+        ``dead_zone_retract_<side>``); sides not given keep theirs."""
+        valve = valve or {}
+        for i, (name, side) in enumerate(self.sides.items()):
+            extend = valve.get(f'dead_zone_{name}', section.get(f'dead_zone_{name}'))
+            if extend is None:
+                continue
+            retract = valve.get(f'dead_zone_retract_{name}',
+                                section.get(f'dead_zone_retract_{name}', extend))
+            self.dead_zone[i], self.retract_dead_zone[i] = float(extend), float(retract)
+            if self.method == MOTION:
+                side.estimator.set_dead_zone((float(extend), float(retract)))
+        for direction, gains in self.flow_gain.items():
+            for i, name in enumerate(SIDE_NAMES):
+                key = f'flow_gain_{direction}_{name}'
+                value = valve.get(key, section.get(key))
+                if value is not None and float(value) > 0:
+                    gains[i] = float(value)
+
     def drain_problems(self) -> list[tuple[str, str]]:
         problems, self.problems = self.problems, []
         return problems
 
     # --- inputs --------------------------------------------------------------------------
+
+    def reference(self, stamp_ns: int, velocity: np.ndarray | None,
+                  acceleration: np.ndarray | None = None) -> None:
+        """The reference velocity (m/s) and acceleration (m/s²) of both cylinders from
+        ``stamp_ns``; None = no motion authority (method ``motion`` learns nothing then)."""
+        if self._references and stamp_ns < self._references[-1][0]:
+            self._references.clear()                        # time went back
+        acc = None if velocity is None else (np.zeros(2) if acceleration is None
+                                             else np.asarray(acceleration, dtype=float))
+        vel = None if velocity is None else np.asarray(velocity, dtype=float)
+        if self._references and stamp_ns == self._references[-1][0]:
+            self._references[-1] = (stamp_ns, vel, acc)
+        else:
+            self._references.append((stamp_ns, vel, acc))
+
+    def _reference_at(self, stamp_ns: int):
+        for stamp, velocity, acceleration in reversed(self._references):
+            if stamp <= stamp_ns:
+                return velocity, acceleration
+        return None, None
 
     def command(self, stamp_ns: int, effort: np.ndarray) -> None:
         """A valve command (A) stamped with the measurement it answers."""
@@ -164,13 +243,10 @@ class IdentifierStage:
         return None if command is None else effective_current(command, self.dead_zone)
 
     def _learn(self, stamp: int, position: np.ndarray, previous: int | None) -> None:
-        u_prev = self._input_before(stamp, previous)
-        for i, side in enumerate(self.sides.values()):
-            u = None if u_prev is None else float(u_prev[i])
-            side.estimator.step(float(position[i]), u)
-            if u is None:
-                side.recent.clear()
-            side.recent.append((float(position[i]), math.nan if u is None else u))
+        if self.method == MOTION:
+            self._learn_motion(stamp, position, previous)
+        else:
+            self._learn_arx(stamp, position, previous)
         self.counts['learnt'] += 1
         self._last_stamp = stamp
         if self._last_check is None:
@@ -178,6 +254,35 @@ class IdentifierStage:
         elif stamp - self._last_check >= self.rules.publish_period * 1e9 - 1:
             self._last_check = stamp
             self.due = stamp
+
+    def _learn_motion(self, stamp: int, position: np.ndarray, previous: int | None) -> None:
+        """The raw command u(k−1) (each estimator removes its own dead zones) and the
+        reference at t_k; no reference or no command restarts the estimators' history."""
+        command = None
+        if previous is not None:
+            if stamp - previous > 1.5 * self.rules.sample_period * 1e9:
+                self.counts['gaps'] += 1
+                self.problems.append(('gap', f'gap of {(stamp - previous) * 1e-9:.3f} s in the '
+                                      'measurements: regressors restarted'))
+            else:
+                command = self._command_at(previous)
+        velocity, acceleration = self._reference_at(stamp)
+        for i, side in enumerate(self.sides.values()):
+            if command is None or velocity is None:
+                side.estimator.restart()
+                side.estimator.step(stamp * 1e-9, float(position[i]), 0.0, 0.0, 0.0)
+                continue
+            side.estimator.step(stamp * 1e-9, float(position[i]), float(command[i]),
+                                float(velocity[i]), float(acceleration[i]))
+
+    def _learn_arx(self, stamp: int, position: np.ndarray, previous: int | None) -> None:
+        u_prev = self._input_before(stamp, previous)
+        for i, side in enumerate(self.sides.values()):
+            u = None if u_prev is None else float(u_prev[i])
+            side.estimator.step(float(position[i]), u)
+            if u is None:
+                side.recent.clear()
+            side.recent.append((float(position[i]), math.nan if u is None else u))
 
     # --- validity ----------------------------------------------------------------------------
 
@@ -198,6 +303,8 @@ class IdentifierStage:
         return verdicts
 
     def _evaluate(self, name: str, side: _Side) -> SideVerdict:
+        if self.method == MOTION:
+            return self._evaluate_motion(name, side)
         est = side.estimator
         if not self.structure.is_eq7:
             return SideVerdict(name, False, f'structure na={self.structure.na} '
@@ -214,6 +321,35 @@ class IdentifierStage:
         valid, reason = model_is_valid(model, self.rules.sample_period, fit, self.rules.limits)
         return SideVerdict(name, valid, reason, model, fit)
 
+    def _evaluate_motion(self, name: str, side: _Side) -> SideVerdict:
+        """The gain of the direction with the most steady samples behind it (over the valve
+        inverse's flow gain of that direction), as model (7)."""
+        est: MotionGainEstimator = side.estimator
+        choice = est.structure()
+        delay, order = (choice.delay, choice.order) if choice is not None else (0, -1)
+        direction = max(est.DIRECTIONS, key=est.count)
+        gain, why = est.gain(direction)
+        if not math.isfinite(gain):
+            return SideVerdict(name, False, why, None, math.nan, gain, direction, delay, order)
+        gain /= self.flow_gain[direction][SIDE_NAMES.index(name)]
+        model = self.gain_model(gain)
+        valid, reason = model_is_valid(model, self.rules.sample_period, None, self.rules.limits)
+        return SideVerdict(name, valid, reason, model, math.nan, gain, direction, delay, order)
+
+    def gain_model(self, gain: float) -> np.ndarray:
+        """[a1, a2, a3, b1, d] of the integrator behind the valve lag with velocity gain K
+        (m/(s·A)): K ω²/(s (s² + 2ζωs + ω²)) sampled with ZOH (model_conversion)."""
+        key = (self.model_lag, self.rules.sample_period)
+        if getattr(self, '_unit_key', None) != key:       # b1 is linear in K: sample K = 1 once
+            omega, zeta = self.model_lag
+            self._unit_model = continuous_to_discrete(
+                ContinuousModel(0.0, omega ** 2, 2.0 * zeta * omega, omega ** 2),
+                self.rules.sample_period)
+            self._unit_key = key
+        model = self._unit_model.copy()
+        model[3] *= gain
+        return model
+
     def _fit(self, side: _Side) -> float:
         """Free-run fit of the estimate over the recent samples (needs ≥ 20)."""
         if len(side.recent) < 20:
@@ -228,9 +364,10 @@ class IdentifierStage:
 
 # The identifier node's parameters: estimator settings (fixed at start), publishing rules (live).
 ESTIMATOR_PARAMETERS = (
-    Param('method', 'improved', "estimator: 'rls' (RLS with forgetting factor), 'bcrls' "
-          "(bias-compensated) or 'improved' (the paper's moving-window-mean BCRLS-FF)",
-          read_only=True),
+    Param('method', MOTION, "estimator: 'motion' (velocity gain per direction from steady "
+          "motion, the reference as instrument, structure by BIC), 'rls' (ARX by RLS with "
+          "forgetting factor), 'bcrls' (bias-compensated) or 'improved' (the paper's "
+          "moving-window-mean BCRLS-FF)", read_only=True),
     Param('forgetting_factor', 0.999, 'forgetting factor λ; memory 1/(1-λ) samples', '-',
           0.9, 1.0, read_only=True),
     Param('window', 20, 'moving-window mean length of the improved method (samples)', '-',
@@ -255,11 +392,101 @@ ESTIMATOR_PARAMETERS = (
           '-', 1, 100000, read_only=True),
     Param('dead_zone_left', 0.0, 'valve dead zone removed from the left command before '
           'identification: sign(u)·max(|u|-dz, 0), so b1 is per ampere beyond the dead zone '
-          'as velocity_gain; 0 = identify on the command itself', 'A', 0.0, 0.04,
+          'as velocity_gain; 0 = identify on the command itself (set live by commissioning)',
+          'A', 0.0, 0.04),
+    Param('dead_zone_right', 0.0, 'the same for the right valve', 'A', 0.0, 0.04),
+    Param('dead_zone_retract_left', -1.0, "motion: the left valve's dead zone when retracting "
+          '(dead_zone_left is the extend one); < 0 = the same as dead_zone_left', 'A', -1.0,
+          0.04),
+    Param('dead_zone_retract_right', -1.0, 'the same for the right valve', 'A', -1.0, 0.04),
+    Param('flow_gain_extend_left', 1.0, "motion: the valve inverse's flow gain g+ of the left "
+          'valve (commissioning): the published velocity gain is K_extend / g+', '-', 0.01,
+          100.0),
+    Param('flow_gain_extend_right', 1.0, 'the same for the right valve', '-', 0.01, 100.0),
+    Param('flow_gain_retract_left', 1.0, 'the same when retracting (g-), left valve', '-', 0.01,
+          100.0),
+    Param('flow_gain_retract_right', 1.0, 'the same when retracting, right valve', '-', 0.01,
+          100.0),
+    Param('min_speed', 1.0e-3, 'motion: reference speed that counts as motion', 'm/s', 1e-5,
+          1.0, read_only=True),
+    Param('settle', 1.0, 'motion: time at a constant reference speed before samples count',
+          's', 0.0, 100.0, read_only=True),
+    Param('margin', 1.0e-4, 'motion: current beyond the dead zone a sample needs', 'A', 0.0,
+          0.04, read_only=True),
+    Param('memory', 30.0, 'motion: forgetting time constant of the gain sums (s of steady '
+          'motion)', 's', 0.1, 1e6, read_only=True),
+    Param('min_steady', 300, 'motion: steady samples behind a gain before it is published '
+          '(excitation check)', '-', 1, 10_000_000, read_only=True),
+    Param('min_current', 1.0e-4, 'motion: mean current beyond the dead zone below which no gain '
+          'is formed (excitation check)', 'A', 1e-7, 0.04, read_only=True),
+    Param('search_window', 1500, 'motion: samples of the structure search', '-', 20, 100_000,
           read_only=True),
-    Param('dead_zone_right', 0.0, 'the same for the right valve', 'A', 0.0, 0.04,
+    Param('max_delay', 10, 'motion: largest input delay of the structure search', '-', 1, 50,
           read_only=True),
+    Param('max_order', 2, 'motion: largest velocity-model order of the structure search', '-',
+          0, 4, read_only=True),
+    Param('model_bandwidth', 60.0, "motion: valve lag ω of the published model (the "
+          "controllers' 'gain' adaptation keeps their own)", 'rad/s', 0.1, 1e4,
+          read_only=True),
+    Param('model_damping', 0.8, 'motion: valve lag damping ζ of the published model', '-',
+          0.1, 10.0, read_only=True),
 )
+
+
+def stage_from_parameters(est: dict, publish: dict) -> IdentifierStage:
+    """The stage configured by the identifier node's parameter values (ESTIMATOR_PARAMETERS
+    and PUBLISH_PARAMETERS, by name; missing ones take their defaults)."""
+    values = {p.name: p.default for p in ESTIMATOR_PARAMETERS + PUBLISH_PARAMETERS}
+    values.update({k: v for k, v in {**est, **publish}.items() if k in values})
+    structure = ArxStructure(na=int(values['na']), nb=int(values['nb']),
+                             delay=int(values['delay']), estimate_d=bool(values['estimate_d']))
+    config = EstimatorConfig(
+        structure=structure, forgetting_factor=float(values['forgetting_factor']),
+        window=int(values['window']), p0=float(values['p0']), u_scale=float(values['u_scale']),
+        outlier_threshold=float(values['outlier_threshold']) or None,
+        min_input_std=float(values['min_input_std']) or None,
+        excitation_window=int(values['excitation_window']))
+    motion = MotionGainConfig(
+        sample_period=float(values['sample_period']), min_speed=float(values['min_speed']),
+        settle=float(values['settle']), margin=float(values['margin']),
+        memory=float(values['memory']), min_samples=int(values['min_steady']),
+        min_current=float(values['min_current']), search_window=int(values['search_window']),
+        max_delay=int(values['max_delay']), max_order=int(values['max_order']))
+    extend = np.array([values['dead_zone_left'], values['dead_zone_right']], dtype=float)
+    retract = np.array([values['dead_zone_retract_left'], values['dead_zone_retract_right']],
+                       dtype=float)
+    retract = np.where(retract < 0, extend, retract)
+    stage = IdentifierStage(str(values['method']), config, extend, publish_rules(values), motion,
+                            retract, (float(values['model_bandwidth']),
+                                      float(values['model_damping'])))
+    stage.set_dead_zones(live_values(values))
+    return stage
+
+
+LIVE_KEYS = tuple(f'{name}_{side}' for name in ('dead_zone', 'dead_zone_retract',
+                                                'flow_gain_extend', 'flow_gain_retract')
+                  for side in SIDE_NAMES)
+
+
+def live_values(values: dict) -> dict:
+    """The dead-zone and flow-gain values of ``values`` that :meth:`IdentifierStage.set_dead_zones`
+    takes (a negative retract width = the extend one)."""
+    out = {k: float(values[k]) for k in LIVE_KEYS if k in values}
+    for side in SIDE_NAMES:
+        key = f'dead_zone_retract_{side}'
+        if out.get(key, 0.0) < 0:
+            out.pop(key)
+    return out
+
+
+def publish_rules(values: dict) -> PublishRules:
+    """PublishRules from PUBLISH_PARAMETERS values (by name)."""
+    limits = ValidityLimits(max_pole_radius=values['max_pole_radius'],
+                            integrator_tol=values['integrator_tol'], min_b1=values['min_b1'],
+                            min_fit=values['min_fit'], min_damping=values['min_damping'])
+    return PublishRules(min_samples=values['min_samples'], publish_period=values['publish_period'],
+                        sample_period=values['sample_period'], fit_window=values['fit_window'],
+                        limits=limits)
 
 PUBLISH_PARAMETERS = (
     Param('min_samples', 500, 'learnt samples before a model may be published', '-',
