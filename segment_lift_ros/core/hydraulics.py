@@ -686,7 +686,7 @@ class DualCylinderPlant:
     def step(self, current: np.ndarray | tuple[float, float], dt: float) -> PlantState:
         """Hold valve ``current`` (A, [left, right]) for ``dt`` s and integrate."""
         current = np.asarray(current, dtype=float)
-        if current.shape != (2,) or not np.all(np.isfinite(current)) or not dt > 0:
+        if current.shape != (2,) or not all(map(math.isfinite, current.tolist())) or not dt > 0:
             raise ValueError(f'step needs 2 finite currents and dt > 0, got {current}, {dt}')
         d = self.disturbances
         extra = d.translate_flow if d.translating(self.t) else 0.0
@@ -700,9 +700,10 @@ class DualCylinderPlant:
 
     @property
     def state(self) -> PlantState:
-        s = self._state
+        """A snapshot: its arrays are rows of one copy of the state (never the plant's own)."""
+        rows = self._state.T.copy()         # (NS, 2): one copy instead of one per quantity
         p = self.params
-        return PlantState(t=self.t, position=s[:, S_Y].copy(), velocity=s[:, S_V].copy(),
-                          p_rod=s[:, S_PROD].copy(), p_cap=s[:, S_PCAP].copy(),
-                          spool=s[:, S_SPOOL].copy(), valve_flow=self._flow.copy(),
-                          net_force=p.area_rod * s[:, S_PROD] - p.area_cap * s[:, S_PCAP])
+        return PlantState(t=self.t, position=rows[S_Y], velocity=rows[S_V],
+                          p_rod=rows[S_PROD], p_cap=rows[S_PCAP], spool=rows[S_SPOOL],
+                          valve_flow=self._flow.copy(),
+                          net_force=p.area_rod * rows[S_PROD] - p.area_cap * rows[S_PCAP])

@@ -168,9 +168,15 @@ class AdaptiveFeedforward:
         """Return u_afc(k) from p(k−1), q(k−1), then adapt p, q with e(k) (m)."""
         angle = self.omega * self.period * self.k
         u = self.p * math.sin(angle) + self.q * math.cos(angle)
-        self.p = float(np.clip(self.p + self.step * error * math.sin(angle + self.phase),
-                               -self.limit, self.limit))
-        self.q = float(np.clip(self.q + self.step * error * math.cos(angle + self.phase),
-                               -self.limit, self.limit))
+        limit = self.limit
+        if (self.step == 0.0 and math.isfinite(error)
+                and -limit <= self.p <= limit and -limit <= self.q <= limit):
+            self.k += 1                               # λ = 0: p + 0·e·sin(…) = p, nothing to do
+            return u
+        # clipped as np.clip does it: max, then min
+        self.p = float(min(max(self.p + self.step * error * math.sin(angle + self.phase),
+                               -limit), limit))
+        self.q = float(min(max(self.q + self.step * error * math.cos(angle + self.phase),
+                               -limit), limit))
         self.k += 1
         return u

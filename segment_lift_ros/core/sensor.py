@@ -72,31 +72,52 @@ class DisplacementSensor:
         self._next_sample_t = -math.inf
 
     def read(self, t: float, y_true: np.ndarray) -> np.ndarray:
-        p = self.params
+        """The readings (m) of both cylinders at loop time ``t`` (s) for the true positions
+        ``y_true`` (m); NaN where the sensor drops out."""
+        p, rng = self.params, self._rng
         # The draws happen on every read so the random stream does not depend on sampling.
-        noise = self._rng.normal(0.0, 1.0, size=2) * p.noise_std
-        spike_draw = self._rng.random(2)
-        spike_sign = np.where(self._rng.random(2) < 0.5, -1.0, 1.0)
+        noise = [v * p.noise_std for v in rng.normal(0.0, 1.0, size=2).tolist()]
+        spike_draw = rng.random(2).tolist()
+        sign_draw = rng.random(2).tolist()
         if p.sample_period > 0 and self._held is not None and t < self._next_sample_t - 1e-9:
-            reading = self._held.copy()
+            reading = list(self._held)
         else:
-            reading = (np.asarray(y_true, dtype=float) + noise
-                       + p.vibration_amplitude * np.sin(2 * math.pi * p.vibration_frequency * t
-                                                        + self._phase))
-            if p.quantum > 0:
-                reading = np.round(reading / p.quantum) * p.quantum
-            spikes = spike_draw < p.spike_probability
-            reading = np.where(spikes, reading + spike_sign * p.spike_amplitude, reading)
+            reading = self._sample(t, y_true, noise, spike_draw, sign_draw)
             if p.sample_period > 0:
                 if self._next_sample_t == -math.inf:
                     self._next_sample_t = t
                 while self._next_sample_t <= t + 1e-9:
                     self._next_sample_t += p.sample_period
-            self._held = reading.copy()
+            self._held = tuple(reading)
         if p.dropout_start >= 0 and p.dropout_start <= t < p.dropout_start + p.dropout_duration:
-            reading = reading.copy()
             if p.dropout_side in (0, 2):
                 reading[0] = math.nan
             if p.dropout_side in (1, 2):
                 reading[1] = math.nan
-        return reading
+        return np.array(reading)
+
+    def _sample(self, t: float, y_true, noise: list[float], spike_draw: list[float],
+                sign_draw: list[float]) -> list[float]:
+        """A new sample: Q(y_true + a_vib sin(2π f_vib t + φ) + n), then the spikes.
+        Elementwise in Python floats, the same operations as numpy's on the pair (the
+        vibration's sin stays numpy's; a zero amplitude adds nothing, which can differ from
+        adding 0·sin only in the sign of a zero reading)."""
+        p = self.params
+        reading = [y + n for y, n in zip(np.asarray(y_true, dtype=float).tolist(), noise)]
+        if p.vibration_amplitude != 0.0:
+            vibration = p.vibration_amplitude * np.sin(2 * math.pi * p.vibration_frequency * t
+                                                        + self._phase)
+            reading = [v + w for v, w in zip(reading, vibration.tolist())]
+        if p.quantum > 0:
+            reading = [_round_half_even(v / p.quantum) * p.quantum for v in reading]
+        return [v + (-1.0 if sign < 0.5 else 1.0) * p.spike_amplitude
+                if draw < p.spike_probability else v
+                for v, draw, sign in zip(reading, spike_draw, sign_draw)]
+
+
+def _round_half_even(x: float) -> float:
+    """``np.round(x)`` for one float: nearest integer, ties to even, the sign of x kept on a
+    zero result, NaN/inf unchanged."""
+    if not math.isfinite(x):
+        return x
+    return math.copysign(float(round(x)), x)

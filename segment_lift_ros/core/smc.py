@@ -35,8 +35,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from .observers import AdaptiveFeedforward, ExtendedStateObserver
 
 
@@ -170,20 +168,21 @@ class SlidingModeController:
             self.started = True
         else:
             self.observer.update(y, u_applied)
-        z = self.observer.z
+        z0, z1, z2, z3 = self.observer.z.tolist()     # Python floats: scalar arithmetic
         m, g = self.model, self.gains
         e1 = r - y
-        e2 = dr - z[1]
-        e3 = ddr - z[2]
+        e2 = dr - z1
+        e3 = ddr - z2
         s = g.c1 * e1 + g.c2 * e2 + e3
         self.surface = s
         jerk = self.jerk.update(ddr)
-        d_hat = z[3] if self.use_disturbance else 0.0
-        u = (jerk + m.aa0 * z[0] + m.aa1 * z[1] + m.aa2 * z[2] - d_hat
+        d_hat = z3 if self.use_disturbance else 0.0
+        u = (jerk + m.aa0 * z0 + m.aa1 * z1 + m.aa2 * z2 - d_hat
              + g.c1 * e2 + g.c2 * e3 + self.reaching(s)) / m.bb0
         if self.afc is not None:
             u += self.afc.update(e1)
-        return float(np.clip(u, -self.output_limit, self.output_limit))
+        limit = self.output_limit
+        return float(min(max(u, -limit), limit))      # np.clip's order: max, then min
 
     def reaching(self, s: float) -> float:
         """−ṡ demanded by the corrected improved reaching law, in m/s³."""

@@ -56,7 +56,8 @@ class ControllerStage:
                 self.coupling.reset()
             self.demand = 0.0
             return self.demand
-        r, dr, ddr = (float(v) for v in reference)
+        r, dr, ddr = reference
+        r, dr, ddr = float(r), float(dr), float(ddr)
         if self.coupling is None or pair is None:
             self.demand = self.controller.update(float(position), float(velocity), r, dr, ddr,
                                                  self.demand)

@@ -50,6 +50,12 @@ class Verdict(enum.Enum):
         return self in (Verdict.EARLY, Verdict.BACKWARD, Verdict.AHEAD)
 
 
+# The members as module constants: an Enum member lookup on the class costs 0.15 µs, and
+# the gate judges every stamp of every stage.
+_NEW, _RELOCKED, _REPEAT, _EARLY, _BACKWARD, _AHEAD = (
+    Verdict.NEW, Verdict.RELOCKED, Verdict.REPEAT, Verdict.EARLY, Verdict.BACKWARD, Verdict.AHEAD)
+
+
 @dataclass(frozen=True)
 class StampWindow:
     """Bounds on the measurement clock (SI units)."""
@@ -88,13 +94,18 @@ class StampGate:
         """The verdict on ``stamp_ns`` given the node clock ``now_ns`` (None = no clock).
         An accepted stamp becomes the last step."""
         verdict = self._judge(stamp_ns, now_ns)
-        if verdict in (Verdict.BACKWARD, Verdict.AHEAD):
-            verdict = self._maybe_relock(stamp_ns, now_ns, verdict)
-        elif verdict is not Verdict.EARLY:
-            self._refused_run.clear()
-        if verdict.accepted:
+        if verdict is _NEW:                         # the common case first
+            if self._refused_run:
+                self._refused_run.clear()
             self.last_ns = stamp_ns
-        self.counts[verdict.value] += 1
+        else:
+            if verdict is _BACKWARD or verdict is _AHEAD:
+                verdict = self._maybe_relock(stamp_ns, now_ns, verdict)
+            elif verdict is not _EARLY:
+                self._refused_run.clear()
+            if verdict is _RELOCKED:
+                self.last_ns = stamp_ns
+        self.counts[verdict._value_] += 1
         return verdict
 
     def judge(self, stamp_ns: int, now_ns: int | None = None) -> Verdict:
@@ -106,20 +117,22 @@ class StampGate:
         return w <= 0.0 or now_ns is None or abs(stamp_ns - now_ns) <= w * 1e9
 
     def _judge(self, stamp_ns: int, now_ns: int | None) -> Verdict:
-        if not self._near_clock(stamp_ns, now_ns):
-            return Verdict.AHEAD if now_ns is None or stamp_ns > now_ns else Verdict.BACKWARD
+        window = self.window
+        if not (window.clock_window <= 0.0 or now_ns is None
+                or abs(stamp_ns - now_ns) <= window.clock_window * 1e9):   # _near_clock
+            return _AHEAD if now_ns is None or stamp_ns > now_ns else _BACKWARD
         if self.last_ns is None:
-            return Verdict.NEW
+            return _NEW
         step = stamp_ns - self.last_ns
         if step == 0:
-            return Verdict.REPEAT
+            return _REPEAT
         if step < 0:
-            return Verdict.BACKWARD
-        if step > self.window.max_ahead * 1e9:
-            return Verdict.AHEAD
-        if step < self.window.min_spacing * self.window.period * 1e9:
-            return Verdict.EARLY
-        return Verdict.NEW
+            return _BACKWARD
+        if step > window.max_ahead * 1e9:
+            return _AHEAD
+        if step < window.min_spacing * window.period * 1e9:
+            return _EARLY
+        return _NEW
 
     def _clock_went_back(self, now_ns: int | None) -> bool:
         """Whether the node clock is more than ``relock_after`` periods behind the last step
