@@ -22,10 +22,12 @@ from dataclasses import fields
 from typing import Any
 
 from . import script as script_steps
+from .adaptation import AdaptationGuard
 from .closed_loop import ClosedLoop, RunLog
 from .filtering import KalmanConfig
 from .hydraulics import Disturbances, PlantParams
 from .sensor import SensorParams
+from .stages.identifier import stage_from_parameters
 from .stages.supervisor import Event, SupervisorConfig
 
 _CONTROL_NODES = ('smc_left', 'smc_right', 'synchroniser')
@@ -53,14 +55,19 @@ def _dataclass_subset(cls, values: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if k in names}
 
 
-def build_loop(node_params: dict[str, dict[str, Any]]) -> ClosedLoop:
-    """The closed loop of the suite configured by ``node_params`` (per node name)."""
+def build_loop(node_params: dict[str, dict[str, Any]], identify: bool = False) -> ClosedLoop:
+    """The closed loop of the suite configured by ``node_params`` (per node name);
+    ``identify``: with the identifier node's stage (as the launcher starts it for a scenario
+    with ``identifier: true`` or ``--identifier``), whose models the adaptive controllers
+    take."""
     plant = flatten(node_params.get('plant', {}))
     period = float(plant.get('period', 0.01))
     filter_values = flatten(node_params.get('displacement_filter', {}))
     controls = {node: flatten(node_params.get(node, {})) for node in _CONTROL_NODES}
     shared = dict(controls['synchroniser'])
     shared['period'] = float(shared.get('period', period))
+    identifier, guards = _identification(node_params, controls, shared) if identify \
+        else (None, None)
     return ClosedLoop(PlantParams.from_dict(_section(plant, 'hydraulics')),
                       Disturbances.from_dict(_section(plant, 'disturbance')),
                       SensorParams.from_dict(_section(plant, 'sensor')),
@@ -71,15 +78,29 @@ def build_loop(node_params: dict[str, dict[str, Any]]) -> ClosedLoop:
                                     'right': controls['smc_right']},
                       period=period,
                       supervisor=SupervisorConfig.from_flat(
-                          flatten(node_params.get('lift_manager', {}))))
+                          flatten(node_params.get('lift_manager', {}))),
+                      identifier=identifier, adaptation=guards)
+
+
+def _identification(node_params: dict, controls: dict, shared: dict):
+    """The identifier stage and the controllers' adaptation guards when a controller adapts
+    (``adaptive``, on by default, and a method with a model); (None, None) otherwise."""
+    guards = {side: AdaptationGuard.from_params(controls[f'smc_{side}'])
+              for side in ('left', 'right')}
+    method = {**shared, **controls['smc_left']}.get('method', 'proposed_dz')
+    if method == 'pid' or not any(g.adaptive for g in guards.values()):
+        return None, None
+    values = flatten(node_params.get('identifier', {}))
+    values.setdefault('sample_period', float(shared['period']))
+    return stage_from_parameters(values, values), guards
 
 
 class BatchRun:
     """The suite's objects for one run; ``run()`` returns the per-step arrays."""
 
     def __init__(self, node_params: dict[str, dict[str, Any]],
-                 script: list[dict[str, Any]], duration: float) -> None:
-        self.loop = build_loop(node_params)
+                 script: list[dict[str, Any]], duration: float, identify: bool = False) -> None:
+        self.loop = build_loop(node_params, identify)
         self.period = self.loop.period
         self.duration = float(duration)
         self.pending = sorted(script, key=lambda s: float(s['at']))

@@ -7,6 +7,13 @@ the reference (None = no motion authority: FAULT, ESTOP, IDLE); each side's cont
 computes its demand; the valve stage mixes the demands with the deviation coupling (and
 dead-zone compensation); the plant integrates t_k → t_k+1 with that valve current held.
 
+With an identifier stage (``identifier``, and one ``core.adaptation.AdaptationGuard`` per
+side in ``adaptation``) the loop also does what the identifier node and the adaptive
+controllers do: each step the identifier gets the reference, the filtered position and the
+valve current of that stamp; when its check is due, every valid model is offered to the
+side's controller through the guard (the outcomes are kept in ``adaptation_log``). Without
+one, nothing of this runs.
+
 Used for batch runs, sweeps and tests (``core.batch`` drives the supervisor from a script).
 """
 from __future__ import annotations
@@ -57,10 +64,13 @@ class ClosedLoop:
                  initial_position: tuple[float, float] = (0.0, 0.0),
                  side_control: dict[str, dict] | None = None,
                  period: float | None = None,
-                 supervisor: SupervisorConfig | None = None) -> None:
+                 supervisor: SupervisorConfig | None = None,
+                 identifier=None, adaptation: dict | None = None) -> None:
         """``control`` configures both controllers and the synchroniser (core/methods.py keys);
         ``side_control`` adds per-side keys on top (as the smc_left / smc_right nodes read
-        their own params sections); ``supervisor`` configures the lift supervisor."""
+        their own params sections); ``supervisor`` configures the lift supervisor;
+        ``identifier`` (a ``stages.IdentifierStage``) and ``adaptation`` ({side:
+        ``adaptation.AdaptationGuard``}) close the online identification loop."""
         self.control = merged(control)
         self.period = float(period if period is not None else self.control['period'])
         self.period_ns = int(round(self.period * 1e9))
@@ -74,6 +84,9 @@ class ClosedLoop:
                       for side in ('left', 'right')]
         self.valve = ValveStage(self.control)
         self.k = 0
+        self.identifier = identifier
+        self.adaptation = adaptation or {}
+        self.adaptation_log: list[tuple[int, str, str, str]] = []   # (stamp, side, outcome, text)
 
     @property
     def controllers(self) -> list:
@@ -113,11 +126,31 @@ class ClosedLoop:
                                   open_loop)
         for name in ('left', 'right', 'valve'):     # the outputs the lift manager watches
             self.supervisor.output(name, stamp_ns)
+        if self.identifier is not None:
+            self._identify(stamp_ns, position, ref, open_loop is not None, current)
         if log is not None:
             self._record(log, t, state, y_meas, position, velocity, ref, current)
         self.plant.step(current, self.period)
         self.k += 1
         return current
+
+    def _identify(self, stamp_ns: int, position, ref, open_loop: bool, current) -> None:
+        """The identifier node's and the adaptive controllers' part of step k."""
+        identifier = self.identifier
+        if ref is None or open_loop:
+            identifier.reference(stamp_ns, None)
+        else:
+            identifier.reference(stamp_ns, ref[1], ref[2])
+        identifier.measurement(stamp_ns, position)
+        identifier.command(stamp_ns, current)
+        identifier.drain_problems()
+        if identifier.take_due() is None:
+            return
+        for verdict, stage in zip(identifier.check(), self.sides):
+            guard = self.adaptation.get(stage.side)
+            if verdict.valid and guard is not None:
+                outcome, text = guard.offer(stage, verdict.model)
+                self.adaptation_log.append((stamp_ns, stage.side, outcome, text))
 
     def adopt(self, gains: dict[str, dict]) -> None:
         """Take the params sections of a commissioning overlay (per node name) live, as the
@@ -133,6 +166,9 @@ class ClosedLoop:
                   if k in vars(self.filter.config)}
         if tuning:
             self.filter.configure(replace(self.filter.config, **tuning))
+        if self.identifier is not None:
+            self.identifier.set_dead_zones(gains.get('identifier', {}),
+                                           gains.get('synchroniser', {}))
 
     def _record(self, log: RunLog, t, state, y_meas, position, velocity, ref, current) -> None:
         nan = np.full(2, np.nan)
