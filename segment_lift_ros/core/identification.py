@@ -754,7 +754,7 @@ class MotionGainConfig:
     min_samples: int = 300
     min_current: float = 1.0e-4
     search_window: int = 1500
-    max_delay: int = 10
+    max_delay: int = 15
     max_order: int = 2
     speed_spread: float = 0.2
 

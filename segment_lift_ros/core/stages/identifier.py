@@ -421,7 +421,7 @@ ESTIMATOR_PARAMETERS = (
           'is formed (excitation check)', 'A', 1e-7, 0.04, read_only=True),
     Param('search_window', 1500, 'motion: samples of the structure search', '-', 20, 100_000,
           read_only=True),
-    Param('max_delay', 10, 'motion: largest input delay of the structure search', '-', 1, 50,
+    Param('max_delay', 15, 'motion: largest input delay of the structure search', '-', 1, 50,
           read_only=True),
     Param('max_order', 2, 'motion: largest velocity-model order of the structure search', '-',
           0, 4, read_only=True),
