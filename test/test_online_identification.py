@@ -72,7 +72,7 @@ def test_identification_converges_in_closed_loop_on_a_delayed_plant_and_is_adopt
     verdicts = loop.identifier.check()
     for i, verdict in enumerate(verdicts):
         assert verdict.valid, verdict.reason
-        assert verdict.direction == 'extend'
+        assert (verdict.direction, verdict.basis) == ('extend', 'one speed')
         assert verdict.gain == pytest.approx(truth[i], rel=TOLERANCE)
         # the structure is chosen from the data: some delay beyond one sample (the plant's
         # dead time of delay + lag is 4-6 samples, the filter adds its own)

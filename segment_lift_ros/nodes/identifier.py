@@ -175,6 +175,7 @@ class IdentifierNode(Node):
             return [('samples', str(est.samples)), ('steady', str(est.steady)),
                     ('dead_zone_samples', str(est.dead_zone_samples)),
                     ('direction', verdict.direction), ('velocity_gain', f'{verdict.gain:.6g}'),
+                    ('basis', verdict.basis),
                     ('delay', str(verdict.delay)), ('order', str(verdict.order))]
         st = est.state
         return [('samples', str(est.learnt_samples)), ('gated', str(st.gated)),

@@ -64,6 +64,7 @@ class SideVerdict:
     direction: str = ''               # 'extend' | 'retract' (motion)
     delay: int = 0                    # chosen input delay, samples (motion; 0 = none yet)
     order: int = -1                   # chosen velocity-model order (motion; -1 = none yet)
+    basis: str = ''                   # 'one speed' (needs the dead-zone width) | 'speeds'
 
 
 @dataclass
@@ -328,13 +329,14 @@ class IdentifierStage:
         choice = est.structure()
         delay, order = (choice.delay, choice.order) if choice is not None else (0, -1)
         direction = max(est.DIRECTIONS, key=est.count)
-        gain, why = est.gain(direction)
+        gain, basis = est.gain(direction)
         if not math.isfinite(gain):
-            return SideVerdict(name, False, why, None, math.nan, gain, direction, delay, order)
+            return SideVerdict(name, False, basis, None, math.nan, gain, direction, delay, order)
         gain /= self.flow_gain[direction][SIDE_NAMES.index(name)]
         model = self.gain_model(gain)
         valid, reason = model_is_valid(model, self.rules.sample_period, None, self.rules.limits)
-        return SideVerdict(name, valid, reason, model, math.nan, gain, direction, delay, order)
+        return SideVerdict(name, valid, reason, model, math.nan, gain, direction, delay, order,
+                           basis)
 
     def gain_model(self, gain: float) -> np.ndarray:
         """[a1, a2, a3, b1, d] of the integrator behind the valve lag with velocity gain K
