@@ -455,17 +455,23 @@ class DisplacementKalman:
     def _update(self, mask: list[bool], nu: list[float], S: list[float], r: float) -> None:
         """Measurement update (Joseph form) for the cylinders in ``mask``."""
         s = self.state
-        every = all(mask)
-        rows = slice(None) if every else np.flatnonzero(mask)
-        pick = (lambda values: values) if every else (
-            lambda values: [v for v, m in zip(values, mask) if m])
-        P = s.P[rows]
-        K = P[:, :, 0] / np.array(pick(S))[:, None]         # (k, m)
-        s.x[rows] = s.x[rows] + K * np.array(pick(nu))[:, None]
+        if all(mask):                                       # the usual step: no gathering
+            P = s.P
+            K = P[:, :, 0] / np.array(S)[:, None]           # (n, m)
+            s.x += K * np.array(nu)[:, None]
+        else:
+            rows = np.flatnonzero(mask)
+            P = s.P[rows]
+            K = P[:, :, 0] / np.array(S)[rows, None]
+            s.x[rows] = s.x[rows] + K * np.array(nu)[rows, None]
         A = self._identity(P.shape[0])                      # I - K H, H = [1, 0(, 0)]
         A[:, :, 0] -= K
         P = A @ P @ np.swapaxes(A, 1, 2) + r * K[:, :, None] * K[:, None, :]
-        s.P[rows] = 0.5 * (P + np.swapaxes(P, 1, 2))
+        P = 0.5 * (P + np.swapaxes(P, 1, 2))
+        if all(mask):
+            s.P = P
+        else:
+            s.P[rows] = P
 
     def _identity(self, k: int) -> np.ndarray:
         """A fresh (k, m, m) stack of identity matrices (m = model order)."""
