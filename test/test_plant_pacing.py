@@ -3,6 +3,8 @@ one period per elapsed slot, stamps on the slot grid, late steps and missed peri
 plant/status, the measurement published first."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -151,3 +153,42 @@ def test_realtime_plant_stamps_the_slot_grid_counts_a_late_tick_and_publishes_th
         reference.step(np.zeros(2), 0.01)
     assert np.array_equal(node.plant.state.position, reference.state.position)
     assert np.array_equal(node.plant.state.velocity, reference.state.velocity)
+
+
+@pytest.mark.ros
+def test_realtime_plant_on_its_own_timer_keeps_the_grid_through_a_stall_and_counts_the_slots(
+        realtime_plant):
+    """The real rcl timer: a 35 ms stall of the executor skips slots; every stamp stays on the
+    grid and the skipped slots are the missed periods."""
+    from sensor_msgs.msg import JointState
+
+    from segment_lift_ros import contract
+    from segment_lift_ros.nodes import _runtime
+    node = realtime_plant
+    stamps: list[int] = []
+    missed: list[int] = []                             # the plant's count as each arrived
+
+    def on_measurement(msg) -> None:
+        stamps.append(contract.stamp_to_ns(msg.header.stamp))
+        missed.append(node.pacer.missed_periods)
+    node.create_subscription(JointState, contract.PLANT_DISPLACEMENT, on_measurement,
+                             contract.LOOP_QOS)
+    executor = _runtime.make_executor()
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 0.6
+        stalled = False
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.005)
+            if not stalled and len(stamps) >= 20:
+                time.sleep(0.035)                      # the executor (and the timer) stall
+                stalled = True
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+    assert stalled and len(stamps) >= 30
+    slots = np.diff(stamps) / T_NS
+    assert np.all(np.abs(slots - np.round(slots)) < 0.01), slots   # on the grid, to 0.1 ms
+    skipped = int(np.sum(np.round(slots) - 1))
+    assert skipped >= 2                                # the stall: at least 3 slots in one tick
+    assert skipped == missed[-1] - missed[0]           # what the plant counted meanwhile
