@@ -31,6 +31,7 @@ import pytest
 import yaml
 
 from segment_lift_ros.core.closed_loop import ClosedLoop
+from segment_lift_ros.core.commissioning import design
 from segment_lift_ros.core.commissioning import (CommissioningConfig, CommissioningPlan,
                                                  CommissioningResult, analyse, design_gains,
                                                  overlay)
@@ -231,7 +232,7 @@ def _result(gain=(8.0, 5.0), width=(0.0032, 0.0040), delay=0.030, lag=0.035,
 
 
 def test_design_rule_places_bandwidths_by_the_loop_delay_and_the_model_lag():
-    gains = design_gains(_result(), 0.01)
+    gains = design_gains(_result(), 0.01, 'bandwidth')
     smc = gains['smc_left']
     # θ = D + τ + T/2 + T_s/2 = 0.12 s; ω_m = 1.6/(D + τ + T/2) = 22.9 rad/s;
     # ω_o = min(ω_m, 2/(T/2 + T_s/2)) = 22.9; ω_c = min(0.6/θ, ω_o/4) = 5 rad/s
@@ -246,14 +247,37 @@ def test_design_rule_places_bandwidths_by_the_loop_delay_and_the_model_lag():
     assert gains['identifier']['dead_zone_left'] == 0.0032   # the smaller of the directions
     assert gains['synchroniser']['sync_gain'] == pytest.approx(5.0 / (5000 * 16.0), rel=1e-3)
     # a fast sensor, no dead time: the observer bound ω_o/4 decides
-    fast = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01), 0.01)['smc_left']
+    fast = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01), 0.01,
+                        'bandwidth')['smc_left']
     assert fast['model_bandwidth'] == pytest.approx(80.0)
     assert fast['c2'] == pytest.approx(2 * 20.0)
     # a hydraulic mode seen in the data caps the model bandwidth at half of it
     capped = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01,
-                                  hydraulic={'left': (120.0, 0.9)}), 0.01)
+                                  hydraulic={'left': (120.0, 0.9)}), 0.01, 'bandwidth')
     assert capped['smc_left']['model_bandwidth'] == pytest.approx(60.0)
     assert capped['smc_right']['model_bandwidth'] == pytest.approx(80.0)
+
+
+def test_bench_rule_keeps_the_bench_law_and_takes_the_identified_model():
+    # default rule: the surface and reaching law of the bench design, the identified gain,
+    # dead zones and flow gains, the model lag of the identified plant when slower than 60 rad/s
+    assert design.DEFAULT_RULE == 'bench'
+    smc = design_gains(_result(), 0.01)['smc_left']
+    bench = design.BENCH
+    assert (smc['c1'], smc['c2'], smc['k0'], smc['k1'], smc['phi']) == (
+        bench['c1'], bench['c2'], bench['k0'], bench['k1'], bench['phi'])
+    assert smc['velocity_gain'] == 8.0 and smc['flow_gain_retract_left'] == 0.625
+    assert smc['model_bandwidth'] == pytest.approx(1.6 / 0.07, rel=1e-3)   # slower plant
+    assert smc['observer_bandwidth'] == 21.72           # the bench's, below the model lag
+    quick = design_gains(_result(delay=0.0, lag=0.005, sensor_period=0.01), 0.01)['smc_left']
+    assert quick['model_bandwidth'] == 60.0 and quick['observer_bandwidth'] == 21.72
+    # time-scaled variant: a plant with 4x the bench's dead time gets a 4x slower law
+    scaled = design_gains(_result(delay=0.03, lag=0.045, sensor_period=0.01), 0.01,
+                          'bench_scaled')['smc_left']
+    assert scaled['c2'] == pytest.approx(bench['c2'] / 4, rel=1e-3)
+    assert scaled['c1'] == pytest.approx(bench['c1'] / 16, rel=1e-3)
+    with pytest.raises(ValueError, match='unknown design rule'):
+        design_gains(_result(), 0.01, 'tuned')
 
 
 def test_design_refuses_a_result_without_a_moving_cylinder():

@@ -1,6 +1,27 @@
 """Controller, observer, synchroniser and filter parameters derived from an identified plant.
 
-The design rule (docs/design.md §5; gains per node params section, keys of
+Three rules (``RULES``; ``design_gains(..., rule=)``), all deriving the model, the valve
+inverse, the filter and the identifier from the commissioning result as below; they differ in
+the sliding surface, the reaching law and the observer:
+
+* ``bandwidth``: every gain from the identified loop delay and lag (the placement below);
+* ``bench`` (default): the bench prototype's surface and reaching law (``BENCH``: the design
+  ``segment-lift tune`` found on the bench, whose dead time is 20 ms), with the identified
+  velocity gain, dead zones and flow gains per direction, the model lag ω_m of the identified
+  plant where it is slower than the bench's 60 rad/s, ω_o = min(21.7 rad/s, ω_m, sample
+  bound), the coupling gain scaled to the identified valve gains;
+* ``bench_scaled``: the bench prototype slowed to the identified dead time (``bench_scaled``).
+
+**How the default was chosen** (``segment-lift sweep --family wide``'s plants, choose seed
+100, 14 plants, one commissioning each, the lift with each rule's gains; max over plants, mm):
+bandwidth e_ss 1.27, sync 1.22; bench_scaled diverged on 2 of 14 (its slow surface against
+a fast valve); bench e_ss 0.87, sync 0.86, final 0.11, none diverged. The pole placement of
+``bandwidth`` puts the surface poles at (s + ω_c)², a position loop of a few rad/s; the bench
+design's surface c2 ≈ 175 s⁻¹, c1/c2 ≈ 0.15 s⁻¹ is a stiff velocity loop with a slow position
+correction, which keeps the two cylinders' velocities together and tolerates a 40 ms valve
+delay through the ESO. The figures reported are those of the report seed (the sweep).
+
+The ``bandwidth`` placement (docs/design.md §5; gains per node params section, keys of
 config/segment_lift.yaml). Per cylinder i, from the commissioning result:
 
 * **Model figures.** K_i = max(K_extend, K_retract) (m/(s·A) beyond the dead zone): the ESO of
@@ -37,6 +58,9 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   reaching law's rate k1 = ω_c/2 (for |s| ≫ 1 mm/s² the law is ṡ ≈ −k1 s: a third pole at
   ω_c/2) and k0 = ω_c/2 mm/s³ with boundary layer φ = 1 mm/s² (a small switching term; with
   s = ω_c² e it acts below e ≈ 1/ω_c² mm).
+* **PID baseline** (``baselines.py``, no feed-forward): the same crossover, K_i·kp = ω_c,
+  kp = ω_c/K_i (A/m), and the PI zero two octaves below it, ki = kp·ω_c/4 (A/(m·s)), kd = 0:
+  the baseline gets the same identified model as the SMC family (``compare --commissioned``).
 * **Synchroniser** (deviation coupling): the coupling error ε = e_L − e_R closes through both
   valves at rate 1000·K0·(K_L + K_R) (K0 in A/mm); K0 is chosen for a rate of ω_c/5, below the
   position loops it couples: sync_gain = ω_c/(5000 (K_L + K_R)).
@@ -64,6 +88,14 @@ SYNC_RATIO = 5.0          # ω_c / coupling rate
 NOISE_REF = 5e-5          # m: σ of the filter's tuning table
 Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz and 10 Hz
 MIN_HYDRAULIC = 2 * math.pi * 15.0   # rad/s: a lower peak is not taken for the hydraulic mode
+RULES = ('bandwidth', 'bench', 'bench_scaled')
+DEFAULT_RULE = 'bench'
+# The bench prototype of 'bench_scaled': proposed_dz as `segment-lift tune` found it on the
+# bench (config/segment_lift.yaml, tuned on bench_loaded), whose loop dead time is
+# D + τ + T/2 = 0 + 15 + 5 ms, and whose two velocity gains sum to 2 × 8.08 m/(s·A).
+BENCH = {'dead_time': 0.020, 'c1': 26.33, 'c2': 174.6, 'k0': 28.63, 'k1': 20.1, 'phi': 2.067,
+         'observer_bandwidth': 21.72, 'model_bandwidth': 60.0, 'sync_gain': 3.925e-05,
+         'gains_sum': 16.16}
 
 
 def _pick(result: CommissioningResult, name: str, side: str) -> dict[str, float]:
@@ -103,9 +135,30 @@ def plant_figures(result: CommissioningResult, period: float) -> dict[str, dict]
     return out
 
 
-def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
+def bench_scaled(plant: dict[str, dict], period: float, hold: float,
+                 scaled: bool = True) -> tuple[dict, float]:
+    """The 'bench_scaled' rule: the bench prototype's law (``BENCH``) in time scaled by
+    λ = θ_bench / max_i θ_i (θ_i = D_i + τ_i + T/2), 0.2 ≤ λ ≤ 1; returns (law keys, λ).
+    Rates scale by λ (c2, k1), c1 by λ² (1/s²), the surface-valued φ by λ² (mm/s²) and k0 by
+    λ³ (mm/s³). The observer is not slowed with them: it must stay as fast as the model lag it
+    inverts (an ESO at 0.27 ω_m diverged), so ω_o = min(ω_o,bench, ω_m,i, 2/(T/2 + T_s/2))."""
+    T = float(period)
+    theta = max(p['delay'] + p['lag'] + 0.5 * T for p in plant.values())
+    lam = min(1.0, max(0.2, BENCH['dead_time'] / theta)) if scaled else 1.0
+    law = {'c1': BENCH['c1'] * lam ** 2, 'c2': BENCH['c2'] * lam, 'k0': BENCH['k0'] * lam ** 3,
+           'k1': BENCH['k1'] * lam, 'phi': BENCH['phi'] * lam ** 2,
+           'observer_bandwidth': min(BENCH['observer_bandwidth'], 2.0 / (0.5 * T + hold))}
+    return {k: _round(v) for k, v in law.items()}, lam
+
+
+def design_gains(result: CommissioningResult, period: float,
+                 rule: str | None = None) -> dict[str, dict]:
     """Per node params sections ('smc_left', 'smc_right', 'synchroniser',
-    'displacement_filter', 'identifier') derived by the rule of the module docstring."""
+    'displacement_filter', 'identifier') derived by the rule of the module docstring
+    (``rule``: one of ``RULES``, default ``DEFAULT_RULE``)."""
+    rule = DEFAULT_RULE if rule is None else rule
+    if rule not in RULES:
+        raise ValueError(f'unknown design rule {rule!r}; known: {RULES}')
     T = float(period)
     plant = plant_figures(result, T)
     sensor_period, _ = result.sensor_period
@@ -136,9 +189,16 @@ def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
             valve[f'flow_gain_{d}_{side}'] = _round(p['gain_by_direction'][d]
                                                     / p['velocity_gain'])
 
+    gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
+    sync_gain = omega_c / (SYNC_RATIO * 1000.0 * gains_sum)
+    law = None
+    if rule in ('bench', 'bench_scaled'):
+        law, lam = bench_scaled(plant, T, hold, scaled=rule == 'bench_scaled')
+        sync_gain = BENCH['sync_gain'] * lam * BENCH['gains_sum'] / gains_sum
+
     def controller(side: str) -> dict:
         omega_m, omega_o = model[side]
-        return {
+        section = {
             'velocity_gain': _round(plant[side]['velocity_gain']),
             'model_bandwidth': _round(omega_m),
             'model_damping': ZETA_MODEL,
@@ -149,10 +209,18 @@ def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
             'k1': _round(0.5 * omega_c),
             'phi': 1.0,
             'afc_step': 0.0,
+            'pid_kp': _round(omega_c / plant[side]['velocity_gain']),
+            'pid_ki': _round(omega_c ** 2 / (4.0 * plant[side]['velocity_gain'])),
+            'pid_kd': 0.0,
             **valve,
         }
+        section.update(law or {})
+        if law:     # the bench's model lag where the plant is not slower than the bench's
+            omega_m = min(omega_m, BENCH['model_bandwidth'])
+            section['model_bandwidth'] = _round(omega_m)
+            section['observer_bandwidth'] = _round(min(law['observer_bandwidth'], omega_m))
+        return section
 
-    gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
     filter_section = {
         'measurement_noise': _round(sigma),
         'process_noise': _round((Q_SLOW if slow else Q_FAST) * (sigma / NOISE_REF) ** 2),
@@ -164,8 +232,7 @@ def design_gains(result: CommissioningResult, period: float) -> dict[str, dict]:
     return {
         'smc_left': controller('left'),
         'smc_right': controller('right'),
-        'synchroniser': {'sync_gain': _round(omega_c / (SYNC_RATIO * 1000.0 * gains_sum)),
-                         'afc_step': 0.0, **valve},
+        'synchroniser': {'sync_gain': _round(sync_gain), 'afc_step': 0.0, **valve},
         'displacement_filter': filter_section,
         'identifier': dict(widths),
     }
