@@ -132,7 +132,8 @@ def batch_run(scenario: Scenario | str, method: str | None = None,
 
     Params: shipped ∘ scenario ∘ ``method_overlay(method, config_dir)`` (if a method is
     given) ∘ ``overrides`` ∘ ``{plant: {seed}}`` (if a seed is given). ``info``: scenario,
-    method, seed, sim_time (s), wall_time (s), sim_per_wall, refusals.
+    method, seed, sim_time (s), wall_time (s), sim_per_wall, refusals, faults (the FAULT
+    reasons), commissioned (duration s and travel m of each finished commissioning).
     """
     sc = resolve_scenario(scenario)
     layers = [method_overlay(method, config_dir) if method else None, overrides]
@@ -142,7 +143,8 @@ def batch_run(scenario: Scenario | str, method: str | None = None,
     used_method = str(params.get('synchroniser', {}).get('method', 'proposed_dz'))
     used_seed = int(params.get('plant', {}).get('seed', 0))
     started = time.perf_counter()
-    runner = BatchRun(params, sc.script, sc.duration)
+    runner = BatchRun(params, sc.script, sc.duration,
+                      identify=bool(sc.extra.get('identifier')))    # as the launcher starts it
     arrays = runner.run()
     wall = time.perf_counter() - started
     sim = float(arrays['t'][-1]) if len(arrays['t']) else 0.0
@@ -150,7 +152,11 @@ def batch_run(scenario: Scenario | str, method: str | None = None,
                                scenario=sc.name, method=used_method)
     info = {'scenario': sc.name, 'method': used_method, 'seed': used_seed, 'sim_time': sim,
             'wall_time': wall, 'sim_per_wall': sim / wall if wall > 0 else math.inf,
-            'refusals': list(runner.refusals)}
+            'refusals': list(runner.refusals),
+            'faults': [event.reason for event in runner.faults],
+            'commissioned': [{'duration': outcome.duration,
+                              'travel': [float(v) for v in outcome.travel]}
+                             for outcome in runner.commissioning]}
     return run, info
 
 
@@ -158,12 +164,12 @@ def batch_metrics(scenario: Scenario | str, method: str | None = None,
                   overrides: dict | None = None, seed: int | None = None, *,
                   config_dir: str | Path | None = None,
                   band: float = M.DEFAULT_BAND, final_window: float = M.DEFAULT_FINAL_WINDOW,
-                  eps: float = M.DEFAULT_MOVE_EPS) -> dict[str, Any]:
+                  eps: float = M.DEFAULT_MOVE_EPS, keep_run: bool = False) -> dict[str, Any]:
     """docs/design.md §6 metrics of one batch run, computed as ``segment-lift analyze`` does.
 
     Returns the dict of ``analyze.analyze_run`` (``motions``, ``summary`` worst case over
     motions, ``valve_saturation_time`` …; SI units, NaN = undefined) with the keys of
-    :func:`batch_run`'s info added.
+    :func:`batch_run`'s info added (and the RunData as ``run`` with ``keep_run``).
     """
     from segment_lift_ros.tools.analyze import analyze_run
     run, info = batch_run(scenario, method, overrides, seed, config_dir=config_dir)
@@ -173,6 +179,8 @@ def batch_metrics(scenario: Scenario | str, method: str | None = None,
         M.summarize(motions)['valve_saturation_time'] if motions
         else M.valve_saturation_time(run.t, run.u).tolist())
     result.update(info)
+    if keep_run:
+        result['run'] = run
     return result
 
 

@@ -87,16 +87,18 @@ _LIMITS = f'|e| > {DIVERGED_ERROR * 1e3:g} mm or sync > {DIVERGED_SYNC * 1e3:g} 
 # --- running ------------------------------------------------------------------------------
 
 def _batch_job(args: tuple) -> tuple:
-    name, method, short, seed, config_dir = args
+    name, method, short, seed, config_dir, overlay = args
     from segment_lift_ros.tools.batch import batch_run
-    run, info = batch_run(resolve_scenario(name, short), method, seed=seed, config_dir=config_dir)
+    run, info = batch_run(resolve_scenario(name, short), method, overlay, seed=seed,
+                          config_dir=config_dir)
     return name, method, run, info
 
 
-def _run_batch(pairs, short, seed, config_dir, jobs, log) -> dict[tuple, dict]:
+def _run_batch(pairs, short, seed, config_dir, jobs, log,
+               overlays: dict[str, dict] | None = None) -> dict[tuple, dict]:
     from segment_lift_ros.tools.analyze import analyze_run
-    jobs_args = [(s, m, short, seed, None if config_dir is None else str(config_dir))
-                 for s, m in pairs]
+    jobs_args = [(s, m, short, seed, None if config_dir is None else str(config_dir),
+                  (overlays or {}).get(s)) for s, m in pairs]
     if jobs > 1 and len(jobs_args) > 1:
         from segment_lift_ros.tools.tune import worker_pool
         with worker_pool(min(jobs, len(jobs_args))) as pool:
@@ -122,10 +124,11 @@ def _write_scenario(sc, path: Path) -> Path:
 
 
 def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process: bool,
-                  log, reanalyse: bool = False) -> dict[tuple, dict]:
+                  log, reanalyse: bool = False,
+                  overlays: dict[str, dict] | None = None) -> dict[tuple, dict]:
     from segment_lift_ros.tools.analyze import analyze_bags
     from segment_lift_ros.bagio import load_run
-    from segment_lift_ros.tools.scenario import method_overlay
+    from segment_lift_ros.tools.scenario import merge_overlays, method_overlay
     from segment_lift_ros.tools.launcher import RunConfig, run
     done: dict[tuple, dict] = {}
     for name, method in pairs:
@@ -143,7 +146,8 @@ def _run_lockstep(pairs, short, seed, config_dir, out_dir: Path, single_process:
         if bag.exists():
             shutil.rmtree(bag)
         config = RunConfig(scenario=sc, bag_dir=bag, seed=seed, single_process=single_process,
-                           overrides=method_overlay(method, config_dir),
+                           overrides=merge_overlays(method_overlay(method, config_dir),
+                                                    (overlays or {}).get(name)),
                            log_dir=None)
         started = time.monotonic()
         suite, orchestrator = run(config)
@@ -285,6 +289,7 @@ def _scenario_report(name: str, results: dict[tuple, dict], methods: Sequence[st
         targets = check_targets(rows[TARGET_METHOD], TARGETS[name])
     return {
         'rows': rows,
+        'winners': winners(rows),
         'paper': paper,
         'sync_ratios': ratios,
         'paper_sync_ratios': paper_ratios,
@@ -295,6 +300,29 @@ def _scenario_report(name: str, results: dict[tuple, dict], methods: Sequence[st
                      ('sim_time', 'wall_time', 'sim_per_wall', 'bag', 'refusals')}
                  for m in methods if (name, m) in results},
     }
+
+
+def winners(rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per figure (sync max, the worse e_ss, the worse final error; mm): the method with the
+    smallest among the runs that completed (no FAULT, no divergence), and the ratio
+    runner-up / winner (None with fewer than two such runs)."""
+    figures = {'sync_max': lambda r: r['sync_max'],
+               'e_ss': lambda r: _worse(r['e_ss']), 'final': lambda r: _worse(r['final'])}
+    out = {}
+    for key, get in figures.items():
+        ranked = sorted((get(row), method) for method, row in rows.items()
+                        if _completed(row) == 'yes' and get(row) is not None)
+        if not ranked:
+            continue
+        ratio = _ratio(ranked[1][0], ranked[0][0]) if len(ranked) > 1 else None
+        out[key] = {'method': ranked[0][1], 'value': ranked[0][0], 'runner_up':
+                    ranked[1][1] if len(ranked) > 1 else None, 'ratio': ratio}
+    return out
+
+
+def _worse(pair) -> float | None:
+    values = [v for v in pair if v is not None]
+    return max(values) if values else None
 
 
 def _f(value, digits: int = 3) -> str:
@@ -411,6 +439,12 @@ def _md_scenario(name: str, sc: dict[str, Any], target_method: str) -> list[str]
                      f'{_pair(row["settling"], 2)} | {_completed(row)} | {p_ess} | {p_sync} | '
                      f'{p_set} |')
     lines.append('')
+    if sc.get('winners'):
+        lines.append('Best: ' + '; '.join(
+            f'{key} {w["method"]} ({_f(w["value"])} mm'
+            + (f', ×{_f(w["ratio"], 2)} better than {w["runner_up"]})' if w['ratio'] else ')')
+            for key, w in sc['winners'].items()) + '.')
+        lines.append('')
     lines += _md_sync_ratios(sc)
     if sc['targets'] is not None:
         missed = [_missed(k, c, sc['rows'][target_method])
@@ -466,8 +500,11 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
                 out: str | Path = 'reports/compare', *, short: float | None = None,
                 batch: bool = False, seed: int | None = None, single_process: bool = False,
                 config_dir: str | Path | None = None, jobs: int = 2,
-                reanalyse: bool = False, log=print) -> dict[str, Any]:
-    """Run scenario × method, write OUT/report.md, report.json and plots; return the document."""
+                reanalyse: bool = False, commissioned: bool = False,
+                log=print) -> dict[str, Any]:
+    """Run scenario × method, write OUT/report.md, report.json and plots; return the document.
+    ``commissioned``: each scenario's machine is commissioned once (``tools.commissioned``)
+    and every method runs with that overlay on top of its tuned gains."""
     from segment_lift_ros.tools import plots as P
     from segment_lift_ros.tools.analyze import jsonable
     for method in methods:
@@ -479,11 +516,18 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
     out.mkdir(parents=True, exist_ok=True)
     pairs = [(s, m) for s in scenarios for m in methods]
     started = time.monotonic()
+    overlays = None
+    if commissioned:
+        from segment_lift_ros.tools.commissioned import commission_overlay
+        overlays = {}
+        for name in scenarios:
+            overlays[name] = commission_overlay(resolve_scenario(name), seed, config_dir)
+            log(f'{name}: commissioned; every method takes the same overlay')
     if batch:
-        runs = _run_batch(pairs, short, seed, config_dir, jobs, log)
+        runs = _run_batch(pairs, short, seed, config_dir, jobs, log, overlays)
     else:
         runs = _run_lockstep(pairs, short, seed, config_dir, out, single_process, log,
-                             reanalyse)
+                             reanalyse, overlays)
     plots: dict[str, list[str]] = {}
     for name in scenarios:
         data = [runs[(name, m)]['run'] for m in methods if (name, m) in runs]
@@ -497,6 +541,7 @@ def run_compare(scenarios: Sequence[str] = SCENARIOS, methods: Sequence[str] = M
     doc = build_report(results, mode='batch' if batch else 'lockstep', short=short, seed=seed,
                        methods=methods, scenarios=scenarios, plots=plots, config_dir=config_dir)
     doc['wall_time'] = time.monotonic() - started
+    doc['commissioned'] = overlays
     (out / 'report.json').write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False) + '\n')
     (out / 'report.md').write_text(render_markdown(doc))
     return doc
@@ -519,6 +564,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--jobs', type=int, default=2, help='batch: worker processes')
     p.add_argument('--reanalyse', action='store_true',
                    help='lockstep: do not run; analyse the bags already in OUT/bags')
+    p.add_argument('--commissioned', action='store_true',
+                   help='commission each scenario machine once; every method takes that overlay')
     return p
 
 
@@ -528,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
         doc = run_compare(args.scenarios, args.methods, args.out, short=args.short,
                           batch=args.batch, seed=args.seed, single_process=args.single_process,
                           config_dir=args.config_dir, jobs=args.jobs,
-                          reanalyse=args.reanalyse)
+                          reanalyse=args.reanalyse, commissioned=args.commissioned)
     except (FileNotFoundError, ValueError) as err:
         print(f'segment-lift compare: error: {err}', file=sys.stderr)
         return 1

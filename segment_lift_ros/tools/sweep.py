@@ -2,6 +2,11 @@
 
     segment-lift sweep [--draws 200] [--method proposed_dz] [--seed 0] [--out reports/sweep]
                        [--scenario bench_loaded] [--jobs 2] [--short F] [--config-dir DIR]
+    segment-lift sweep --family wide [--draws N] [--choose-seed S] [--report-seed S]
+                       [--variants shipped,reference_coupling,hold_mode]
+
+``--family wide`` is ``tools/family_sweep.py``: plants far from the nominal, each commissioned
+before its lift, rules chosen on one set of draws and reported on another.
 
 Each draw perturbs the nominal scenario (default ``bench_loaded``, its params as a lockstep
 run would use them, with the method's tuned gains) and runs it with ``tools.batch``:
@@ -309,11 +314,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help='shorten the scenario x F (tests only)')
     p.add_argument('--config-dir', type=Path, default=None,
                    help='directory holding tuned/<method>.yaml (default: the shipped config)')
+    p.add_argument('--family', choices=('narrow', 'wide'), default='narrow',
+                   help="narrow: this module's draws on --scenario; wide: tools/family_sweep.py "
+                        '(commissioning per draw, choose and report sets)')
+    from segment_lift_ros.tools.family_sweep import add_arguments
+    add_arguments(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.family == 'wide':
+        from segment_lift_ros.tools.family_sweep import main_family
+        return main_family(args)
     try:
         doc = run_sweep(args.draws, args.method, args.seed, args.scenario, jobs=args.jobs,
                         short=args.short, config_dir=args.config_dir, out=args.out)
