@@ -244,7 +244,7 @@ def test_design_rule_places_bandwidths_by_the_loop_delay_and_the_model_lag():
     assert smc['dead_zone_left'] == 0.0032                  # per direction in the valve inverse
     assert smc['dead_zone_retract_left'] == 0.0040
     assert smc['flow_gain_extend_left'] == 1.0 and smc['flow_gain_retract_left'] == 0.625
-    assert gains['identifier']['dead_zone_left'] == 0.0032   # the smaller of the directions
+    assert gains['identifier']['dead_zone_retract_left'] == 0.0040   # per direction too
     assert gains['synchroniser']['sync_gain'] == pytest.approx(5.0 / (5000 * 16.0), rel=1e-3)
     # a fast sensor, no dead time: the observer bound ω_o/4 decides
     fast = design_gains(_result(delay=0.0, lag=0.015, sensor_period=0.01), 0.01,

@@ -28,8 +28,7 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   the SMC works with b₀ ≥ b (an overestimated input gain only slows the direction with the
   smaller gain, by K_small/K_large, and the observer takes up the difference as disturbance;
   an underestimated one raises the loop gain beyond the margins designed below). Dead zone
-  w_i = min(w_extend, w_retract) for the identifier (its effective current has one width; a
-  width above the real one would cut real flow out of its data).
+  w_i = min(w_extend, w_retract) (reported; the valve inverse and the identifier take both).
 * **Valve inverse per direction** (controllers and synchroniser, ``deadzone.py``): the
   extending and retracting widths w₊, w₋ and flow gains g± = K_± / K_i, so the compensator
   delivers K_i per ampere of demand both ways (the slower direction's demand is raised, never
@@ -69,7 +68,9 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   (100 Hz) or 1e-5 (slow sensor) — the tuning table's choices, scaled so the filter's
   bandwidth (q/(σ² T_s))^{1/6} stays the tuned one for another noise; a slow sensor of unknown
   phase uses sample_detection 'change' and max_rejections 2.
-* **Identifier**: dead_zone_left/right = w, so its b1 is per ampere beyond the dead zone.
+* **Identifier**: the valve inverse's widths and flow gains per direction, so its samples
+  within the dead zone of their direction are left out and its velocity gain is per ampere
+  of demand beyond it (``core/stages/identifier.py``).
 
 The AFC stays off (afc_step 0): its phase window needs a measurement of the loop's phase at
 ω_d (``observers.py``), which this commissioning does not make.
@@ -179,7 +180,6 @@ def design_gains(result: CommissioningResult, period: float,
         model[side] = (omega_m, omega_o)
         limits += [KAPPA / theta, omega_o / OBSERVER_RATIO]
     omega_c = min(limits)
-    widths = {f'dead_zone_{side}': _round(plant[side]['dead_zone']) for side in SIDES}
     valve = {}
     for side in SIDES:
         p = plant[side]
@@ -234,7 +234,7 @@ def design_gains(result: CommissioningResult, period: float,
         'smc_right': controller('right'),
         'synchroniser': {'sync_gain': _round(sync_gain), 'afc_step': 0.0, **valve},
         'displacement_filter': filter_section,
-        'identifier': dict(widths),
+        'identifier': dict(valve),          # per direction, as the valve inverse
     }
 
 
