@@ -35,6 +35,8 @@ COMMANDS = {
               'run a scenario in one process without ROS and print its metrics'),
     'bench': ('segment_lift_ros.tools.benchmark', 'main',
               'lockstep speed and real-time latency of the suite'),
+    'bench-batch': ('segment_lift_ros.tools.bench_batch', 'main',
+                    'speed of the batch loop (sim s per wall and CPU s, us per step, profile)'),
 }
 
 
