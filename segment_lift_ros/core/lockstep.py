@@ -131,6 +131,13 @@ class LockstepPacer:
         self.last_send = 0.0              # wall time (s) the step's measurement went out
         self._pending: tuple[int, np.ndarray] | None = None
 
+    @classmethod
+    def from_values(cls, values: dict) -> 'LockstepPacer':
+        """From the plant's parameter values (:data:`PACING_PARAMETERS`)."""
+        return cls(values['period'], start_paused=values['start_paused'],
+                   paced=bool(values['pace_topic']), pace_lag=values['pace_lag'],
+                   resend_timeout=values['resend_timeout'], end_time=values['end_time'])
+
     @property
     def stamp_ns(self) -> int:
         return self.step_index * self.period_ns

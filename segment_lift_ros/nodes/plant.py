@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -53,13 +52,9 @@ class PlantNode(Node):
             self._problems) for msg_type, topic, callback in (
                 (JointState, contract.VALVE_COMMAND, self._on_command),
                 (JointTrajectory, contract.REFERENCE, self._on_reference)))
-        self.current = np.zeros(2)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.mode == 'lockstep':
-            self.pacer = LockstepPacer(
-                self.period, start_paused=values['start_paused'], paced=bool(values['pace_topic']),
-                pace_lag=values['pace_lag'], resend_timeout=values['resend_timeout'],
-                end_time=values['end_time'])
+            self.pacer = LockstepPacer.from_values(values)
             self.start_subscribers = values['start_subscribers']
             self.pub_clock = self.create_publisher(ClockMsg, contract.CLOCK, contract.CLOCK_QOS)
             if values['pace_topic']:
@@ -79,11 +74,8 @@ class PlantNode(Node):
 
     # -- live parameters (ROS has already refused read-only ones and scalars out of range) ---
     def _check_parameters(self, parameters) -> SetParametersResult:
-        try:
-            self.lift.disturbances_with({p.name: p.value for p in parameters})
-            return SetParametersResult(successful=True)
-        except ValueError as err:
-            return SetParametersResult(successful=False, reason=str(err))
+        return _runtime.configure_live(self.lift.disturbances_with,
+                                       {p.name: p.value for p in parameters})
 
     def _apply_parameters(self, parameters) -> None:
         """Applied from the next step: disturbances, lockstep timing and the command timeout."""
@@ -171,7 +163,6 @@ class PlantNode(Node):
             if self.pacer.finished and not was_finished:
                 self.get_logger().info(f'end of simulation at {self.pacer.end_time} s')
             return
-        self.current = current
         self.lift.integrate(current, self.period)
         if self.pacer.stepped():      # else published when the pace observer catches up
             self._publish_step(self.pacer.stamp_ns)
@@ -185,8 +176,7 @@ class PlantNode(Node):
         """One period per slot elapsed, the measurement stamped with its slot time."""
         tick = self.pacer.tick()
         if tick.steps:
-            self.current = self.guard.current(time.monotonic())
-            self.lift.integrate(self.current, self.period, tick.steps)
+            self.lift.integrate(self.guard.current(time.monotonic()), self.period, tick.steps)
             self._publish_step(tick.slot_ns + time.time_ns() - time.monotonic_ns())
 
     def _publish_status(self) -> None:
