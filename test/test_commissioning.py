@@ -12,8 +12,9 @@ Three deliberately different plants (start 0.25 m, a hold):
 
 The true velocity gain follows from the valve: its pressure-compensated meter-in edge passes
 Q_r·g·opening whatever the load, into the rod (lifting) chamber when extending and into the
-cap chamber when retracting, so K = Q_r g / (A I_r) per ampere of effective current
-(``core/deadzone.py``), A = A_rod lifting, A_cap lowering.
+cap chamber when retracting, so Q_r g / (A I_r) per ampere of effective current
+(``core/deadzone.py``), A = A_rod lifting, A_cap lowering, and K = Q_r g / (A I_r (1 − w/I_r))
+per ampere of valve current beyond the dead zone w (the controllers' ``velocity_gain``).
 
 Tolerances: gain 10 % (a 20 % error changes the tracking error by ~0.1 mm, measured);
 dead zone 0.25 mA (0.3 mA of over-compensation doubles the tracking error, measured);
@@ -67,8 +68,9 @@ def true_figures(params: PlantParams) -> dict:
     for i, side in enumerate(SIDES):
         for direction, area in (('extend', params.area_rod), ('retract', params.area_cap)):
             gain = getattr(params, f'valve_gain_{direction}')[i]
+            beyond = 1.0 - params.dead_zones(direction)[i]   # per ampere beyond the dead zone
             out[side, direction] = (
-                params.rated_flow[i] * gain / (area * params.rated_current),
+                params.rated_flow[i] * gain / (area * params.rated_current * beyond),
                 params.dead_zones(direction)[i] * params.rated_current,
                 params.valve_delay[i], params.spool_tau[i])
     return out

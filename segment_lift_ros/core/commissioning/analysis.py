@@ -18,8 +18,12 @@ fresh readings (the plant's own valve model, ``core/hydraulics.py``, reduced to 
     ẏ = K_d · u_eff                                           (K_d = velocity gain, m/(s·A))
     y(t_k) = y_0,j + K_d ∫ u_eff dt                           (one y_0 per stimulus window j)
 
-u_eff is the project's effective current (``core/deadzone.py``), so K is the ``velocity_gain``
-that ``core.methods`` expects: m/s per ampere of valve current beyond the dead zone. K and w
+u_eff is the project's effective current (``core/deadzone.py``), and K_d per ampere of it.
+The reported velocity gain is K_d/(1 − w_d/I_r), per ampere of valve current *beyond* the dead
+zone (u_eff grows by 1/(1 − w_d/I_r) per ampere beyond it): the ``velocity_gain`` that
+``core.methods`` expects (its demand reaches the valve as u(1 − w/I_r) beyond the dead zone,
+``methods.demand_gain_factor``). Reporting K_d itself left the controllers' model 8 % low on
+the bench (8.08 against 8.78 m/(s·A)) and doubled the final error after commissioning. K and w
 are per direction; D and τ belong to the valve's spool drive, which moves it both ways, and
 are fitted jointly over both directions (each weighted by its own residual deviation, so a
 direction that judders, e.g. lowering on the balance valve, does not pull them); they are
@@ -414,7 +418,9 @@ def fit_cylinder(t, current, position, fresh, config, sigma) -> dict:
     q_delay = quality(se['delay'], TOLERANCE['delay'], a_valve)
     q_lag = quality(se['lag'], TOLERANCE['lag'], a_valve)
     for j, (g, r) in enumerate(zip(groups, _split(residual, groups))):
-        gain, w = float(coefs[j][0]), float(best.x[j])
+        w = float(best.x[j])
+        beyond = 1.0 / (1.0 - min(w / config.rated_current, 0.999))   # per ampere beyond w
+        gain = float(coefs[j][0]) * beyond
         q_w = quality(se['dead_zone'][j], TOLERANCE['dead_zone'], adequacy[j])
         if g.onsets and w > min(g.onsets) + 1e-4:
             q_w /= 3.0                    # motion began below the fitted dead zone
@@ -423,7 +429,7 @@ def fit_cylinder(t, current, position, fresh, config, sigma) -> dict:
             chunks.append(r[k:k + int(m.sum())])
             k += int(m.sum())
         out[g.name] = {
-            'velocity_gain': (gain, quality(se['velocity_gain'][j],
+            'velocity_gain': (gain, quality(se['velocity_gain'][j] * beyond,
                                             TOLERANCE['velocity_gain'] * abs(gain),
                                             adequacy[j])),
             'dead_zone': (w, q_w),

@@ -93,10 +93,11 @@ RULES = ('bandwidth', 'bench', 'bench_scaled')
 DEFAULT_RULE = 'bench'
 # The bench prototype of 'bench_scaled': proposed_dz as `segment-lift tune` found it on the
 # bench (config/segment_lift.yaml, tuned on bench_loaded), whose loop dead time is
-# D + τ + T/2 = 0 + 15 + 5 ms, and whose two velocity gains sum to 2 × 8.08 m/(s·A).
+# D + τ + T/2 = 0 + 15 + 5 ms, and whose two velocity gains (per ampere beyond the dead zone)
+# sum to 2 × 8.78 m/(s·A).
 BENCH = {'dead_time': 0.020, 'c1': 26.33, 'c2': 174.6, 'k0': 28.63, 'k1': 20.1, 'phi': 2.067,
          'observer_bandwidth': 21.72, 'model_bandwidth': 60.0, 'sync_gain': 3.925e-05,
-         'gains_sum': 16.16}
+         'gains_sum': 17.56}
 
 
 def _pick(result: CommissioningResult, name: str, side: str) -> dict[str, float]:
