@@ -4,8 +4,8 @@ Bounds of the issue: over a 30 s hold after in-position, at most 1 sign change o
 current per second per valve, and a drift (max − min of the true position) of at most
 0.05 mm. "In position" is taken as both cylinders' true |r − y| ≤ 0.025 mm (half the drift
 bound) for 1 s after the reference has come to rest; it must come within 8 s. The hold mode
-of the dead-zone compensation (``core/deadzone.py``) is off by default (it costs final
-accuracy after short holds, see there): these runs switch it on with h = 0.2 mA.
+of the dead-zone compensation (``core/deadzone.py``, h = 0.2 mA) is the shipped default: these
+runs use the shipped parameters; the smooth hold (h = 0) is the comparison.
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ HOLD = 30.0           # s
 TOLERANCE = 2.5e-5    # m, in position: |r − y| within this ...
 DWELL = 1.0           # s ... for this long
 W = 0.0032            # A, the valve's dead zone (8 % of 40 mA) = the compensated width
-HOLD_MODE = {'all_controllers': {'dead_zone_hold_hysteresis': 2e-4}}
+SMOOTH_HOLD = {'all_controllers': {'dead_zone_hold_hysteresis': 0.0}}
 
 
 def sign_changes(u: np.ndarray) -> int:
@@ -58,11 +58,13 @@ def test_hold_after_the_loaded_lift_neither_chatters_the_valves_nor_drifts(seed)
     end = 21.3 + 8.0 + HOLD
     sc = dataclasses.replace(sc, duration=end, script=[
         s for s in sc.script if s['action'] != 'end'] + [{'at': end, 'action': 'end'}])
-    run, _ = batch_run(sc, method='proposed_dz', overrides=HOLD_MODE, seed=seed)
+    run, _ = batch_run(sc, method='proposed_dz', seed=seed)
     moving = np.any(run.r_dot != 0, axis=1) & np.all(np.isfinite(run.r_dot), axis=1)
     settle, changes, drift = hold_figures(run, run.t[np.flatnonzero(moving)[-1] + 1])
     assert settle <= 8.0
-    assert changes <= 1.0                 # shipped before: 10–11 reversals/s
+    assert changes <= 1.0
+    smooth, _ = batch_run(sc, method='proposed_dz', overrides=SMOOTH_HOLD, seed=seed)
+    assert hold_figures(smooth, run.t[np.flatnonzero(moving)[-1] + 1])[1] > 5.0   # 10–11/s
     assert drift <= 5e-5                  # measured 0.041 / 0.038 mm (before 0.041 / 0.044)
 
 
@@ -70,7 +72,7 @@ def test_loaded_hold_from_enable_neither_chatters_nor_drifts():
     # scenario 'hold': the same segment held at 50 mm from enable
     sc = resolve_scenario('hold')
     sc = dataclasses.replace(sc, duration=40.0, script=[{'at': 40.0, 'action': 'end'}])
-    run, _ = batch_run(sc, method='proposed_dz', overrides=HOLD_MODE, seed=1)
+    run, _ = batch_run(sc, method='proposed_dz', seed=1)
     settle, changes, drift = hold_figures(run, run.t[np.flatnonzero(run.enabled)[0]])
     assert settle <= 8.0
     assert changes <= 1.0

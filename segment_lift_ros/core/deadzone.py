@@ -24,7 +24,8 @@ a real reversal; the price is that a reversal smaller than h is not delivered (h
 reference is at rest (a hold), where a demand that dithers around zero would otherwise
 chatter the coil, and keeps the smooth inverse (no undelivered reversals) during motion.
 
-**The hold mode** (``hold_hysteresis`` > 0; off by default, see the cost below). On the
+**The hold mode** (``hold_hysteresis`` > 0; the controllers' default 0.2 mA,
+``methods.DEFAULTS``, chosen on the wide plant family's choose set, see the cost below). On the
 loaded bench the tuned SMC's demand at rest is the lift current that replaces the leakage
 (≈ 10–20 µA; with the valve closed the load sags ≈ 0.07 mm/s) plus ≈ 19 µA rms of noise,
 53 % of it at 2–5 Hz (the closed loop's own band: the ESO at ω_o ≈ 22 rad/s and the

@@ -64,9 +64,10 @@ DEFAULTS: dict[str, Any] = {
     'dead_zone_retract_left': -1.0, 'dead_zone_retract_right': -1.0,
     'flow_gain_extend_left': 1.0, 'flow_gain_extend_right': 1.0,
     'flow_gain_retract_left': 1.0, 'flow_gain_retract_right': 1.0,
-    # hold mode, off (0 A): deadzone.py says what dead_zone_hold_hysteresis = 0.2 mA does
+    # hold mode, on (0.2 mA; 0 = off): deadzone.py says what it does and costs; chosen by the
+    # wide plant family's choose set (tools/family_sweep.py, docs/results.md §8)
     # (no coil reversals at rest) and costs (final error after short holds)
-    'dead_zone_hysteresis': 0.0, 'dead_zone_hold_hysteresis': 0.0, 'dead_zone_hold_side': 1.0,
+    'dead_zone_hysteresis': 0.0, 'dead_zone_hold_hysteresis': 2.0e-4, 'dead_zone_hold_side': 1.0,
     'dead_zone_hold_band': 1.0e-4, 'dead_zone_hold_dwell': 1.5,
     # identification excitation added to the valve demand (synchroniser; 0 A = off)
     'excitation_amplitude': 0.0, 'excitation_bit_period': 0.05, 'excitation_start': 0.0,

@@ -22,7 +22,7 @@ sensor_rate                 100 Hz or 10 Hz (sample-and-hold), even odds
 ==========================  ==================================================================
 
 **Choose on one set, report on another.** A rule (``VARIANTS``: where the deviation coupling
-acts, the hold mode of the valve inverse) is chosen on the draws of ``choose_seed`` by the
+acts, the hold mode of the valve inverse on or off) is chosen on the draws of ``choose_seed`` by the
 score max over targets of p95/limit (lower is better; a FAULT or divergence counts as a
 missed target), and every variant is then reported on the fresh draws of ``report_seed``, so
 the reported figures of the chosen variant were not used to choose it.
@@ -77,7 +77,7 @@ TARGETS = {100: {'e_ss_mm': 0.5, 'sync_max_mm': 0.5, 'final_mm': 0.1},
 VARIANTS: dict[str, dict[str, Any]] = {
     'shipped': {},
     'reference_coupling': {'sync_mode': 'reference'},
-    'hold_mode': {'dead_zone_hold_hysteresis': 2.0e-4},
+    'smooth_hold': {'dead_zone_hold_hysteresis': 0.0},     # the hold mode off
 }
 _DEAD_ZONE_BASE = 0.15             # the plant's dead_zone; the factors give each direction
 

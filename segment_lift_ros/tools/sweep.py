@@ -3,7 +3,7 @@
     segment-lift sweep [--draws 200] [--method proposed_dz] [--seed 0] [--out reports/sweep]
                        [--scenario bench_loaded] [--jobs 2] [--short F] [--config-dir DIR]
     segment-lift sweep --family wide [--draws N] [--choose-seed S] [--report-seed S]
-                       [--variants shipped,reference_coupling,hold_mode]
+                       [--variants shipped,reference_coupling,smooth_hold]
 
 ``--family wide`` is ``tools/family_sweep.py``: plants far from the nominal, each commissioned
 before its lift, rules chosen on one set of draws and reported on another.
