@@ -17,21 +17,22 @@ re-initialisations, and the last problem.
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from segment_lift_ros import contract
-from segment_lift_ros.core.filtering import KalmanConfig, Outcome
 from segment_lift_ros.core.stages.filter import (FILTER_PARAMETERS, PERIOD, RANGE_PARAMETERS,
-                                                STATUS_PERIOD, FilterStage)
+                                                STATUS_PERIOD, FilterStage, filter_settings,
+                                                status_content)
 from segment_lift_ros.core.stages.stamps import GATE_PARAMETERS, window_from
 from segment_lift_ros.nodes import _runtime
+from segment_lift_ros.nodes._diagnostics import status_array
 
 NODE_NAME = 'displacement_filter'
 
-_FILTER_NAMES = frozenset(p.name for p in FILTER_PARAMETERS)
+_LIVE_NAMES = tuple(p.name for p in FILTER_PARAMETERS + RANGE_PARAMETERS)
 
 
 class DisplacementFilterNode(Node):
@@ -39,12 +40,11 @@ class DisplacementFilterNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        values = _runtime.declare_table(self, FILTER_PARAMETERS)
+        values = _runtime.declare_table(self, FILTER_PARAMETERS + RANGE_PARAMETERS)
         fixed = _runtime.declare_table(self, (STATUS_PERIOD, PERIOD) + GATE_PARAMETERS)
-        limits = _runtime.declare_table(self, RANGE_PARAMETERS)
-        self.stage = FilterStage(KalmanConfig(**values), window_from(fixed, fixed['period']),
-                                 (limits['position_min'], limits['position_max']),
-                                 limits['max_invalid'])
+        settings = filter_settings(values)
+        self.stage = FilterStage(settings.config, window_from(fixed, fixed['period']),
+                                 settings.position_range, settings.max_invalid)
         self._problems = _runtime.ProblemLog(self, hint=f'counts on {contract.FILTER_STATUS}')
         self._counts = dict(messages=0, published=0, invalid_messages=0, dropped_messages=0)
         self._reported: dict[str, int] = {}
@@ -64,32 +64,21 @@ class DisplacementFilterNode(Node):
 
     # --- parameters ----------------------------------------------------------------------
 
-    def _config_with(self, parameters) -> KalmanConfig:
-        values = {p.name: self.get_parameter(p.name).value for p in FILTER_PARAMETERS}
+    def _values_with(self, parameters) -> dict:
+        values = {n: self.get_parameter(n).value for n in _LIVE_NAMES}
         values.update({p.name: p.value for p in parameters if p.name in values})
-        return KalmanConfig(**values)
+        return values
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         try:
-            self._config_with(parameters)
-            low, high = self._range_with(parameters)
-            if not low < high:
-                raise ValueError(f'position_min {low} must be below position_max {high}')
+            filter_settings(self._values_with(parameters))
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _range_with(self, parameters) -> tuple[float, float]:
-        values = {p.name: p.value for p in parameters}
-        return tuple(float(values.get(n, self.get_parameter(n).value))
-                     for n in ('position_min', 'position_max'))
-
     def _apply_parameters(self, parameters) -> None:
-        if any(p.name in _FILTER_NAMES for p in parameters):
-            self.stage.configure(self._config_with([]))
+        if self.stage.apply(filter_settings(self._values_with([]))):
             self.get_logger().info(f'filter reconfigured: {self.stage.config}')
-        self.stage.position_range = self._range_with([])
-        self.stage.max_invalid = int(self.get_parameter('max_invalid').value)
 
     # --- the loop ------------------------------------------------------------------------
 
@@ -145,45 +134,16 @@ class DisplacementFilterNode(Node):
     @property
     def counts(self) -> dict[str, int]:
         """Totals since start: messages, published, accepted, rejected, invalid, ..."""
-        totals = dict(self._counts, repeated_stamps=self.stage.repeated_stamps,
-                      time_resets=self.stage.time_resets,
-                      refused_stamps=self.stage.gate.refused_total)
-        totals.update({k: int(v.sum()) for k, v in self.stage.per_cylinder.items()})
-        return totals
+        return self.stage.counts(self._counts)
 
     def publish_status(self) -> None:
         totals = self.counts
-        new = {k: v - self._reported.get(k, 0) for k, v in totals.items()}
+        level, message, values = status_content(self.stage, totals, self._reported,
+                                                self._problems.last, contract.JOINT_NAMES)
         self._reported = totals
-        trouble = [f'{new[k]} {label}' for k, label in (
-            ('rejected', 'rejected spikes'), ('invalid', 'invalid samples'),
-            ('invalid_messages', 'malformed messages'), ('reinitialised', 're-initialisations'),
-            ('dropped_messages', 'dropped messages'), ('time_resets', 'time resets'),
-            ('refused_stamps', 'refused stamps'))
-            if new[k] > 0]
-        dropout = bool(np.any(self.stage.last_outcome == Outcome.INVALID))
-        status = DiagnosticStatus(name=self.get_fully_qualified_name(),
-                                  hardware_id='segment_lift')
-        if trouble or dropout:
-            status.level = DiagnosticStatus.WARN
-            status.message = ('since last status: ' + ', '.join(trouble) if trouble
-                              else 'sensor dropout')
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = 'ok' if totals['messages'] else 'waiting for measurements'
-        values = [(k, str(v)) for k, v in totals.items()]
-        for name, array in self.stage.per_cylinder.items():
-            values += [(f'{name}_{joint}', str(int(n)))
-                       for joint, n in zip(contract.JOINT_NAMES, array)]
-        f = self.stage.kalman
-        values += [(f'position_{j}', f'{p:.6f}') for j, p in zip(contract.JOINT_NAMES, f.position)]
-        values += [(f'velocity_{j}', f'{v:.6f}') for j, v in zip(contract.JOINT_NAMES, f.velocity)]
-        values += [('position_std', ' '.join(f'{s:.3g}' for s in f.position_std)),
-                   ('last_problem', self._problems.last)]
-        status.values = [KeyValue(key=k, value=v) for k, v in values]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._status_pub.publish(array)
+        self._status_pub.publish(status_array(self.get_fully_qualified_name(), 'segment_lift',
+                                              level, message, values,
+                                              self.get_clock().now().to_msg()))
 
 
 def main(args=None) -> int:

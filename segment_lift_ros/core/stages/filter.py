@@ -14,6 +14,7 @@ drifts. One output per accepted or repeated stamp, none for a refused one.
 from __future__ import annotations
 
 import math
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -107,6 +108,23 @@ class FilterStage:
         problems, self.problems = self.problems, []
         return problems
 
+    def apply(self, settings: FilterSettings) -> bool:
+        """Take validated ``settings`` from the next step; True when the tuning changed."""
+        self.position_range = settings.position_range
+        self.max_invalid = settings.max_invalid
+        if settings.config == self.config:
+            return False
+        self.configure(settings.config)
+        return True
+
+    def counts(self, node_counts: dict[str, int]) -> dict[str, int]:
+        """Totals since start: the node's message counts, then the stage's stamp and
+        per-outcome tallies (summed over both cylinders)."""
+        totals = dict(node_counts, repeated_stamps=self.repeated_stamps,
+                      time_resets=self.time_resets, refused_stamps=self.gate.refused_total)
+        totals.update({k: int(v.sum()) for k, v in self.per_cylinder.items()})
+        return totals
+
     def _count(self, outcome: list[int]) -> None:
         """Tally this step's ``Outcome`` codes (one per cylinder) and note spikes and
         re-initialisations."""
@@ -171,3 +189,59 @@ RANGE_PARAMETERS = (
 )
 PERIOD = Param('period', 0.01, 'measurement period of plant/displacement (the stamp gate\'s '
                'step)', 's', 1e-4, 1.0, read_only=True)
+
+
+class FilterSettings(NamedTuple):
+    """The validated live settings of the filter node: tuning, stroke (m), lost-sensor run."""
+
+    config: KalmanConfig
+    position_range: tuple[float, float]
+    max_invalid: int
+
+
+_SETTING_NAMES = tuple(p.name for p in FILTER_PARAMETERS + RANGE_PARAMETERS)
+
+
+def filter_settings(values: Mapping[str, Any]) -> FilterSettings:
+    """The settings of parameter ``values`` (every name of FILTER_PARAMETERS and
+    RANGE_PARAMETERS); ValueError (or TypeError) naming what is wrong."""
+    missing = [n for n in _SETTING_NAMES if n not in values]
+    if missing:
+        raise ValueError(f'missing filter parameters {missing}')
+    config = KalmanConfig(**{p.name: values[p.name] for p in FILTER_PARAMETERS})
+    low, high = float(values['position_min']), float(values['position_max'])
+    if not low < high:
+        raise ValueError(f'position_min {low} must be below position_max {high}')
+    return FilterSettings(config, (low, high), int(values['max_invalid']))
+
+
+# Status lines: the count that warns when it grew since the last status, and its label.
+_TROUBLE = (('rejected', 'rejected spikes'), ('invalid', 'invalid samples'),
+            ('invalid_messages', 'malformed messages'), ('reinitialised', 're-initialisations'),
+            ('dropped_messages', 'dropped messages'), ('time_resets', 'time resets'),
+            ('refused_stamps', 'refused stamps'))
+
+
+def status_content(stage: FilterStage, totals: Mapping[str, int],
+                   previous: Mapping[str, int], last_problem: str,
+                   joints: tuple[str, str]) -> tuple[int, str, dict[str, str]]:
+    """(level 0 OK / 1 WARN, message, key -> value) of the filter status: WARN when a
+    trouble count grew since ``previous`` totals or a cylinder's last sample was unusable;
+    the totals, per-cylinder tallies, estimate (m, m/s), position σ (m) and last problem."""
+    grown = {k: totals.get(k, 0) - previous.get(k, 0) for k, _ in _TROUBLE}
+    trouble = [f'{grown[k]} {label}' for k, label in _TROUBLE if grown[k] > 0]
+    dropout = bool(np.any(stage.last_outcome == Outcome.INVALID))
+    if trouble or dropout:
+        level = 1
+        message = 'since last status: ' + ', '.join(trouble) if trouble else 'sensor dropout'
+    else:
+        level, message = 0, 'ok' if totals['messages'] else 'waiting for measurements'
+    values = {k: str(v) for k, v in totals.items()}
+    for name, array in stage.per_cylinder.items():
+        values.update({f'{name}_{joint}': str(int(n)) for joint, n in zip(joints, array)})
+    f = stage.kalman
+    values.update({f'position_{j}': f'{p:.6f}' for j, p in zip(joints, f.position)})
+    values.update({f'velocity_{j}': f'{v:.6f}' for j, v in zip(joints, f.velocity)})
+    values['position_std'] = ' '.join(f'{s:.3g}' for s in f.position_std)
+    values['last_problem'] = last_problem
+    return level, message, values
