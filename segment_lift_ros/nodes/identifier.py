@@ -1,21 +1,17 @@
 """``identifier``: online identification of model (7) per cylinder (docs/design.md §5.2).
 
 Adapter of :class:`core.stages.identifier.IdentifierStage`. Subscribes
-``filtered/displacement`` (position), ``valve_command`` (effort = valve current in A,
-header stamp = the measurement it answers) and ``reference`` (the instrument of method
-``motion``); the stage pairs them by stamp and steps one estimator (``core.identification``)
-per side. Every ``publish_period`` of measurement time
-each side is validated and, only if it passes, ``<side>/model`` = [a1, a2, a3, b1, d] is
-published with LATCHED_QOS so a controller that starts late still gets the last good model.
-``identification/status`` reports per side: innovation RMS, σ̂², trace P, excitation, fit,
-valid flag and reason. The estimator settings are fixed at start; the publishing rules apply
-live.
+``filtered/displacement`` (position), ``valve_command`` (effort = valve current in A, stamp =
+the measurement it answers) and ``reference`` (the instrument of method ``motion``); the stage
+pairs them by stamp and steps one estimator per side. Every ``publish_period`` of measurement
+time each side is validated and, only if it passes, ``<side>/model`` = [a1, a2, a3, b1, d] is
+published latched, so a controller that starts late still gets the last good model.
+``identification/status`` reports per side the estimator's figures, valid flag and reason.
+Estimator settings are fixed at start; dead zones, flow gains and publishing rules apply live.
 """
 from __future__ import annotations
 
-import math
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -23,15 +19,12 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from segment_lift_ros import contract
-from segment_lift_ros.core.identification import METHODS
 from segment_lift_ros.core.stages.identifier import (ESTIMATOR_PARAMETERS, LIVE_KEYS, MOTION,
-                                                    PUBLISH_PARAMETERS, PublishRules,
-                                                    live_values, publish_rules,
-                                                    stage_from_parameters)
-from segment_lift_ros.nodes import _runtime
+                                                    PUBLISH_PARAMETERS, live_settings,
+                                                    side_status, stage_from_parameters)
+from segment_lift_ros.nodes import _diagnostics, _runtime
 
 NODE_NAME = 'identifier'
-
 
 
 class IdentifierNode(Node):
@@ -41,13 +34,8 @@ class IdentifierNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         est = _runtime.declare_table(self, ESTIMATOR_PARAMETERS)
         self._values = _runtime.declare_table(self, PUBLISH_PARAMETERS)
-        if est['method'] not in METHODS + (MOTION,):
-            raise ValueError(f"method must be one of {METHODS + (MOTION,)}, got "
-                             f"{est['method']!r}")
         self.stage = stage_from_parameters(est, self._values)
         self._live = {k: est[k] for k in LIVE_KEYS}
-        self.structure = self.stage.structure
-        self.config = self.stage.config
         self.method = est['method']
         self._problems = _runtime.ProblemLog(
             self, hint=f'see {contract.IDENTIFICATION_STATUS}')
@@ -65,35 +53,25 @@ class IdentifierNode(Node):
                                       self._on_reference, contract.LOOP_QOS,
                                       contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        c = self.stage.config
         what = (f'velocity gain (reference as instrument, dead zones '
                 f'{self.stage.dead_zone.tolist()} / {self.stage.retract_dead_zone.tolist()} A)'
-                if self.method == MOTION else
-                f'{self.structure} λ={self.config.forgetting_factor}')
+                if self.method == MOTION else f'{c.structure} λ={c.forgetting_factor}')
         self.get_logger().info(f'identifying {self.method} {what} on '
                                f'{contract.FILTERED_DISPLACEMENT} + {contract.VALVE_COMMAND}')
 
-    @staticmethod
-    def _rules(v: dict) -> PublishRules:
-        return publish_rules(v)
-
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        live = {p.name: p.value for p in parameters if p.name in LIVE_KEYS}
-        if live:                         # dead zones and flow gains (commissioning), live
-            try:
-                if not all(math.isfinite(float(v)) for v in live.values()):
-                    raise ValueError('dead zones and flow gains must be finite')
-                self.stage.set_dead_zones(live_values({**self._live, **live}))
-            except (TypeError, ValueError) as err:
-                return SetParametersResult(successful=False, reason=str(err))
-            self._live.update(live)
-        values = dict(self._values)
-        values.update({p.name: p.value for p in parameters if p.name in values})
+        """Dead zones, flow gains (commissioning) and publishing rules apply live."""
+        changed = {p.name: p.value for p in parameters}
+        live = {k: v for k, v in changed.items() if k in LIVE_KEYS}
+        values = {**self._values, **{k: v for k, v in changed.items() if k in self._values}}
         try:
-            if any(isinstance(v, float) and not math.isfinite(v) for v in values.values()):
-                raise ValueError('publishing parameters must be finite')
-            rules = self._rules(values)
+            dead_zones, rules = live_settings({**self._live, **live}, values)
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
+        if live:
+            self.stage.set_dead_zones(dead_zones)
+            self._live.update(live)
         self._values = values
         self.stage.set_rules(rules)
         return SetParametersResult(successful=True)
@@ -148,41 +126,14 @@ class IdentifierNode(Node):
         for verdict in self.stage.check():
             if verdict.valid:
                 self._model_pubs[verdict.side].publish(contract.make_model(verdict.model))
-            statuses.append(self._status(verdict))
-        array = DiagnosticArray(status=statuses)
-        array.header.stamp = (contract.ns_to_stamp(stamp_ns) if stamp_ns is not None
-                              else self.get_clock().now().to_msg())
-        self._status_pub.publish(array)
-
-    def _status(self, verdict) -> DiagnosticStatus:
-        side = self.stage.sides[verdict.side]
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}/{verdict.side}',
-                                  hardware_id='segment_lift')
-        status.level = DiagnosticStatus.OK if verdict.valid else DiagnosticStatus.WARN
-        status.message = 'model published' if verdict.valid else verdict.reason
-        values = [('method', self.method), ('valid', str(verdict.valid).lower()),
-                  ('reason', verdict.reason), ('published', str(side.published))]
-        values += self._estimator_values(side.estimator, verdict)
-        if verdict.model is not None:
-            values += [(k, f'{v:.9g}') for k, v in zip(contract.MODEL_FIELDS, verdict.model)]
-        values += [(k, str(v)) for k, v in self.counts.items()]
-        values.append(('last_problem', self._problems.last))
-        status.values = [KeyValue(key=k, value=v) for k, v in values]
-        return status
-
-    def _estimator_values(self, est, verdict) -> list[tuple[str, str]]:
-        if self.method == MOTION:
-            return [('samples', str(est.samples)), ('steady', str(est.steady)),
-                    ('dead_zone_samples', str(est.dead_zone_samples)),
-                    ('direction', verdict.direction), ('velocity_gain', f'{verdict.gain:.6g}'),
-                    ('basis', verdict.basis),
-                    ('delay', str(verdict.delay)), ('order', str(verdict.order))]
-        st = est.state
-        return [('samples', str(est.learnt_samples)), ('gated', str(st.gated)),
-                ('outliers', str(st.outliers)), ('p_resets', str(st.p_resets)),
-                ('innovation_rms', f'{math.sqrt(st.innovation_ms):.6g}'),
-                ('sigma2', f'{est.sigma2:.6g}'), ('trace_p', f'{est.trace_p:.6g}'),
-                ('excitation', f'{est.excitation():.6g}'), ('fit', f'{verdict.fit:.4f}')]
+            level, message, values = side_status(self.stage, verdict, self.counts,
+                                                 self._problems.last)
+            statuses.append(_diagnostics.status(
+                f'{self.get_fully_qualified_name()}/{verdict.side}', 'segment_lift', level,
+                message, values))
+        stamp = (contract.ns_to_stamp(stamp_ns) if stamp_ns is not None
+                 else self.get_clock().now().to_msg())
+        self._status_pub.publish(_diagnostics.array_of(statuses, stamp))
 
     @property
     def counts(self) -> dict[str, int]:

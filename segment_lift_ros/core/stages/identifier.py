@@ -30,11 +30,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..identification import (ArxStructure, EstimatorConfig, MotionGainConfig,
+from ..identification import (METHODS, ArxStructure, EstimatorConfig, MotionGainConfig,
                               MotionGainEstimator, effective_current, make_estimator,
                               simulation_fit)
 from ..model_conversion import (ContinuousModel, ValidityLimits, continuous_to_discrete,
                                 model_is_valid)
+from ...names import MODEL_FIELDS
 from ...parameters import Param
 
 SIDE_NAMES: tuple[str, str] = ('left', 'right')
@@ -440,6 +441,9 @@ def stage_from_parameters(est: dict, publish: dict) -> IdentifierStage:
     and PUBLISH_PARAMETERS, by name; missing ones take their defaults)."""
     values = {p.name: p.default for p in ESTIMATOR_PARAMETERS + PUBLISH_PARAMETERS}
     values.update({k: v for k, v in {**est, **publish}.items() if k in values})
+    if values['method'] not in METHODS + (MOTION,):
+        raise ValueError(f"method must be one of {METHODS + (MOTION,)}, got "
+                         f"{values['method']!r}")
     structure = ArxStructure(na=int(values['na']), nb=int(values['nb']),
                              delay=int(values['delay']), estimate_d=bool(values['estimate_d']))
     config = EstimatorConfig(
@@ -508,3 +512,45 @@ PUBLISH_PARAMETERS = (
     Param('min_damping', 0.0, 'smallest damping ratio of a complex pole pair of the '
           'continuous model to publish; 0 = no limit', '-', 0.0, 1.0),
 )
+
+
+def live_settings(live: dict, publish: dict) -> tuple[dict, PublishRules]:
+    """The dead zones / flow gains (``live_values`` of ``live``, LIVE_KEYS by name, A and -)
+    and the publishing rules (``publish``, PUBLISH_PARAMETERS by name) of a live parameter
+    set; ValueError when a value is not finite (or the rules cannot be built)."""
+    if not all(math.isfinite(float(v)) for v in live.values()):
+        raise ValueError('dead zones and flow gains must be finite')
+    if any(isinstance(v, float) and not math.isfinite(v) for v in publish.values()):
+        raise ValueError('publishing parameters must be finite')
+    return live_values(live), publish_rules(publish)
+
+
+def side_status(stage: IdentifierStage, verdict: SideVerdict, counts: dict[str, int],
+                last_problem: str) -> tuple[int, str, dict[str, str]]:
+    """(level 0 OK / 1 WARN, message, key -> value) of one side's status after a check:
+    method, validity and reason, models published, the estimator's figures, the model
+    [a1, a2, a3, b1, d], the ``counts`` and the last problem."""
+    side = stage.sides[verdict.side]
+    values = {'method': stage.method, 'valid': str(verdict.valid).lower(),
+              'reason': verdict.reason, 'published': str(side.published)}
+    values.update(_estimator_values(stage.method, side.estimator, verdict))
+    if verdict.model is not None:
+        values.update({k: f'{v:.9g}' for k, v in zip(MODEL_FIELDS, verdict.model)})
+    values.update({k: str(v) for k, v in counts.items()})
+    values['last_problem'] = last_problem
+    level, message = (0, 'model published') if verdict.valid else (1, verdict.reason)
+    return level, message, values
+
+
+def _estimator_values(method: str, est, verdict: SideVerdict) -> dict[str, str]:
+    if method == MOTION:
+        return {'samples': str(est.samples), 'steady': str(est.steady),
+                'dead_zone_samples': str(est.dead_zone_samples),
+                'direction': verdict.direction, 'velocity_gain': f'{verdict.gain:.6g}',
+                'basis': verdict.basis, 'delay': str(verdict.delay), 'order': str(verdict.order)}
+    st = est.state
+    return {'samples': str(est.learnt_samples), 'gated': str(st.gated),
+            'outliers': str(st.outliers), 'p_resets': str(st.p_resets),
+            'innovation_rms': f'{math.sqrt(st.innovation_ms):.6g}',
+            'sigma2': f'{est.sigma2:.6g}', 'trace_p': f'{est.trace_p:.6g}',
+            'excitation': f'{est.excitation():.6g}', 'fit': f'{verdict.fit:.4f}'}
