@@ -107,6 +107,16 @@ def make_joint_state(stamp_ns: int, position: Sequence[float] | None = None,
     return msg
 
 
+def plant_messages(stamp_ns: int, reading: Sequence[float], state,
+                   pressures: Sequence[float]) -> tuple[JointState, JointState, JointState]:
+    """The plant's messages of one step: ``plant/displacement`` (sensor ``reading`` m, effort
+    = net force N), ``plant/true_displacement`` (``state``'s position m, velocity m/s, net
+    force N) and ``plant/pressures`` (Pa, PRESSURE_JOINTS order)."""
+    return (make_joint_state(stamp_ns, reading, effort=state.net_force),
+            make_joint_state(stamp_ns, state.position, state.velocity, state.net_force),
+            make_joint_state(stamp_ns, pressures, names=PRESSURE_JOINTS))
+
+
 @dataclass(frozen=True)
 class JointSample:
     """One JointState as arrays in contract joint order; a field is None when absent."""

@@ -72,6 +72,16 @@ LIVE = ('resend_timeout', 'end_time', 'pace_lag', 'command_timeout')
 LATE_FRACTION = 0.25
 
 
+MODES = ('lockstep', 'realtime')
+
+
+def plant_mode(values: dict) -> str:
+    """The plant's ``mode`` parameter, ValueError unless one of MODES."""
+    if values['mode'] not in MODES:
+        raise ValueError(f"mode must be lockstep or realtime, got {values['mode']!r}")
+    return values['mode']
+
+
 def _section(values: dict, prefix: str) -> dict:
     return {k[len(prefix) + 1:]: v for k, v in values.items() if k.startswith(prefix + '.')}
 
@@ -94,6 +104,29 @@ class SimulatedLift:
         a value the model refuses)."""
         return Disturbances.from_dict({name: values.get(f'disturbance.{name}', value) for
                                        name, value in vars(self.plant.disturbances).items()})
+
+    def apply_live(self, values: dict, pacer: 'LockstepPacer | None') -> None:
+        """Parameter ``values`` set live, from the next step: ``disturbance.*``, the command
+        timeout (s) and, for a lockstep ``pacer``, its LIVE timing (an end_time moved ahead
+        resumes a finished run)."""
+        if any(name.startswith('disturbance.') for name in values):
+            self.plant.set_disturbances(self.disturbances_with(values))
+        for name, value in values.items():
+            if name == 'command_timeout':
+                self.guard.command_timeout = value
+            elif name in LIVE and pacer is not None:
+                setattr(pacer, name, value)
+                pacer.finished &= name != 'end_time'
+
+    def command(self, names: list, efforts: list, stamp_ns: int, now: float | None,
+                ) -> tuple[np.ndarray | None, str]:
+        """The valve current (A) of a command through the actuator guard, (None, reason)
+        when it refuses; ``now`` (s, monotonic) in real time: an accepted command is held
+        from then on, None in lockstep."""
+        current, reason = self.guard.check_command(names, efforts, stamp_ns, now)
+        if current is not None and now is not None:
+            self.guard.accept(stamp_ns, current, now)
+        return current, reason
 
     def integrate(self, current: np.ndarray, period: float, steps: int = 1) -> None:
         """``steps`` periods (s) with the valve ``current`` (A) held."""
@@ -130,6 +163,12 @@ class LockstepPacer:
         self.acknowledged = -1            # newest observer stamp (ns); -1 = none yet
         self.last_send = 0.0              # wall time (s) the step's measurement went out
         self._pending: tuple[int, np.ndarray] | None = None
+
+    def release(self) -> str:
+        """The start service: release a paused start; what it did."""
+        answer = 'already running' if self.released else 'simulation released'
+        self.released = True
+        return answer
 
     @classmethod
     def from_values(cls, values: dict) -> 'LockstepPacer':
@@ -180,6 +219,16 @@ class LockstepPacer:
             self.finished = True
             return None
         return current if granted else np.zeros(2)
+
+    def step_lift(self, lift: SimulatedLift) -> tuple[bool, bool]:
+        """Integrate step k of ``lift`` once its command and motion authority are in:
+        (publish the new step now, the run ended at this call)."""
+        was_finished = self.finished
+        current = self.advance(lift.guard.authorised)
+        if current is None:
+            return False, self.finished and not was_finished
+        lift.integrate(current, self.period)
+        return self.stepped(), False
 
     def stepped(self) -> bool:
         """Integrated to k+1; True if its measurement may go out now (else it is held until
@@ -254,6 +303,13 @@ class RealtimePacer:
             self.late_steps += 1
         self.max_lateness_ns = max(self.max_lateness_ns, lateness)
         return Tick(steps, slot, slot_ns, lateness)
+
+    def status(self) -> tuple[int, str, dict[str, str]]:
+        """``plant/status``: level 1 (WARN) after a late step or missed period, else 0;
+        the message counting both; :meth:`summary`."""
+        level = 1 if self.late_steps or self.missed_periods else 0
+        return (level, f'{self.late_steps} late steps, {self.missed_periods} missed periods',
+                self.summary())
 
     def summary(self) -> dict[str, str]:
         """``plant/status`` key/values: slot, ticks, late_steps, missed_periods, idle_ticks,

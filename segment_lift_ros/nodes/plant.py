@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -24,8 +24,10 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract, names
-from ..core.lockstep import LIVE, PLANT_PARAMETERS, LockstepPacer, RealtimePacer, SimulatedLift
+from ..core.lockstep import (PLANT_PARAMETERS, LockstepPacer, RealtimePacer, SimulatedLift,
+                             plant_mode)
 from . import _runtime
+from ._diagnostics import status_array
 from ._runtime import run_node
 
 
@@ -35,9 +37,7 @@ class PlantNode(Node):
     def __init__(self, node_name: str = 'plant', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         values = _runtime.declare_table(self, PLANT_PARAMETERS)
-        self.mode, self.period = values['mode'], values['period']
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError(f'mode must be lockstep or realtime, got {self.mode!r}')
+        self.mode, self.period = plant_mode(values), values['period']
         self.lift = SimulatedLift(values)
         self.plant, self.sensor, self.guard = self.lift.plant, self.lift.sensor, self.lift.guard
         self._problems = _runtime.ProblemLog(self)
@@ -79,15 +79,8 @@ class PlantNode(Node):
 
     def _apply_parameters(self, parameters) -> None:
         """Applied from the next step: disturbances, lockstep timing and the command timeout."""
-        if any(p.name.startswith('disturbance.') for p in parameters):
-            self.plant.set_disturbances(self.lift.disturbances_with(
-                {p.name: p.value for p in parameters}))
-        for p in parameters:
-            if p.name == 'command_timeout':
-                self.guard.command_timeout = p.value
-            elif p.name in LIVE and self.mode == 'lockstep':
-                setattr(self.pacer, p.name, p.value)
-                self.pacer.finished &= p.name != 'end_time'   # resumes when the end lies ahead
+        self.lift.apply_live({p.name: p.value for p in parameters},
+                             self.pacer if self.mode == 'lockstep' else None)
 
     # -- publishing ------------------------------------------------------------------------
     def _publish_step(self, stamp: int) -> None:
@@ -97,27 +90,23 @@ class PlantNode(Node):
     def _publish_cached(self) -> None:
         """The step's messages; in real time the measurement first (the loop waits for it)."""
         stamp, reading = self._reading
-        state = self.plant.state
         self.guard.sent(stamp, time.monotonic())
-        meas = contract.make_joint_state(stamp, reading, effort=state.net_force)
+        meas, truth, pressures = contract.plant_messages(stamp, reading, self.plant.state,
+                                                         self.lift.pressures())
         lockstep = self.mode == 'lockstep'
-        if lockstep:
+        if lockstep:      # /clock first, the measurement last: the loop runs on its arrival
             self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(stamp)))
         else:
             self.pub_meas.publish(meas)
-        self.pub_true.publish(contract.make_joint_state(stamp, state.position, state.velocity,
-                                                        state.net_force))
-        self.pub_pressure.publish(contract.make_joint_state(stamp, self.lift.pressures(),
-                                                            names=contract.PRESSURE_JOINTS))
+        self.pub_true.publish(truth)
+        self.pub_pressure.publish(pressures)
         if lockstep:
             self.pub_meas.publish(meas)
             self.pacer.last_send = time.monotonic()
 
     # -- lockstep --------------------------------------------------------------------------
     def _on_start(self, request: Trigger.Request, response: Trigger.Response):
-        response.success = True
-        response.message = 'already running' if self.pacer.released else 'simulation released'
-        self.pacer.released = True
+        response.success, response.message = True, self.pacer.release()
         return response
 
     def _lockstep_watchdog(self) -> None:
@@ -130,13 +119,12 @@ class PlantNode(Node):
             self._publish_cached()
 
     def _on_command(self, msg: JointState) -> None:
-        stamp_ns, now = contract.stamp_to_ns(msg.header.stamp), time.monotonic()
-        current, reason = self.guard.check_command(list(msg.name), list(msg.effort), stamp_ns,
-                                                   now if self.mode == 'realtime' else None)
+        stamp_ns, realtime = contract.stamp_to_ns(msg.header.stamp), self.mode == 'realtime'
+        current, reason = self.lift.command(list(msg.name), list(msg.effort), stamp_ns,
+                                            time.monotonic() if realtime else None)
         if current is None:
             self._problems.report('command', f'{contract.VALVE_COMMAND} refused: {reason}')
-        elif self.mode == 'realtime':
-            self.guard.accept(stamp_ns, current, now)
+        elif realtime:
             if self._status_timer is None:      # phased after the end of a step, off the loop
                 self._status_timer = self.create_timer(self._status_period,
                                                        self._publish_status, clock=self._wall)
@@ -157,14 +145,10 @@ class PlantNode(Node):
 
     def _step_if_authorised(self) -> None:
         """Lockstep: integrate step k once its command and its motion authority are in."""
-        was_finished = self.pacer.finished
-        current = self.pacer.advance(self.guard.authorised)
-        if current is None:
-            if self.pacer.finished and not was_finished:
-                self.get_logger().info(f'end of simulation at {self.pacer.end_time} s')
-            return
-        self.lift.integrate(current, self.period)
-        if self.pacer.stepped():      # else published when the pace observer catches up
+        publish, ended = self.pacer.step_lift(self.lift)
+        if ended:
+            self.get_logger().info(f'end of simulation at {self.pacer.end_time} s')
+        if publish:                   # else published when the pace observer catches up
             self._publish_step(self.pacer.stamp_ns)
 
     def _on_progress(self, msg) -> None:
@@ -180,16 +164,9 @@ class PlantNode(Node):
             self._publish_step(tick.slot_ns + time.time_ns() - time.monotonic_ns())
 
     def _publish_status(self) -> None:
-        bad = self.pacer.late_steps or self.pacer.missed_periods
-        status = DiagnosticStatus(
-            name=self.get_fully_qualified_name(), hardware_id='segment_lift',
-            level=DiagnosticStatus.WARN if bad else DiagnosticStatus.OK,
-            message=f'{self.pacer.late_steps} late steps, {self.pacer.missed_periods} missed '
-                    'periods', values=[KeyValue(key=k, value=v)
-                                       for k, v in self.pacer.summary().items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.pub_status.publish(array)
+        self.pub_status.publish(status_array(self.get_fully_qualified_name(), 'segment_lift',
+                                             *self.pacer.status(),
+                                             self.get_clock().now().to_msg()))
 
 
 def main(args=None) -> int:
