@@ -179,3 +179,13 @@ def test_status_counts_messages_refused_before_the_supervisor_but_not_its_own_re
     assert values['commissioning'] == 'aborted: stop'
     assert list(values)[-5:] == ['latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
                                  'missed_commands', 'answered_commands']
+
+
+def test_configure_applies_a_live_set_from_the_next_step_or_refuses_it_whole():
+    logic, _, _, _ = make()
+    logic.configure({'sync_fault_limit': 0.02, 'in_position_time': 0.5})
+    assert logic.supervisor.config.sync_fault_limit == 0.02
+    assert logic.supervisor.config.in_position_time == 0.5
+    with pytest.raises(ValueError):
+        logic.configure({'sync_fault_limit': 0.03, 'in_position_tolerance': -1.0})
+    assert logic.supervisor.config.sync_fault_limit == 0.02      # nothing of the refused set

@@ -1,14 +1,13 @@
 """``lift_manager``: the orchestrator-facing side of the lift (docs/contract.md §3, §4).
 
-Contract in, step, contract out: each ``filtered/displacement`` message is read
-(``contract``), stepped by :class:`core.stages.supervisor.LiftSupervisor` (state machine,
-command validation and planning, interlocks, in-position) through
-:class:`core.stages.manager.ManagerLogic` (loop timing, raw readings, the wall watchdog, event
-routing, status content) and answered with one ``reference`` of its stamp (no points = no
-motion authority) and one ``state``. Goals (``command``), the services ``enable``, ``stop``,
-``estop``, ``reset``, ``commission`` and the timers (stale measurement on the node clock, a
-wall-clock stall flag only, ``status`` every ``status_period``) call the same objects; a
-latched state found outside the loop publishes a no-authority reference at once.
+Contract in, step, contract out: each ``filtered/displacement`` is stepped by
+:class:`core.stages.manager.ManagerLogic` around :class:`core.stages.supervisor.LiftSupervisor`
+(state machine, command validation and planning, interlocks, in-position, loop timing, the
+wall watchdog, status content) and answered with one ``reference`` of its stamp (no points =
+no motion authority) and one ``state``. Goals (``command``), the services ``enable``,
+``stop``, ``estop``, ``reset``, ``commission`` and the timers (stale measurement, wall-clock
+stall, ``status``) call the same objects; a latched state found outside the loop publishes a
+no-authority reference at once.
 """
 from __future__ import annotations
 
@@ -19,7 +18,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
-from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
@@ -54,18 +52,13 @@ class LiftManagerNode(Node):
         for kind, topic, callback, limit in (
                 (JointState, contract.FILTERED_DISPLACEMENT, self._on_measurement, loop_bytes),
                 (JointTrajectory, contract.COMMAND, self._on_command, contract.MAX_COMMAND_BYTES),
-                (JointState, contract.effort_topic('left'), self._output('left'), loop_bytes),
-                (JointState, contract.effort_topic('right'), self._output('right'), loop_bytes),
-                (JointState, contract.VALVE_COMMAND, self._output('valve'), loop_bytes),
+                (JointState, contract.effort_topic('left'), partial(self._on_output, 'left'), loop_bytes),
+                (JointState, contract.effort_topic('right'), partial(self._on_output, 'right'), loop_bytes),
+                (JointState, contract.VALVE_COMMAND, partial(self._on_output, 'valve'), loop_bytes),
                 (JointState, contract.PLANT_DISPLACEMENT, self._on_raw, loop_bytes)):
             _runtime.bounded_subscription(self, kind, topic, callback, contract.LOOP_QOS, limit,
                                           self._problems)
-        for kind, name, request in (
-                (SetBool, contract.SRV_ENABLE, lambda req: self.supervisor.enable(bool(req.data))),
-                (Trigger, contract.SRV_COMMISSION, lambda req: self.supervisor.commission()),
-                (Trigger, contract.SRV_STOP, lambda req: self.supervisor.stop()),
-                (Trigger, contract.SRV_ESTOP, lambda req: self.supervisor.estop()),
-                (Trigger, contract.SRV_RESET, lambda req: self.supervisor.reset())):
+        for kind, name, request in _lift_io.services(self.supervisor):
             self.create_service(kind, name, lambda req, res, r=request: self._serve(res, r, req))
         self.create_timer(self._p['status_period'], self._publish_status)
         self.create_timer(self.logic.check_period, self._check_measurement_age)
@@ -94,12 +87,8 @@ class LiftManagerNode(Node):
             return self._flush()
         answered, reference = self.logic.measurement(stamp_ns, sample.position, self._now_ns())
         if answered:           # a refused stamp is not a step: nothing published
-            self._reference_pub.publish(
-                contract.make_disabled_reference(stamp_ns) if reference is None
-                else contract.make_reference(stamp_ns, *reference))
-            velocity = sample.velocity if sample.velocity is not None else [0.0, 0.0]
-            self._state_pub.publish(contract.make_joint_state(
-                stamp_ns, position=sample.position, velocity=velocity))
+            self._reference_pub.publish(_lift_io.reference_message(stamp_ns, reference))
+            self._state_pub.publish(_lift_io.state_message(sample))
             self.logic.received(self._now_ns())
         self._flush()
 
@@ -122,22 +111,18 @@ class LiftManagerNode(Node):
             self._reference_pub.publish(contract.make_disabled_reference(stamp))
 
     def _on_raw(self, msg: JointState) -> None:
-        try:
-            sample = contract.read_joint_state(msg, allow_nonfinite=('position', 'effort'))
-        except contract.ContractError:
-            return                      # the filter refuses and counts it
-        self.logic.raw(sample.stamp_ns, sample.position)
+        sample = _lift_io.raw_sample(msg)
+        if sample is not None:
+            self.logic.raw(sample.stamp_ns, sample.position)
 
-    def _output(self, name: str):
-        """The callback of a loop output: only a well-formed one counts as alive."""
-        def on_output(msg: JointState) -> None:
-            try:
-                stamp_ns = _lift_io.output_stamp(name, msg)
-            except contract.ContractError as err:
-                self._problems.report('output', f'loop output {name} refused: {err}')
-                return
-            self.logic.output(name, stamp_ns)
-        return on_output
+    def _on_output(self, name: str, msg: JointState) -> None:
+        """A loop output ``name``: only a well-formed one counts as alive."""
+        try:
+            stamp_ns = _lift_io.output_stamp(name, msg)
+        except contract.ContractError as err:
+            self._problems.report('output', f'loop output {name} refused: {err}')
+            return
+        self.logic.output(name, stamp_ns)
 
     # --- timers ----------------------------------------------------------------------------
 
@@ -174,7 +159,7 @@ class LiftManagerNode(Node):
 
     def _on_set_parameters(self, parameters):
         def apply(values: dict) -> None:        # refused as a whole, or applied from the next step
-            self.supervisor.configure(self.supervisor.with_values(values))
+            self.logic.configure(values)
             self._p.update(values)
         return _runtime.configure_live(apply, {p.name: p.value for p in parameters})
 

@@ -63,6 +63,11 @@ class ManagerLogic:
         self._clock = clock
         self._raw: dict[int, np.ndarray] = {}
 
+    def configure(self, values: dict) -> None:
+        """Supervisor parameters set live (flat names): refused as a whole with a ValueError,
+        or applied from the next step."""
+        self.supervisor.configure(self.supervisor.with_values(values))
+
     @property
     def check_period(self) -> float:
         """Period of both age checks (s): five per ``measurement_timeout``, at least 10 Hz."""
