@@ -1,24 +1,21 @@
 """``recorder``: record the lift namespace to a rosbag2 bag with MCAP storage (docs/design.md §7).
 
-What: every topic under ``namespace`` (default the node's own, ``/lift`` in the root
-namespace; ``/`` = every topic) plus ``extra_topics``, narrowed by ``include_regex`` /
-``exclude_regex``, hidden topics only with ``include_hidden`` (``bagio.recorder_params``,
-``bagio.recording.RecordingScope``). Topics are discovered every ``discovery_period`` s on a
-steady (wall) timer, so discovery runs under ``use_sim_time`` before any ``/clock``; a topic
-is subscribed once it has a publisher.
+What: every topic under ``namespace`` (default the node's own; ``/`` = every topic) plus
+``extra_topics``, narrowed by ``include_regex`` / ``exclude_regex``, hidden topics only with
+``include_hidden`` (``bagio.recording.RecordingScope``), discovered every ``discovery_period``
+s on a steady timer (so under ``use_sim_time`` before any ``/clock``) and subscribed once it
+has a publisher.
 
-How: ``raw=True`` subscriptions — the exact CDR wire bytes (``serialize_message()`` would add
-bytes, docs/design.md §8) — keep-last ``queue_depth``, reliable and transient-local only when
-every publisher is (``bagio.recording.adapted_policy``: a latched topic is recorded latched).
-A callback only hands ``(topic, log time, bytes)`` to a ``bagio.recording.RecordingWriter``
-(its own thread writes the bag). Log time = this node's clock at reception: sim time under
-``use_sim_time``, as ``ros2 bag record --use-sim-time``, 0 before the first ``/clock``.
+How: ``raw=True`` subscriptions (the exact CDR wire bytes, docs/design.md §8), keep-last
+``queue_depth``, reliable and transient-local only when every publisher is
+(``bagio.recording.adapted_policy``). A callback hands ``(topic, log time, bytes)`` to a
+``bagio.recording.RecordingWriter`` (its own thread writes the bag); log time = this node's
+clock at reception (sim time under ``use_sim_time``, 0 before the first ``/clock``).
 
 Crash safety: ``metadata.yaml`` is written at start; a chunk reaches the disk at least every
-``flush_period`` s (the one parameter that can be set live); after a SIGKILL ``segment-lift
-recover BAG`` restores a valid bag; SIGINT/SIGTERM close it cleanly, with what DDS still held.
-The run's configuration (scenario, params files and their YAML, ``custom_data`` entries) is
-stored in ``custom_data`` and in the MCAP Metadata record ``segment_lift_run``.
+``flush_period`` s (the one live parameter); after a SIGKILL ``segment-lift recover BAG``
+restores the bag; SIGINT/SIGTERM close it cleanly. The run's configuration is stored in
+``custom_data`` and in the MCAP Metadata record ``segment_lift_run``.
 """
 from __future__ import annotations
 
@@ -26,14 +23,14 @@ from contextlib import suppress
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
 from segment_lift_ros.bagio import msgdefs
 from segment_lift_ros.bagio.recorder_params import PARAMETERS, open_bag, topics_of
 from segment_lift_ros.bagio.recording import (RecordingWriter, adapted_policy, describe_topic,
                                               single_type)
-from segment_lift_ros.contract import LATCHED_QOS, ns_to_stamp
+from segment_lift_ros.contract import LATCHED_QOS, ns_to_stamp, qos_profile
+from segment_lift_ros.names import QosSpec
 from segment_lift_ros.nodes._runtime import ProblemLog, declare_table, run_node
 
 __all__ = ['PARAMETERS', 'RecorderNode', 'main']
@@ -98,12 +95,7 @@ class RecorderNode(Node):
         entry = describe_topic(type_name, offers, str(publishers[0].topic_type_hash))
         message_class = msgdefs.message_class(type_name)     # before the bag lists the topic
         self._writer.add_topic(name, *entry)
-        reliable, latched = adapted_policy(offers)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
-                         reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                      else ReliabilityPolicy.BEST_EFFORT),
-                         durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                                     else DurabilityPolicy.VOLATILE))
+        qos = qos_profile(QosSpec(self._depth, *adapted_policy(offers)))
         self.topics.subscribed[name] = self.create_subscription(
             message_class, name, self._callback(name), qos, raw=True)
         self.get_logger().info(f'recording {name} [{type_name}] '
