@@ -78,3 +78,10 @@ def test_release_and_the_realtime_status():
     level, message, values = rt.status()
     assert (level, message) == (1, '1 late steps, 1 missed periods')
     assert values['missed_periods'] == '1'
+
+
+def test_the_start_condition_awaits_the_recorder_on_both_plant_outputs_and_a_commander():
+    matched = LockstepPacer.matched
+    assert matched(1, 0, 1, 1) and not matched(1, 0, 0, 1)      # no valve command publisher
+    assert not matched(1, 1, 1, 2) and not matched(2, 0, 1, 2)  # the recorder not on both
+    assert matched(2, 1, 1, 2)

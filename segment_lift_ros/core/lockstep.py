@@ -181,6 +181,14 @@ class LockstepPacer:
     def stamp_ns(self) -> int:
         return self.step_index * self.period_ns
 
+    @staticmethod
+    def matched(measurement_subscribers: int, truth_subscribers: int, command_publishers: int,
+                start_subscribers: int) -> bool:
+        """The plant's start condition: ``start_subscribers`` on the measurement, one fewer
+        on the ground truth (a recorder's, when one is awaited) and a valve command publisher."""
+        return (measurement_subscribers >= start_subscribers
+                and truth_subscribers >= start_subscribers - 1 and command_publishers > 0)
+
     def may_start(self, conditions_met: bool) -> bool:
         """True once when step 0 may go out: released, the observer heard (when paced) and
         the node's ``conditions_met`` (subscribers and publishers matched)."""

@@ -89,9 +89,9 @@ class PlantNode(Node):
 
     def _publish_cached(self) -> None:
         """The step's messages; in real time the measurement first (the loop waits for it)."""
-        stamp, reading = self._reading
+        stamp = self._reading[0]
         self.guard.sent(stamp, time.monotonic())
-        meas, truth, pressures = contract.plant_messages(stamp, reading, self.plant.state,
+        meas, truth, pressures = contract.plant_messages(*self._reading, self.plant.state,
                                                          self.lift.pressures())
         lockstep = self.mode == 'lockstep'
         if lockstep:      # /clock first, the measurement last: the loop runs on its arrival
@@ -110,10 +110,9 @@ class PlantNode(Node):
         return response
 
     def _lockstep_watchdog(self) -> None:
-        if self.pacer.may_start(
-                self.pub_meas.get_subscription_count() >= self.start_subscribers
-                and self.pub_true.get_subscription_count() >= self.start_subscribers - 1
-                and self.sub_cmd.get_publisher_count() > 0):
+        if self.pacer.may_start(self.pacer.matched(
+                self.pub_meas.get_subscription_count(), self.pub_true.get_subscription_count(),
+                self.sub_cmd.get_publisher_count(), self.start_subscribers)):
             self._publish_step(self.pacer.stamp_ns)
         elif self.pacer.resend_due(time.monotonic()):
             self._publish_cached()
