@@ -107,7 +107,8 @@ def test_lift_manager_limit_set_live_applies_to_the_next_command(ros):
 
 def test_identifier_publishing_rule_set_live_applies_at_the_next_check(ros):
     from segment_lift_ros.nodes.identifier import IdentifierNode
-    node = IdentifierNode()
+    # the ARX estimator's publishing rule (the default 'motion' counts steady samples instead)
+    node = IdentifierNode(parameter_overrides=[Parameter('method', value='improved')])
     try:
         assert node.set_parameters([Parameter('min_samples', value=7)])[0].successful
         for k in range(40):                       # an exciting input: learnt from, not gated
