@@ -127,7 +127,7 @@ def test_realtime_plant_stamps_the_slot_grid_counts_a_late_tick_and_publishes_th
     from segment_lift_ros import contract
     node = realtime_plant
     log: list = []
-    node.pub_meas, node.pub_true, node.pub_pressure, node.pub_status = (
+    node.pub_meas, node.pub_true, node.pub_pressure, node.timing.pub_status = (
         Recorder(n, log) for n in ('meas', 'true', 'pressure', 'status'))
     clock = FakeClock()
     node.pacer.clock = clock
@@ -137,14 +137,14 @@ def test_realtime_plant_stamps_the_slot_grid_counts_a_late_tick_and_publishes_th
     reference.reset(np.array([0.3, 0.3]))
     for lateness in (200_000, 7_000_000, 100_000, 23_000_000, 100_000):   # ns after slot k
         clock.t = t0 + (node.pacer.slot + 1) * T_NS + lateness
-        node._realtime_tick()
+        node.timing.tick()
     stamps = [contract.stamp_to_ns(m.header.stamp) for name, m in log if name == 'meas']
     gaps = np.diff(stamps)
     # slots 1, 2, 3, then 6 (the tick of slot 4 ran 23 ms late: 4, 5, 6 integrated), 7
     np.testing.assert_allclose(gaps, [T_NS, T_NS, 3 * T_NS, T_NS], atol=50_000)
     assert node.pacer.slot == 7 and [name for name, _ in log[:3]] == ['meas', 'true', 'pressure']
     assert (node.pacer.late_steps, node.pacer.missed_periods) == (2, 2)
-    node._publish_status()
+    node.timing.publish_status()
     status = log[-1][1].status[0]
     values = {kv.key: kv.value for kv in status.values}
     assert values['late_steps'] == '2' and values['missed_periods'] == '2'
