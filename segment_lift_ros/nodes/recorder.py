@@ -29,8 +29,9 @@ from segment_lift_ros.bagio import msgdefs
 from segment_lift_ros.bagio.recorder_params import PARAMETERS, open_bag, topics_of
 from segment_lift_ros.bagio.recording import (RecordingWriter, adapted_policy, describe_topic,
                                               single_type)
-from segment_lift_ros.contract import LATCHED_QOS, ns_to_stamp, qos_profile
+from segment_lift_ros.contract import LATCHED_QOS, qos_profile
 from segment_lift_ros.names import QosSpec
+from segment_lift_ros.nodes._recording_io import drain, log, recording_callback
 from segment_lift_ros.nodes._runtime import ProblemLog, declare_table, run_node
 
 __all__ = ['PARAMETERS', 'RecorderNode', 'main']
@@ -102,17 +103,9 @@ class RecorderNode(Node):
                                f'{qos.reliability.name.lower()}/{qos.durability.name.lower()}')
 
     def _callback(self, name: str):
-        write, now = self._writer.write, self.get_clock().now
-        if name != self.topics.progress_source:
-            return lambda data: write(name, now().nanoseconds, data)
-        publish, stamp_of = self._progress_pub.publish, msgdefs.header_stamp_ns
-
-        def on_progress_source(data: bytes) -> None:
-            write(name, now().nanoseconds, data)
-            stamp = stamp_of(data)
-            if stamp is not None:
-                publish(Header(stamp=ns_to_stamp(stamp)))
-        return on_progress_source
+        progress = (self._progress_pub.publish if name == self.topics.progress_source
+                    else None)
+        return recording_callback(name, self._writer.write, self.get_clock().now, progress)
 
     def close(self, timeout: float = 60.0) -> None:
         """Stop recording, write the remaining queue, close the bag. Idempotent."""
@@ -121,41 +114,15 @@ class RecorderNode(Node):
         self._closed = True
         with suppress(Exception):
             self._timer.cancel()
-        drained = self._drain()
+        drained = drain(self.topics.subscribed, self._depth, self._writer.write)
         for sub in list(self.topics.subscribed.values()):
             with suppress(Exception):
                 self.destroy_subscription(sub)
         if self._writer.close(timeout):
-            self._log('info', self._writer.summary(drained))
+            log(self, 'info', self._writer.summary(drained))
         else:
-            self._log('error', f'bag writer did not finish within {timeout} s; run '
-                      f'`segment-lift recover {self.output_dir}`')
-
-    def _drain(self) -> int:
-        """Take what the DDS queues still hold (delivered, not yet called back) into the bag:
-        a shutdown stops the executor with such messages already acknowledged."""
-        count = 0
-        for name, sub in self.topics.subscribed.items():
-            for _ in range(self._depth + 1):
-                try:
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                except Exception:  # noqa: BLE001 - handle gone or context shut down
-                    break
-                if taken is None:
-                    break
-                try:
-                    sub.callback(taken[0])
-                except Exception:  # noqa: BLE001 - clock unusable after shutdown
-                    self._writer.write(name, 0, taken[0])
-                count += 1
-        return count
-
-    def _log(self, level: str, text: str) -> None:
-        try:
-            getattr(self.get_logger(), level)(text)
-        except Exception:  # noqa: BLE001 - logging after the context shut down
-            print(f'[recorder] {text}', flush=True)
+            log(self, 'error', f'bag writer did not finish within {timeout} s; run '
+                f'`segment-lift recover {self.output_dir}`')
 
     def destroy_node(self) -> None:
         self.close()
