@@ -362,8 +362,10 @@ def test_lockstep_compare_records_bags_and_matches_batch(ros_env, tmp_path):
                                            method, seed=5))
         assert lock['sync_max'] == pytest.approx(batch['sync_max'], abs=1e-6)
         # the final error is a mean over the last 0.5 s: the bag may miss the very last
-        # sample (it races the shutdown), which moves that mean by ~1/50 of a sample's error
-        assert lock['final'] == pytest.approx(batch['final'], abs=1e-3)
+        # sample (it races the shutdown), which moves that mean by 1/50 of the difference
+        # between that sample's error and the mean (1.6 µm seen with the hold mode's
+        # one-sided dither, whose error swings by ~0.1 mm within the window)
+        assert lock['final'] == pytest.approx(batch['final'], abs=3e-3)
     md = (out / 'report.md').read_text()
     assert 'lockstep ROS runs' in md and '| pid |' in md and '| proposed_dz |' in md
     assert (out / 'plots' / 'bench_unloaded_sync.png').read_bytes()[:8] == PNG_MAGIC
