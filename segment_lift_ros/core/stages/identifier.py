@@ -495,21 +495,21 @@ def publish_rules(values: dict) -> PublishRules:
                         limits=limits)
 
 PUBLISH_PARAMETERS = (
-    Param('min_samples', 500, 'learnt samples before a model may be published', '-',
-          0, 10_000_000),
+    Param('min_samples', 500, 'ARX methods (rls, bcrls, improved): learnt samples before a '
+          'model may be published', '-', 0, 10_000_000),
     Param('publish_period', 1.0, 'period of the validity check, model and status '
           '(measurement time)', 's', 0.01, 3600.0),
     Param('sample_period', 0.01, 'sample period of filtered/displacement; gaps longer than '
           '1.5 periods restart the regressors', 's', 1e-4, 10.0),
-    Param('fit_window', 500, 'samples of the free-run fit check', '-', 20, 1_000_000),
-    Param('min_fit', 0.5, 'smallest free-run simulation fit 1-|y-ŷ|/|y-mean y| to publish',
+    Param('fit_window', 500, 'ARX methods: samples of the free-run fit check', '-', 20, 1_000_000),
+    Param('min_fit', 0.5, 'ARX methods: smallest free-run fit 1-|y-ŷ|/|y-mean y| to publish',
           '-', -1e6, 1.0),
-    Param('max_pole_radius', 0.999, 'largest |z| of a non-integrating pole', '-', 0.0, 1.0),
-    Param('integrator_tol', 0.05, '|ln z|/dt below which a pole is the integrator', 'rad/s',
+    Param('max_pole_radius', 0.999, 'ARX methods: largest |z| of a non-integrating pole', '-', 0.0, 1.0),
+    Param('integrator_tol', 0.05, 'ARX methods: |ln z|/dt below which a pole is the integrator', 'rad/s',
           0.0, 100.0),
-    Param('min_b1', 0.0, 'smallest b1 to publish; positive current lifts', 'm/(A·sample)',
+    Param('min_b1', 0.0, 'ARX methods: smallest b1 to publish; positive current lifts', 'm/(A·sample)',
           0.0, 1e6),
-    Param('min_damping', 0.0, 'smallest damping ratio of a complex pole pair of the '
+    Param('min_damping', 0.0, 'ARX methods: smallest damping ratio of a complex pole pair of the '
           'continuous model to publish; 0 = no limit', '-', 0.0, 1.0),
 )
 
