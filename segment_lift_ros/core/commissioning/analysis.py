@@ -22,8 +22,8 @@ u_eff is the project's effective current (``core/deadzone.py``), and K_d per amp
 The reported velocity gain is K_d/(1 − w_d/I_r), per ampere of valve current *beyond* the dead
 zone (u_eff grows by 1/(1 − w_d/I_r) per ampere beyond it): the ``velocity_gain`` that
 ``core.methods`` expects (its demand reaches the valve as u(1 − w/I_r) beyond the dead zone,
-``methods.demand_gain_factor``). Reporting K_d itself left the controllers' model 8 % low on
-the bench (8.08 against 8.78 m/(s·A)) and doubled the final error after commissioning. K and w
+``methods.demand_gain_factor``); K_d itself would leave the controllers' model 8 % low on the
+bench (8.08 against 8.78 m/(s·A)), which doubles the final error after commissioning. K and w
 are per direction; D and τ belong to the valve's spool drive, which moves it both ways, and
 are fitted jointly over both directions (each weighted by its own residual deviation, so a
 direction that judders, e.g. lowering on the balance valve, does not pull them); they are
