@@ -138,6 +138,21 @@ def _libc():
 _PM_QOS: list[int] = []     # the open /dev/cpu_dma_latency (the request lasts while it is open)
 
 
+def apply_undoable(options: RealtimeOptions):
+    """:func:`apply_process` for a thread that must give its priority back (an orchestrator
+    or a probe beside a real-time loop); returns the function restoring the scheduling policy
+    and priority it had (affinity, mlock and timer slack are not undone)."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    apply_process(options)
+
+    def restore() -> None:
+        try:
+            os.sched_setscheduler(0, policy, param)
+        except OSError:
+            pass
+    return restore
+
+
 def apply_process(options: RealtimeOptions) -> dict:
     """Scheduling, affinity, memory lock and timer slack of the calling thread (and of every
     thread it creates afterwards). Returns what was done and what was refused, by item."""

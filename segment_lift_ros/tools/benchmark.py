@@ -502,15 +502,7 @@ def _probe_priority(loop_rt: str):
     from .launcher import STATION_RT
     if not loop_rt:
         return lambda: None
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    _realtime.apply_process(_realtime.parse(STATION_RT))
-
-    def restore() -> None:
-        try:
-            os.sched_setscheduler(0, policy, param)
-        except OSError:
-            pass
-    return restore
+    return _realtime.apply_undoable(_realtime.parse(STATION_RT))
 
 
 def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0.05,

@@ -474,15 +474,8 @@ def _orchestrator_priority(config: RunConfig) -> Callable[[], None]:
     options = _realtime.parse(config.loop_rt)
     if not options.priority:
         return lambda: None
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    _realtime.apply_process(_realtime.RealtimeOptions(priority=max(1, options.priority - 10)))
-
-    def restore() -> None:
-        try:
-            os.sched_setscheduler(0, policy, param)
-        except OSError:
-            pass
-    return restore
+    return _realtime.apply_undoable(
+        _realtime.RealtimeOptions(priority=max(1, options.priority - 10)))
 
 
 def demo_main(argv: list[str]) -> int:
