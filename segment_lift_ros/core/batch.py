@@ -25,13 +25,13 @@ from . import script as script_steps
 from .adaptation import AdaptationGuard
 from .closed_loop import ClosedLoop, RunLog
 from .filtering import KalmanConfig
+from ..names import JOINT_NAMES
 from .hydraulics import Disturbances, PlantParams
 from .sensor import SensorParams
 from .stages.identifier import stage_from_parameters
 from .stages.supervisor import Event, SupervisorConfig
 
 _CONTROL_NODES = ('smc_left', 'smc_right', 'synchroniser')
-JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
 
 
 def flatten(values: dict[str, Any], prefix: str = '') -> dict[str, Any]:

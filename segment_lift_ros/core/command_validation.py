@@ -37,12 +37,11 @@ from typing import Sequence
 
 import numpy as np
 
+from ..names import JOINT_NAMES
+from ..names import SIDES as SIDE_NAMES
 from .trajectory import (KinematicLimits, PlanningError, ReferenceTrajectory,
                          TrajectoryPlanner, Waypoint)
 
-# Same as contract.JOINT_NAMES (contract imports rclpy; the core must not).
-JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
-SIDE_NAMES: tuple[str, str] = ('left', 'right')
 # Numerical slack on geometric checks (m): well below any sensor resolution.
 _EPS = 1e-9
 

@@ -55,7 +55,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-SIDES = ('left', 'right')
+from ...names import SIDES
+
 MIN_SLOPE, MAX_SLOPE = 1.0, 60.0   # m/(s·A): plausible speed per ampere of a valve-cylinder
 FIRST_SLOPE = 30.0                # m/(s·A): least slope assumed before a level is measured
 MAX_STEP = 0.002                  # A: a level lies at most this far from one measured

@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-JOINT_NAMES: tuple[str, str] = ('left_cylinder', 'right_cylinder')
+from ...names import JOINT_NAMES
 
 
 @dataclass

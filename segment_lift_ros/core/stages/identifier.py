@@ -36,9 +36,9 @@ from ..identification import (METHODS, ArxStructure, EstimatorConfig, MotionGain
 from ..model_conversion import (ContinuousModel, ValidityLimits, continuous_to_discrete,
                                 model_is_valid)
 from ...names import MODEL_FIELDS
+from ...names import SIDES as SIDE_NAMES
 from ...parameters import Param
 
-SIDE_NAMES: tuple[str, str] = ('left', 'right')
 
 
 @dataclass

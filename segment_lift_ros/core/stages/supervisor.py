@@ -32,9 +32,9 @@ from ..command_validation import (CommandRequest, ValidationConfig, require_fini
 from ..lift_state import LATCHED_STATES, LiftState, LiftStateMachine, Transition
 from ..trajectory import PlanningError, ReferenceTrajectory, TrajectoryPlanner
 from .stamps import GATE_PARAMETERS, StampGate, StampWindow, Verdict
+from ...names import SIDES as SIDE_NAMES
 from ...parameters import Param
 
-SIDE_NAMES: tuple[str, str] = ('left', 'right')
 
 
 class Reference(NamedTuple):
