@@ -134,6 +134,7 @@ class DeadZoneCompensator:
         self._w_mean = 0.5 * (self.width + self.width_retract)
         self._w_half = 0.5 * (self.width - self.width_retract)
         self._g_max = np.maximum(self.gain_extend, self.gain_retract)
+        self._gains_differ = not np.array_equal(self.gain_extend, self.gain_retract)
         if (self.hysteresis < 0 or self.hold_hysteresis < 0 or self.hold_band < 0
                 or self.smoothing <= 0 or self.gain_smoothing <= 0):
             raise ValueError('hysteresis and band must be >= 0 and smoothing > 0')
@@ -179,9 +180,11 @@ class DeadZoneCompensator:
         self._side = np.where(h > 0, remembered, following)
         selector = np.where(h > 0, self._side, smooth)
         width = self._w_mean + selector * self._w_half
-        side = np.tanh(u / self.gain_smoothing)
-        gain = (self._g_max - (self._g_max - self.gain_extend) * np.maximum(side, 0.0) ** 2
-                - (self._g_max - self.gain_retract) * np.minimum(side, 0.0) ** 2)
+        gain = self._g_max
+        if self._gains_differ:          # equal gains: g(u) = g_max for every u, no tanh needed
+            side = np.tanh(u / self.gain_smoothing)
+            gain = (self._g_max - (self._g_max - self.gain_extend) * np.maximum(side, 0.0) ** 2
+                    - (self._g_max - self.gain_retract) * np.minimum(side, 0.0) ** 2)
         return u * (1.0 - width / self.rated) / gain + (self._w_half + selector * self._w_mean)
 
 
