@@ -604,3 +604,19 @@ def model_cases() -> dict[str, Fuzz]:
         f'{HUGE} values (huge array)': Fuzz(SIZE, model([0.0] * HUGE)),
         'undecodable bytes': Fuzz(BYTES, lambda rig: [GARBAGE]),
     }
+
+
+@contextlib.contextmanager
+def holding_rig(udp_only: bool = False, **rig_options):
+    """A started :class:`Rig` in its own ROS domain, enabled and holding (``started_in``: s
+    from start to holding), stopped on exit; ``rig_options`` go to ``Rig``."""
+    with isolated_ros_domain(udp_only=udp_only):
+        started = time.monotonic()
+        rig = Rig(**rig_options).start()
+        rig.started_in = time.monotonic() - started
+        try:
+            rig.enable_holding()
+            rig.spin(0.5)
+            yield rig
+        finally:
+            rig.stop()

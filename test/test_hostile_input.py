@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from hostile_probe import (BYTES, CONTENT, GARBAGE, HUGE, MS, SIZE, STAMP, TOLERATED, Fuzz, Rig,
-                           huge_trajectory_bytes, isolated_ros_domain, joint_state,
+from hostile_probe import (BYTES, CONTENT, GARBAGE, HUGE, MS, SIZE, STAMP, TOLERATED, Fuzz,
+                           holding_rig, huge_trajectory_bytes, joint_state,
                            joint_state_cases, model_cases, trajectory_cases)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -203,16 +203,8 @@ def run_topic(rig, topic: str, cases: dict[str, Fuzz]) -> TopicRun:
 
 @pytest.fixture(scope='module')
 def rig():
-    with isolated_ros_domain():
-        started = time.monotonic()
-        rig = Rig().start()
-        rig.started_in = time.monotonic() - started
-        try:
-            rig.enable_holding()
-            rig.spin(0.5)
-            yield rig
-        finally:
-            rig.stop()
+    with holding_rig() as rig:
+        yield rig
 
 
 @pytest.fixture(scope='module')

@@ -30,7 +30,7 @@ import time
 import numpy as np
 import pytest
 
-from hostile_probe import LIVENESS_PERIODS, MS, Rig, isolated_ros_domain, joint_state
+from hostile_probe import LIVENESS_PERIODS, MS, holding_rig, joint_state
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -57,14 +57,9 @@ EXPECTED = {
 
 @pytest.fixture(scope='module')
 def rig(tmp_path_factory):
-    with isolated_ros_domain(udp_only=True):
-        rig = Rig(record=True, bag_dir=tmp_path_factory.mktemp('kills') / 'bag').start()
-        try:
-            rig.enable_holding()
-            rig.spin(0.5)
-            yield rig
-        finally:
-            rig.stop()
+    with holding_rig(udp_only=True, record=True,
+                     bag_dir=tmp_path_factory.mktemp('kills') / 'bag') as rig:
+        yield rig
 
 
 def _deviation_band(rig, t0: float, t1: float) -> float:
