@@ -10,7 +10,8 @@ the sliding surface, the reaching law and the observer:
   velocity gain, dead zones and flow gains per direction, the model lag ω_m of the identified
   plant where it is slower than the bench's 60 rad/s, ω_o = min(21.7 rad/s, ω_m, sample
   bound), the coupling gain scaled to the identified valve gains;
-* ``bench_scaled``: the bench prototype slowed to the identified dead time (``bench_scaled``).
+* ``bench_scaled``: the bench prototype slowed to the identified dead time
+  (``bench_time_scale``, ``bench_law``).
 
 **How the default was chosen** (``segment-lift sweep --family wide``'s plants, choose seed
 100, 14 plants, one commissioning each, the lift with each rule's gains; max over plants, mm):
@@ -137,20 +138,20 @@ def plant_figures(result: CommissioningResult, period: float) -> dict[str, dict]
     return out
 
 
-def bench_scaled(plant: dict[str, dict], period: float, hold: float,
-                 scaled: bool = True) -> tuple[dict, float]:
-    """The 'bench_scaled' rule: the bench prototype's law (``BENCH``) in time scaled by
-    λ = θ_bench / max_i θ_i (θ_i = D_i + τ_i + T/2), 0.2 ≤ λ ≤ 1; returns (law keys, λ).
-    Rates scale by λ (c2, k1), c1 by λ² (1/s²), the surface-valued φ by λ² (mm/s²) and k0 by
-    λ³ (mm/s³). The observer is not slowed with them: it must stay as fast as the model lag it
-    inverts (an ESO at 0.27 ω_m diverged), so ω_o = min(ω_o,bench, ω_m,i, 2/(T/2 + T_s/2))."""
-    T = float(period)
-    theta = max(p['delay'] + p['lag'] + 0.5 * T for p in plant.values())
-    lam = min(1.0, max(0.2, BENCH['dead_time'] / theta)) if scaled else 1.0
+def bench_time_scale(plant: dict[str, dict], period: float) -> float:
+    """The 'bench_scaled' rule's λ = θ_bench / max_i θ_i (θ_i = D_i + τ_i + T/2), 0.2 ≤ λ ≤ 1."""
+    theta = max(p['delay'] + p['lag'] + 0.5 * float(period) for p in plant.values())
+    return min(1.0, max(0.2, BENCH['dead_time'] / theta))
+
+
+def bench_law(lam: float) -> dict[str, float]:
+    """The bench prototype's surface and reaching law (``BENCH``) in time scaled by ``lam``:
+    rates by λ (c2, k1), c1 by λ² (1/s²), the surface-valued φ by λ² (mm/s²), k0 by λ³
+    (mm/s³). The observer is not slowed with them: it must stay as fast as the model lag it
+    inverts (an ESO at 0.27 ω_m diverged), see :func:`design_gains`."""
     law = {'c1': BENCH['c1'] * lam ** 2, 'c2': BENCH['c2'] * lam, 'k0': BENCH['k0'] * lam ** 3,
-           'k1': BENCH['k1'] * lam, 'phi': BENCH['phi'] * lam ** 2,
-           'observer_bandwidth': min(BENCH['observer_bandwidth'], 2.0 / (0.5 * T + hold))}
-    return {k: _round(v) for k, v in law.items()}, lam
+           'k1': BENCH['k1'] * lam, 'phi': BENCH['phi'] * lam ** 2}
+    return {k: _round(v) for k, v in law.items()}
 
 
 def design_gains(result: CommissioningResult, period: float,
@@ -171,15 +172,19 @@ def design_gains(result: CommissioningResult, period: float,
     sigma = float(sigma) if math.isfinite(sigma) and sigma > 0 else NOISE_REF
     sigma = max(sigma, 1e-6)
 
+    bench = rule in ('bench', 'bench_scaled')
+    sample_bound = 2.0 / (0.5 * T + hold)        # ω_o no faster than the samples carry
     model, limits = {}, []
     for side in SIDES:
         p = plant[side]
         dead_time = p['delay'] + p['lag'] + 0.5 * T
         omega_m = min(2.0 * ZETA_MODEL / dead_time, 0.5 * p['hydraulic_frequency'])
-        omega_o = min(omega_m, 2.0 / (0.5 * T + hold))
-        theta = dead_time + hold
+        omega_o = min(omega_m, sample_bound)
+        limits += [KAPPA / (dead_time + hold), omega_o / OBSERVER_RATIO]
+        if bench:   # the bench's model lag unless the plant is slower, its ESO no faster
+            omega_m = min(omega_m, BENCH['model_bandwidth'])
+            omega_o = min(BENCH['observer_bandwidth'], sample_bound, omega_m)
         model[side] = (omega_m, omega_o)
-        limits += [KAPPA / theta, omega_o / OBSERVER_RATIO]
     omega_c = min(limits)
     valve = {}
     for side in SIDES:
@@ -193,8 +198,9 @@ def design_gains(result: CommissioningResult, period: float,
     gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
     sync_gain = omega_c / (SYNC_RATIO * 1000.0 * gains_sum)
     law = None
-    if rule in ('bench', 'bench_scaled'):
-        law, lam = bench_scaled(plant, T, hold, scaled=rule == 'bench_scaled')
+    if bench:
+        lam = bench_time_scale(plant, T) if rule == 'bench_scaled' else 1.0
+        law = bench_law(lam)
         sync_gain = BENCH['sync_gain'] * lam * BENCH['gains_sum'] / gains_sum
 
     def controller(side: str) -> dict:
@@ -216,10 +222,6 @@ def design_gains(result: CommissioningResult, period: float,
             **valve,
         }
         section.update(law or {})
-        if law:     # the bench's model lag where the plant is not slower than the bench's
-            omega_m = min(omega_m, BENCH['model_bandwidth'])
-            section['model_bandwidth'] = _round(omega_m)
-            section['observer_bandwidth'] = _round(min(law['observer_bandwidth'], omega_m))
         return section
 
     filter_section = {
