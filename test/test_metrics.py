@@ -200,3 +200,5 @@ def test_run_metrics_and_summary_take_the_worst_motion():
     np.testing.assert_allclose(s['steady_state_error'], [0.0019, 0.0019], atol=TOL)
     assert s['sync_max'] == pytest.approx(0.014, abs=TOL)
     assert math.isnan(M.summarize([])['sync_max'])
+    empty = M.summarize([])['final_error']                 # still a pair without a motion
+    assert len(empty) == 2 and all(math.isnan(v) for v in empty)

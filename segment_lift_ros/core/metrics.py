@@ -297,11 +297,17 @@ def run_metrics(t: np.ndarray, r: np.ndarray, r_dot: np.ndarray, y: np.ndarray, 
 
 def summarize(motions: list[MotionMetrics]) -> dict:
     """Worst case over motions: NaN-ignoring max of each metric (NaN if none is finite).
+    Per-cylinder metrics are [L, R] lists also without any motion ([NaN, NaN]).
 
     ``unsettled`` counts (motion, cylinder) pairs whose settling time is NaN.
     """
-    def worst(values: list) -> list | float:
+    per_cylinder = ('steady_state_error', 'settling_time', 'peak_error', 'rms_error',
+                    'final_error', 'valve_saturation_time')
+
+    def worst(values: list, key: str) -> list | float:
         arr = np.asarray(values, dtype=float)
+        if arr.size == 0 and key in per_cylinder:
+            return [float('nan'), float('nan')]
         if arr.size == 0 or np.all(np.isnan(arr)):
             return np.full(arr.shape[1:], np.nan).tolist() if arr.ndim > 1 else float('nan')
         with warnings.catch_warnings():
@@ -311,7 +317,7 @@ def summarize(motions: list[MotionMetrics]) -> dict:
 
     keys = ('steady_state_error', 'settling_time', 'peak_error', 'rms_error', 'final_error',
             'sync_max', 'sync_rms', 'sync_rel_max', 'sync_rel_rms', 'valve_saturation_time')
-    out = {k: worst([getattr(mo, k) for mo in motions]) for k in keys}
+    out = {k: worst([getattr(mo, k) for mo in motions], k) for k in keys}
     out['motions'] = len(motions)
     out['unsettled'] = int(sum(np.isnan(mo.settling_time).sum() for mo in motions))
     return out

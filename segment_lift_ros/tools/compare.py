@@ -196,17 +196,12 @@ def fault_time(run) -> float | None:
 def _row(result: dict) -> dict[str, Any]:
     """A report row (mm, s) of one analysed run; ``diverged`` by core.evaluation."""
     s = result['summary']
-
-    def sides(value) -> list:          # a run without a motion has one NaN, not a pair
-        return list(value) if isinstance(value, (list, tuple)) else [value, value]
-
     return {'fault_at': result.get('fault_at'), 'diverged': worst_case(result)['diverged'],
-            'e_ss': [_mm(v) for v in sides(s['steady_state_error'])],
+            'e_ss': [_mm(v) for v in s['steady_state_error']],
             'sync_max': _mm(s['sync_max']), 'sync_rms': _mm(s['sync_rms']),
-            'final': [_mm(v) for v in sides(s['final_error'])],
-            'settling': [None if not math.isfinite(v) else float(v)
-                         for v in sides(s['settling_time'])],
-            'peak': [_mm(v) for v in sides(s['peak_error'])],
+            'final': [_mm(v) for v in s['final_error']],
+            'settling': [None if not math.isfinite(v) else float(v) for v in s['settling_time']],
+            'peak': [_mm(v) for v in s['peak_error']],
             'motions': s['motions'], 'unsettled': s['unsettled']}
 
 
