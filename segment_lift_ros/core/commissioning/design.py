@@ -28,8 +28,8 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
 * **Model figures.** K_i = max(K_extend, K_retract) (m/(s·A) beyond the dead zone): the ESO of
   the SMC works with b₀ ≥ b (an overestimated input gain only slows the direction with the
   smaller gain, by K_small/K_large, and the observer takes up the difference as disturbance;
-  an underestimated one raises the loop gain beyond the margins designed below). Dead zone
-  w_i = min(w_extend, w_retract) (reported; the valve inverse and the identifier take both).
+  an underestimated one raises the loop gain beyond the margins designed below). The dead
+  zone is taken per direction (below).
 * **Valve inverse per direction** (controllers and synchroniser, ``deadzone.py``): the
   extending and retracting widths w₊, w₋ and flow gains g± = K_± / K_i, so the compensator
   delivers K_i per ampere of demand both ways (the slower direction's demand is raised, never
@@ -125,7 +125,6 @@ def plant_figures(result: CommissioningResult, period: float) -> dict[str, dict]
         gains, widths = figures['velocity_gain'], figures['dead_zone']
         out[side] = {
             'velocity_gain': max(gains.values()),
-            'dead_zone': min(widths.values()),
             # per direction, a figure of quality 0 replaced by the other direction's
             'gain_by_direction': {d: gains.get(d, max(gains.values())) for d in DIRECTIONS},
             'dead_zone_by_direction': {d: widths.get(d, min(widths.values()))
