@@ -37,7 +37,7 @@ def test_family_draws_are_reproducible_and_cover_the_issue_ranges():
 
 def test_a_family_draw_reaches_the_plant_per_valve_and_direction():
     sc = resolve_scenario(F.SCENARIO)
-    base = F._family_base(sc)
+    base = F.nominal(sc)
     draw = F.make_family_draws(1, seed=3)[0]
     draw.update(valve_gain_extend=[0.3, 2.0], valve_gain_retract=[1.5, 0.5],
                 dead_zone_extend=[0.0, 0.15], dead_zone_retract=[0.12, 0.03],

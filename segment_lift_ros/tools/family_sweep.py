@@ -123,7 +123,7 @@ def make_family_draws(n: int, seed: int) -> list[dict[str, Any]]:
 def family_overrides(draw: dict[str, Any], base: dict[str, Any],
                      variant: dict[str, Any] | None = None) -> dict[str, Any]:
     """The params overlay of one draw (plant only, plus the variant's controller keys), given
-    the :func:`tools.sweep.nominal` values ``base`` of the scenario and its bulk modulus."""
+    the :func:`tools.sweep.nominal` values ``base`` of the scenario."""
     def scaled(key: str, factors: Sequence[float]) -> list[float]:
         return [float(c * f) for c, f in zip(base[key], factors)]
 
@@ -151,15 +151,6 @@ def family_overrides(draw: dict[str, Any], base: dict[str, Any],
     if variant:
         out['all_controllers'] = dict(variant)
     return out
-
-
-def _family_base(scenario) -> dict[str, Any]:
-    from segment_lift_ros.core.hydraulics import PlantParams
-    from segment_lift_ros.tools.batch import node_params_of
-    base = nominal(scenario)
-    plant = node_params_of(scenario).get('plant', {})
-    base['bulk_modulus'] = PlantParams.from_dict(dict(plant.get('hydraulics') or {})).bulk_modulus
-    return base
 
 
 def hold_reversals(t: np.ndarray, u: np.ndarray, r_dot: np.ndarray, after: float = 1.0) -> float:
@@ -250,7 +241,7 @@ def run_family(draws: int = 40, method: str = 'proposed_dz', choose_seed: int = 
     if unknown:
         raise ValueError(f'unknown variants {unknown}; known: {sorted(VARIANTS)}')
     sc = resolve_scenario(SCENARIO)
-    base = _family_base(sc)
+    base = nominal(sc)
     cfg = None if config_dir is None else str(config_dir)
     started = time.perf_counter()
     sets = {}

@@ -87,7 +87,7 @@ def nominal(scenario: Scenario) -> dict[str, Any]:
             'coulomb_friction': list(hydraulics.coulomb_friction),
             'static_friction': list(hydraulics.static_friction),
             'leakage_factor': list(disturbance.leakage_factor),
-            'noise_std': sensor.noise_std}
+            'noise_std': sensor.noise_std, 'bulk_modulus': hydraulics.bulk_modulus}
 
 
 def make_draws(n: int, seed: int = 0) -> list[dict[str, Any]]:
