@@ -77,14 +77,14 @@ def true_figures(params: PlantParams) -> dict:
 
 
 def commission(params: PlantParams, sensor: SensorParams, config=None, seed: int = 1,
-               start=START):
+               start=START, finish_position=None):
     """Run a plan open loop on the plant: each period the sensor reads the plant, the plan
     answers the currents, the plant integrates one period with them."""
     config = config or CommissioningConfig()
     plant = DualCylinderPlant(params)
     plant.reset(start)
     reader = DisplacementSensor(sensor, seed=seed)
-    plan = CommissioningPlan(config, np.array(start))
+    plan = CommissioningPlan(config, np.array(start), finish_position)
     t, current, reading, true = [], [], [], []
     for k in range(int(100 / config.period)):
         stamp = k * config.period
@@ -337,3 +337,30 @@ def test_stimulus_stays_within_travel_on_a_fast_valve_with_almost_no_dead_zone()
     result = analyse(t, current, reading, plan.config)
     gain = true_figures(params)['left', 'extend'][0]
     assert result.velocity_gain['left']['extend'][0] == pytest.approx(gain, rel=0.10)
+
+
+@pytest.mark.parametrize('name', ['nominal', 'slow'])
+def test_the_finish_levels_a_segment_that_started_twisted_at_the_pose_it_was_held_at(name):
+    """An untuned loop lets a hold twist before commissioning (2.5 mm on a wide-family plant,
+    all of it sync error of the next lift): the finish takes each cylinder to the hold
+    reference, not back to where it started."""
+    params, sensor = PLANTS[name]
+    start, level = (0.2500, 0.2520), np.array([0.2508, 0.2508])
+    plan, t, _, _, true = commission(params, sensor, start=start, finish_position=level)
+    assert plan.reason == 'done'
+    np.testing.assert_array_equal(plan.finish_position, level)
+    c = plan.config
+    ended = true[-1]
+    assert np.all(np.abs(ended - level) <= c.finish_tolerance + 2e-4), ended - level
+    assert abs(ended[0] - ended[1]) < 1e-3 < abs(start[0] - start[1])
+
+
+def test_a_finish_position_out_of_reach_or_invalid_falls_back_to_the_start():
+    config = CommissioningConfig()
+    start = np.array([0.25, 0.30])
+    far = start + np.array([config.finish_reach + 1e-4, -0.001])
+    plan = CommissioningPlan(config, start, far)
+    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.299])
+    plan = CommissioningPlan(config, start, np.array([math.nan, 0.301]))
+    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.301])
+    np.testing.assert_array_equal(CommissioningPlan(config, start).finish_position, start)

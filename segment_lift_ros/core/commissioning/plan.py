@@ -33,9 +33,13 @@ twisted segment loads the erector frame), each valve with its own magnitude. The
 3. **retract** (lowering): the same, down to ``travel_fraction`` · ``max_travel`` below the
    start (never nearer than ``end_margin`` to the bottom of the stroke).
 4. **return**: extend levels again on the extend lines (no ramp, no probe) until the
-   cylinders are back at the start;
-5. **finish**: each cylinder slowly to within ``finish_tolerance`` of its start, so the
-   segment is left level where it was.
+   cylinders are back at the finish position (below);
+5. **finish**: each cylinder slowly to within ``finish_tolerance`` of its *finish position*:
+   the pose the lift was told to hold when commissioning began (the hold reference), so the
+   segment is left level where it was to be held, not with the twist an untuned loop had let
+   in before the stimulus (up to 2.5 mm on wide-family plants; every mm of it is sync error
+   of the next lift). A finish position farther than ``finish_reach`` from where a cylinder
+   started, or none, means its start.
 
 Any phase ends early when a cylinder would pass its bound before the valves could close (half
 ``stop_time`` plus one sensor period of stale reading, at its present speed). A cylinder that
@@ -90,6 +94,7 @@ class CommissioningConfig:
     stop_time: float = 0.6          # s of zero current after each direction
     finish_tolerance: float = 5e-4  # m, the finish brings each cylinder this near its start
     finish_time: float = 3.0        # s, longest finish
+    finish_reach: float = 0.004     # m, farthest finish position from the start it goes to
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -180,11 +185,13 @@ class _Abort(Exception):
 class CommissioningPlan:
     """The stimulus of one commissioning run; ``stimulus(t, y)`` once per control period."""
 
-    def __init__(self, config: CommissioningConfig, start_position: np.ndarray) -> None:
+    def __init__(self, config: CommissioningConfig, start_position: np.ndarray,
+                 finish_position: np.ndarray | None = None) -> None:
         self.config = config
         self.start = np.asarray(start_position, dtype=float).reshape(2).copy()
         if not np.all(np.isfinite(self.start)):
             raise ValueError(f'start position must be finite, got {self.start}')
+        self.finish_position = self._finish_target(finish_position)
         self.reason = ''
         self.events: list[tuple[float, str]] = []   # (t, what happened): the run's log
         self.sensor_period = config.period          # s, measured in the quiet hold
@@ -198,6 +205,15 @@ class CommissioningPlan:
         self._now = 0.0
         self._finished = False
         self._program = self._run()
+
+    def _finish_target(self, finish_position: np.ndarray | None) -> np.ndarray:
+        """Where the finish brings each cylinder (m): ``finish_position`` where it is finite
+        and within ``finish_reach`` of the start, else the start."""
+        if finish_position is None:
+            return self.start.copy()
+        target = np.asarray(finish_position, dtype=float).reshape(2)
+        near = np.isfinite(target) & (np.abs(target - self.start) <= self.config.finish_reach)
+        return np.where(near, target, self.start)
 
     # --- the caller's interface --------------------------------------------------------
 
@@ -306,41 +322,45 @@ class CommissioningPlan:
         up = yield from self._direction('extend', 1.0, top)
         bottom = self.start - min(budget, max(float(self.start.min()) - c.end_margin, 0.0))
         down = yield from self._direction('retract', -1.0, bottom)
-        if up is not None and np.any(self._last < self.start - 2 * self._threshold()):
-            yield from self._levels('return', 1.0, self.start, up)
+        back = self.finish_position
+        if up is not None and np.any(self._last < back - 2 * self._threshold()):
+            yield from self._levels('return', 1.0, back, up)
             yield from self._hold(c.stop_time, np.zeros(2))
         yield from self._finish({1.0: up, -1.0: down})
 
     def _finish(self, lines: dict):
-        """Each cylinder back to within ``finish_tolerance`` of its start, slowly (v_low/2 to
-        v_low, on the line of the direction it has to go), one direction at a time (the
+        """Each cylinder to within ``finish_tolerance`` of its finish position, slowly (v_low/2
+        to v_low, on the line of the direction it has to go), one direction at a time (the
         cylinder that has to go the other way, or is there, holds at zero); at most
-        ``finish_time``. Leaves the segment level where it started."""
+        ``finish_time``. Leaves the segment level at the pose it was to be held at."""
         c = self.config
         lead = 0.5 * c.stop_time + self.sensor_period
         t_end = self._now + c.finish_time
         while self._now < t_end - 1e-9:
-            error = self.start - self._last
+            error = self.finish_position - self._last
             moving = [self._speed(i, self._now - max(0.2, 3 * self.sensor_period))
                       for i in range(2)]
             sign = 1.0 if error[np.argmax(np.abs(error))] > 0 else -1.0
             current = np.zeros(2)
+            coasting = False
             for i in range(2):
                 v = sign * moving[i] if math.isfinite(moving[i]) else 0.0
                 togo = sign * error[i] - 0.5 * c.finish_tolerance
-                if (lines.get(sign) is None or sign * error[i] <= c.finish_tolerance
-                        or togo <= max(v, 0.0) * lead):
+                if lines.get(sign) is None or sign * error[i] <= c.finish_tolerance:
+                    continue
+                if togo <= max(v, 0.0) * lead:     # closed, still moving: wait, then look again
+                    coasting = True
                     continue
                 target = min(c.v_low, max(togo / (2.0 * lead), 0.5 * c.v_low))
                 current[i] = sign * min(lines[sign][i].current(target, 0.25 * c.v_low),
                                         c.max_current)
-            if not current.any():
+            if not current.any() and not coasting:
                 break
             yield current
         yield from self._hold(c.stop_time, np.zeros(2))
         self.events.append((self._now, 'finish: at '
-                            f'{np.round((self._last - self.start) * 1e3, 2).tolist()} mm from '
-                            'the start'))
+                            f'{np.round((self._last - self.finish_position) * 1e3, 2).tolist()} '
+                            'mm from the finish position'))
 
     def _v_high(self) -> float:
         """m/s: ``v_high``, lowered for a slow sensor so that a speed step times the sensor

@@ -35,6 +35,7 @@ class CommissioningRun:
     start_stamp_ns: int
     start_position: np.ndarray
     abort_factor: float = 1.5    # abort beyond abort_factor · max_travel
+    finish_position: np.ndarray | None = None   # m, the hold reference the finish returns to
     t: list = field(default_factory=list)
     current: list = field(default_factory=list)
     position: list = field(default_factory=list)
@@ -42,7 +43,8 @@ class CommissioningRun:
     def __post_init__(self) -> None:
         from .. import commissioning
         self.start_position = np.asarray(self.start_position, dtype=float).copy()
-        self.plan = commissioning.CommissioningPlan(self.config, self.start_position)
+        self.plan = commissioning.CommissioningPlan(self.config, self.start_position,
+                                                    self.finish_position)
 
     @property
     def abort_travel(self) -> float:

@@ -356,7 +356,8 @@ class LiftSupervisor:
                 from .commissioning_run import CommissioningRun
                 config = config or commissioning.CommissioningConfig(
                     period=self.config.validation.control_period)
-                run = CommissioningRun(config, self._latest_stamp_ns, self._position)
+                run = CommissioningRun(config, self._latest_stamp_ns, self._position,
+                                       finish_position=self._trajectory.final_position)
             except Exception as err:  # noqa: BLE001 - a request never takes the lift down
                 return self._answer(Transition(False, f'commissioning unavailable: {err!r}',
                                                self.machine.state, self.machine.state))
@@ -380,7 +381,11 @@ class LiftSupervisor:
 
     def _end_commissioning(self, abort: str) -> None:
         run, self._commissioning = self._commissioning, None
-        self._hold_here()
+        if abort or run.plan.reason != 'done':
+            self._hold_here()
+        else:           # the finish brought the segment back to the pose it was to be held at
+            self._trajectory = ReferenceTrajectory.hold(run.plan.finish_position)
+            self._motion_end = -math.inf
         if abort:
             self._log('warn', f'commissioning aborted: {abort}', 'commissioning', abort)
             self._after(self.machine.commissioning_done(f'commissioning aborted: {abort}'))
