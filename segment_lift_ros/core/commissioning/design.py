@@ -68,7 +68,14 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   the loop), measurement_noise = σ, process_noise = q_ref (σ/50 µm)² with q_ref = 3e-5 m²/s⁵
   (100 Hz) or 1e-5 (slow sensor) — the tuning table's choices, scaled so the filter's
   bandwidth (q/(σ² T_s))^{1/6} stays the tuned one for another noise; a slow sensor of unknown
-  phase uses sample_detection 'change' and max_rejections 2.
+  phase uses sample_detection 'change' and max_rejections 2, and the spike gate's floor
+  gate_min_abs = 2 mm + v_gate·T_s (v_gate = 30 mm/s): between two samples of a slow sensor
+  the filter predicts from its own kinematics while the controllers move the cylinder, so a
+  sample can lie v_err·T_s off the prediction without being a spike. With the 2 mm floor of
+  a 100 Hz sensor, 2 of 23 10 Hz plants of the choose set (seed 100) rejected the samples of
+  a loop that had started to swing (3.5 mm off the prediction), coasted blind for two
+  samples, re-initialised 7 mm away and tripped the 10 mm synchronisation interlock; with
+  5 mm none did, and no other plant's run changed (their innovations never reach 2 mm).
 * **Identifier**: the valve inverse's widths and flow gains per direction, so its samples
   within the dead zone of their direction are left out and its velocity gain is per ampere
   of demand beyond it (``core/stages/identifier.py``).
@@ -89,6 +96,8 @@ OBSERVER_RATIO = 4.0      # ω_o / ω_c
 SYNC_RATIO = 5.0          # ω_c / coupling rate
 NOISE_REF = 5e-5          # m: σ of the filter's tuning table
 Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz and 10 Hz
+GATE_FLOOR = 0.002        # m: the filter's spike-gate floor for a sensor as fast as the loop
+GATE_SPEED = 0.030        # m/s: speed a cylinder may be off the filter's prediction (slow sensor)
 MIN_HYDRAULIC = 2 * math.pi * 15.0   # rad/s: a lower peak is not taken for the hydraulic mode
 RULES = ('bandwidth', 'bench', 'bench_scaled')
 DEFAULT_RULE = 'bench'
@@ -231,6 +240,7 @@ def design_gains(result: CommissioningResult, period: float,
     }
     if slow:
         filter_section['sample_detection'] = 'change'
+        filter_section['gate_min_abs'] = _round(GATE_FLOOR + GATE_SPEED * sensor_period)
     return {
         'smc_left': controller('left'),
         'smc_right': controller('right'),
