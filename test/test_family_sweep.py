@@ -59,6 +59,26 @@ def test_a_family_draw_reaches_the_plant_per_valve_and_direction():
     assert 'dead_zone_left' not in F.family_overrides(draw, base).get('all_controllers', {})
 
 
+def test_commissioning_on_a_hold_that_twisted_leaves_the_segment_level_at_the_held_pose():
+    """Wide-family plant (seed 100, draw 8: 4.2 t, the right valve 0.2 mA extending and 5.6 mA
+    retracting overlap): the untuned loop lets the hold twist by ~2 mm in the first second.
+    Commissioning must hand the lift back at the pose it was told to hold, level, or the whole
+    twist is sync error of the next lift (it was: 3.2 mm)."""
+    sc = resolve_scenario(F.SCENARIO)
+    draw = F.make_family_draws(9, seed=100)[8]
+    params = node_params_of(sc, F.family_overrides(draw, F.nominal(sc)))
+    runner = BatchRun(params, [{'at': 1.0, 'action': 'commission'}], 40.0)
+    arrays = runner.run()
+    t, r, y = arrays['t'], np.asarray(arrays['r']), np.asarray(arrays['y_true'])
+    assert len(runner.commissioning) == 1 and not runner.faults
+    start = np.searchsorted(t, 1.0)
+    assert abs(y[start, 0] - y[start, 1]) > 1e-3            # m: the hold had twisted
+    np.testing.assert_allclose(r[-1], r[start], atol=1e-9)   # held at the pose it was given
+    assert abs(r[-1, 0] - r[-1, 1]) < 5e-5
+    assert abs(y[-1, 0] - y[-1, 1]) < 4e-4                   # m: level again, 10 s later
+    assert np.max(np.abs(y[-1] - r[-1])) < 4e-4
+
+
 def test_short_family_sweep_commissions_each_plant_then_lifts_it(tmp_path):
     doc = F.run_family(1, choose_seed=11, report_seed=12, variants=('shipped',), jobs=1,
                        out=tmp_path, log=lambda *_: None)
