@@ -90,9 +90,19 @@ def test_short_family_sweep_commissions_each_plant_then_lifts_it(tmp_path):
         assert not m['diverged'] and math.isfinite(m['sync_max_mm'])
         assert m['sync_max_mm'] < 5.0 and m['e_ss_mm'] < 5.0          # mm: it did lift
         assert 15.0 < rows[0]['commissioning'][0]['duration'] < 54.0  # s of machine time
-    assert doc['chosen'] == 'shipped'
+    assert set(doc['choose_scores']) == {'shipped'} and doc['chosen'] == 'shipped'
     md = (tmp_path / 'family_sweep.md').read_text()
     assert 'Chosen on the choose set' in md and '| e_ss_mm |' in md
+
+
+def test_the_variant_of_the_lowest_choose_score_is_chosen_a_tie_going_to_the_first_listed():
+    assert F.choose({'shipped': 1.2, 'smooth_hold': 0.9, 'reference_coupling': 1.0}) == \
+        'smooth_hold'
+    assert F.choose({'shipped': math.inf, 'smooth_hold': 3.0}) == 'smooth_hold'   # a failure
+    assert F.choose({'shipped': 0.8, 'smooth_hold': 0.8}) == 'shipped'
+    assert F.choose({'smooth_hold': 0.8, 'shipped': 0.8}) == 'smooth_hold'
+    with pytest.raises(ValueError):
+        F.choose({})
 
 
 def test_winners_rank_completed_runs_and_give_the_runner_up_ratio():

@@ -213,6 +213,15 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def choose(scores: dict[str, float]) -> str:
+    """The variant of the lowest score (max p95/limit over targets and rates; inf = a draw
+    failed); a tie goes to the variant listed first (the shipped defaults come first)."""
+    if not scores:
+        raise ValueError('no variant to choose from')
+    order = list(scores)
+    return min(order, key=lambda v: (scores[v], order.index(v)))
+
+
 def _score(summary: dict[str, Any]) -> float:
     return max((s['score'] for s in summary.values()), default=math.inf)
 
@@ -257,7 +266,7 @@ def run_family(draws: int = 40, method: str = 'proposed_dz', choose_seed: int = 
             entry['summary'] = summarise(entry['rows'])
             entry['score'] = _score(entry['summary'])
     scores = {v: sets['choose']['variants'][v]['score'] for v in variants}
-    chosen = min(variants, key=lambda v: (scores[v], list(variants).index(v)))
+    chosen = choose(scores)
     wall = time.perf_counter() - started
     all_rows = [r for s in sets.values() for e in s['variants'].values() for r in e['rows']]
     sim = sum(r['sim_time'] for r in all_rows)
