@@ -269,8 +269,15 @@ def test_bench_rule_keeps_the_bench_law_and_takes_the_identified_model():
     assert (smc['c1'], smc['c2'], smc['k0'], smc['k1'], smc['phi']) == (
         bench['c1'], bench['c2'], bench['k0'], bench['k1'], bench['phi'])
     assert smc['velocity_gain'] == 8.0 and smc['flow_gain_retract_left'] == 0.625
-    assert smc['model_bandwidth'] == pytest.approx(1.6 / 0.07, rel=1e-3)   # slower plant
-    assert smc['observer_bandwidth'] == 21.72           # the bench's, below the model lag
+    # behind the 10 Hz sensor of _result: the ESO by the hold (0.66/(T/2 + T_s/2) = 12 rad/s)
+    # and the model lag with it (ω_o/0.6 = 20 rad/s, below the plant's 1.6/0.07 = 22.9)
+    assert smc['observer_bandwidth'] == pytest.approx(0.66 / 0.055, rel=1e-3)
+    assert smc['model_bandwidth'] == pytest.approx(0.66 / 0.055 / 0.6, rel=1e-3)
+    fast = design_gains(_result(sensor_period=0.01), 0.01)['smc_left']
+    assert fast['model_bandwidth'] == pytest.approx(1.6 / 0.07, rel=1e-3)   # slower plant
+    assert fast['observer_bandwidth'] == 21.72          # the bench's, below the model lag
+    twenty = design_gains(_result(sensor_period=0.05), 0.01)['smc_left']   # 20 Hz: unchanged
+    assert twenty['observer_bandwidth'] == 21.72
     quick = design_gains(_result(delay=0.0, lag=0.005, sensor_period=0.01), 0.01)['smc_left']
     assert quick['model_bandwidth'] == 60.0 and quick['observer_bandwidth'] == 21.72
     # time-scaled variant: a plant with 4x the bench's dead time gets a 4x slower law

@@ -9,7 +9,18 @@ the sliding surface, the reaching law and the observer:
   ``segment-lift tune`` found on the bench, whose dead time is 20 ms), with the identified
   velocity gain, dead zones and flow gains per direction, the model lag ω_m of the identified
   plant where it is slower than the bench's 60 rad/s, ω_o = min(21.7 rad/s, ω_m, sample
-  bound), the coupling gain scaled to the identified valve gains;
+  bound), the coupling gain scaled to the identified valve gains. Behind a slow sensor
+  (T_s > 1.5 T) the ESO is limited by the sample hold, ω_o ≤ 0.66/(T/2 + T_s/2) (12 rad/s
+  at 10 Hz), and the model lag with it, ω_m ≤ ω_o/0.6 (below that ratio the ESO lags the
+  model it inverts). Chosen on the 23 10 Hz plants of the choose set (seed 100), after the
+  finish and gate changes; score = max p95/limit of e_ss, sync, final (limits 1, 1, 0.3 mm):
+
+      ω_m / ω_o (rad/s)   60 / 21.7 (bench as is)   30 / 21.7   30 / 18   25 / 15   20 / 12   15 / 9   10 / 6
+      FAULTs of 23        1                         0           0         0         0         0        0
+      score               inf (sync p95 1.87)       0.93        1.03      0.65      0.56      0.63     1.66
+
+  60 / 15 (the ESO slowed alone) FAULTed 13 of 23: the ratio matters, not the ESO alone;
+  20 Hz and faster sensors are not changed (the bound is then above 21.7 rad/s);
 * ``bench_scaled``: the bench prototype slowed to the identified dead time
   (``bench_time_scale``, ``bench_law``).
 
@@ -96,6 +107,8 @@ OBSERVER_RATIO = 4.0      # ω_o / ω_c
 SYNC_RATIO = 5.0          # ω_c / coupling rate
 NOISE_REF = 5e-5          # m: σ of the filter's tuning table
 Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz and 10 Hz
+HOLD_PHASE = 0.66         # rad: ω_o (T/2 + T_s/2) of the bench rule behind a slow sensor
+MODEL_OBSERVER_RATIO = 0.6   # ω_o / ω_m below which the ESO lags the model it inverts
 GATE_FLOOR = 0.002        # m: the filter's spike-gate floor for a sensor as fast as the loop
 GATE_SPEED = 0.030        # m/s: speed a cylinder may be off the filter's prediction (slow sensor)
 MIN_HYDRAULIC = 2 * math.pi * 15.0   # rad/s: a lower peak is not taken for the hydraulic mode
@@ -192,6 +205,9 @@ def design_gains(result: CommissioningResult, period: float,
         if bench:   # the bench's model lag unless the plant is slower, its ESO no faster
             omega_m = min(omega_m, BENCH['model_bandwidth'])
             omega_o = min(BENCH['observer_bandwidth'], sample_bound, omega_m)
+            if slow:    # behind a sample hold: the ESO by the hold's delay, the model with it
+                omega_o = min(omega_o, HOLD_PHASE / (0.5 * T + hold))
+                omega_m = min(omega_m, omega_o / MODEL_OBSERVER_RATIO)
         model[side] = (omega_m, omega_o)
     omega_c = min(limits)
     valve = {}
