@@ -95,12 +95,15 @@ def test_short_family_sweep_commissions_each_plant_then_lifts_it(tmp_path):
     assert 'Chosen on the choose set' in md and '| e_ss_mm |' in md
 
 
-def test_the_variant_of_the_lowest_choose_score_is_chosen_a_tie_going_to_the_first_listed():
-    assert F.choose({'shipped': 1.2, 'smooth_hold': 0.9, 'reference_coupling': 1.0}) == \
-        'smooth_hold'
-    assert F.choose({'shipped': math.inf, 'smooth_hold': 3.0}) == 'smooth_hold'   # a failure
-    assert F.choose({'shipped': 0.8, 'smooth_hold': 0.8}) == 'shipped'
-    assert F.choose({'smooth_hold': 0.8, 'shipped': 0.8}) == 'smooth_hold'
+def test_the_eligible_variant_of_the_lowest_choose_score_is_chosen_a_tie_to_the_first():
+    assert F.choose({'shipped': 1.2, 'reference_coupling': 1.0}) == 'reference_coupling'
+    assert F.choose({'shipped': math.inf, 'reference_coupling': 3.0}) == 'reference_coupling'
+    assert F.choose({'shipped': 0.8, 'reference_coupling': 0.8}) == 'shipped'
+    assert F.choose({'reference_coupling': 0.8, 'shipped': 0.8}) == 'reference_coupling'
+    # the smooth hold is reported, never chosen: it chatters while holding
+    assert F.choose({'shipped': 1.2, 'smooth_hold': 0.9}) == 'shipped'
+    with pytest.raises(ValueError):
+        F.choose({'smooth_hold': 0.5})
     with pytest.raises(ValueError):
         F.choose({})
 

@@ -24,8 +24,10 @@ sensor_rate                 100 Hz or 10 Hz (sample-and-hold), even odds
 **Choose on one set, report on another.** A rule (``VARIANTS``: where the deviation coupling
 acts, the hold mode of the valve inverse on or off) is chosen on the draws of ``choose_seed`` by the
 score max over targets of p95/limit (lower is better; a FAULT or divergence counts as a
-missed target), and every variant is then reported on the fresh draws of ``report_seed``, so
-the reported figures of the chosen variant were not used to choose it.
+missed target), among the variants that meet the requirements the score does not measure
+(``INELIGIBLE``: the smooth hold chatters while holding), and every variant is then reported
+on the fresh draws of ``report_seed``, so the reported figures of the chosen variant were
+not used to choose it.
 
 Targets (issue 10, per sensor rate, p95 over that rate's draws; mm): 100 Hz e_ss ≤ 0.5,
 sync ≤ 0.5, final ≤ 0.1; 10 Hz ≤ 1, ≤ 1, ≤ 0.3; no FAULT, no divergence.
@@ -78,6 +80,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'shipped': {},
     'reference_coupling': {'sync_mode': 'reference'},
     'smooth_hold': {'dead_zone_hold_hysteresis': 0.0},     # the hold mode off
+}
+# Variants reported for comparison but never chosen: they break a requirement the sweep's
+# score does not measure.
+INELIGIBLE: dict[str, str] = {
+    'smooth_hold': 'chatters while holding: > 5 coil reversals/s on the loaded bench hold '
+                   '(test_hold_chatter), where issue 10 allows 1',
 }
 _DEAD_ZONE_BASE = 0.15             # the plant's dead_zone; the factors give each direction
 
@@ -214,11 +222,12 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def choose(scores: dict[str, float]) -> str:
-    """The variant of the lowest score (max p95/limit over targets and rates; inf = a draw
-    failed); a tie goes to the variant listed first (the shipped defaults come first)."""
-    if not scores:
-        raise ValueError('no variant to choose from')
-    order = list(scores)
+    """The eligible variant (not in ``INELIGIBLE``) of the lowest score (max p95/limit over
+    targets and rates; inf = a draw failed); a tie goes to the variant listed first (the
+    shipped defaults come first)."""
+    order = [v for v in scores if v not in INELIGIBLE]
+    if not order:
+        raise ValueError(f'no eligible variant among {sorted(scores)}')
     return min(order, key=lambda v: (scores[v], order.index(v)))
 
 
@@ -295,8 +304,11 @@ def render_markdown(doc: dict[str, Any]) -> str:
                                     for k, v in doc['family'].items()) + '.', '',
              f'Chosen on the choose set (seed {doc["sets"]["choose"]["seed"]}; score = max '
              'p95/limit, lower is better): '
-             + ', '.join(f'{v} {_fmt(s)}' for v, s in doc['choose_scores'].items())
+             + ', '.join(f'{v} {_fmt(s)}' + (' (not eligible)' if v in INELIGIBLE else '')
+                         for v, s in doc['choose_scores'].items())
              + f' → **{doc["chosen"]}**.', '',
+             *[f'Not eligible: {v}, {why}.' for v, why in INELIGIBLE.items()
+               if v in doc['choose_scores']], '',
              f'Reported on the report set (seed {doc["sets"]["report"]["seed"]}, fresh plants):', '']
     for variant, entry in doc['sets']['report']['variants'].items():
         mark = ' (chosen)' if variant == doc['chosen'] else ''
