@@ -40,6 +40,7 @@ FILTER_STATUS = 'filter/status'                # DiagnosticArray, latched
 IDENTIFICATION_STATUS = 'identification/status'  # DiagnosticArray, latched
 SYNCHRONISER_STATUS = 'synchroniser/status'    # DiagnosticArray, latched
 RECORDER_PROGRESS = 'recorder/progress'        # std_msgs/Header, latched
+ORCHESTRATOR_PROGRESS = 'orchestrator/progress'  # std_msgs/Header, latched (lockstep lease)
 PLANT_STATUS = 'plant/status'                  # DiagnosticArray, latched (real time)
 LOOP_TIMING = 'loop_timing'                    # DiagnosticArray, latched (tools/loop_timing)
 LINK_STATUS = 'link_status'                    # DiagnosticArray, latched (tools/link_watch)

@@ -4,8 +4,10 @@ simulated machine it steps.
 :class:`LockstepPacer` is the plant's side of docs/contract.md §6.1: step 0 waits for its
 start conditions; step k (stamp t_k = k·T, integer ns) is integrated to k+1 only on the
 valve command stamped t_k and once its motion authority is known; a pace observer may lag
-``pace_lag`` steps; a measurement whose command is ``resend_timeout`` late is resent; with
-``end_time`` > 0 stepping stops there.
+``pace_lag`` steps; a script runner (the orchestrator) grants a lease L and step k goes out
+only while t_(k-1) < L, so the plant holds after the step its next action is due after; a
+measurement whose command is ``resend_timeout`` late is resent; with ``end_time`` > 0
+stepping stops there.
 
 :class:`RealtimePacer` is the plant's clock in real time (§6.2): slot k lies at
 t_0 + k·T on the steady clock of the plant's timer (t_0 the timer's start). A tick at time t
@@ -30,7 +32,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..names import PLANT_DISPLACEMENT, RECORDER_PROGRESS, REFERENCE, SRV_PLANT_START
+from ..names import (ORCHESTRATOR_PROGRESS, PLANT_DISPLACEMENT, RECORDER_PROGRESS, REFERENCE,
+                     SRV_PLANT_START)
 from ..parameters import Param
 from .hydraulics import Disturbances, DualCylinderPlant, PlantParams, parameter_rows
 from .sensor import DisplacementSensor, SensorParams
@@ -48,6 +51,11 @@ PACING_PARAMETERS = (
           f'{RECORDER_PROGRESS}); step k waits for its acknowledgement of step '
           "k - pace_lag, step 0 for its first message ('' = off)", read_only=True),
     Param('pace_lag', 20, 'lockstep: steps the pace_topic observer may lag', '-', 1, 10000),
+    Param('script_pace_topic', '', 'lockstep: std_msgs/Header lease of a script runner (e.g. '
+          f'{ORCHESTRATOR_PROGRESS}): stamp = the sim time of its next action; step k goes out '
+          'only while t_(k-1) < stamp (the plant holds after the step the action is due '
+          "after, with /clock already at t_k), step 0 waits for its first message ('' = off)",
+          read_only=True),
     Param('resend_timeout', 0.3, 'lockstep: resend the measurement when its valve command is '
           'this late (wall time)', 's', 0.05, 60.0),
     Param('end_time', 0.0, 'lockstep: stop stepping at this sim time (0 = never)', 's', 0.0, 1e9),
@@ -148,14 +156,18 @@ class LockstepPacer:
 
     ``stamp_ns`` is the stamp t_k of the step the plant stands at. The node asks
     :meth:`may_start` on its watchdog, hands each valve command to :meth:`command`, asks
-    :meth:`advance` for the current of step k → k+1, calls :meth:`stepped` after integrating
-    and :meth:`acknowledge` with each pace observer stamp.
+    :meth:`advance` for the current of step k → k+1, calls :meth:`stepped` after integrating,
+    :meth:`acknowledge` with each pace observer stamp and :meth:`grant` with each lease of
+    the script runner.
     """
 
     def __init__(self, period: float, *, start_paused: bool = False, paced: bool = False,
-                 pace_lag: int = 20, resend_timeout: float = 0.3, end_time: float = 0.0) -> None:
+                 pace_lag: int = 20, script_paced: bool = False, resend_timeout: float = 0.3,
+                 end_time: float = 0.0) -> None:
         self.period, self.period_ns = period, int(round(period * 1e9))    # s, ns
         self.paced, self.pace_lag = paced, pace_lag
+        self.script_paced = script_paced
+        self.lease = -1                   # newest script runner lease (ns); -1 = none yet
         self.resend_timeout, self.end_time = resend_timeout, end_time
         self.step_index = 0
         self.started = self.finished = self.held = False
@@ -175,6 +187,7 @@ class LockstepPacer:
         """From the plant's parameter values (:data:`PACING_PARAMETERS`)."""
         return cls(values['period'], start_paused=values['start_paused'],
                    paced=bool(values['pace_topic']), pace_lag=values['pace_lag'],
+                   script_paced=bool(values['script_pace_topic']),
                    resend_timeout=values['resend_timeout'], end_time=values['end_time'])
 
     @property
@@ -194,7 +207,7 @@ class LockstepPacer:
         the node's ``conditions_met`` (subscribers and publishers matched)."""
         if self.started or not (self.released and conditions_met):
             return False
-        if self.paced and self.acknowledged < 0:
+        if (self.paced and self.acknowledged < 0) or (self.script_paced and self.lease < 0):
             return False
         self.started = True
         return True
@@ -248,13 +261,28 @@ class LockstepPacer:
     def acknowledge(self, stamp_ns: int) -> bool:
         """A pace observer stamp; True if it releases a held step (publish it now)."""
         self.acknowledged = max(self.acknowledged, stamp_ns)
+        return self._release()
+
+    def grant(self, lease_ns: int) -> bool:
+        """A script runner's lease (ns); True if it releases a held step (publish it now)."""
+        self.lease = max(self.lease, lease_ns)
+        return self._release()
+
+    @property
+    def script_held(self) -> bool:
+        """The step is held for the script runner: it has not yet acted after step k − 1."""
+        return (self.script_paced and self.step_index > 0
+                and (self.step_index - 1) * self.period_ns >= self.lease)
+
+    def _release(self) -> bool:
         if self.held and not self._paced_out():
             self.held = False
             return True
         return False
 
     def _paced_out(self) -> bool:
-        return self.paced and self.acknowledged < (self.step_index - self.pace_lag) * self.period_ns
+        return ((self.paced and self.acknowledged
+                 < (self.step_index - self.pace_lag) * self.period_ns) or self.script_held)
 
 
 @dataclass(frozen=True)

@@ -27,17 +27,26 @@ WATCHDOG_PERIOD = 0.05
 class LockstepMode:
     """Lockstep: the plant owns ``/clock`` and steps on the valve command of each step.
 
-    Wiring: ``/clock`` publisher, the optional pace observer (``pace_topic``, latched), the
-    ``plant/start`` service and a steady-clock watchdog that starts the run once the loop is
-    matched and re-sends a step the loop has not answered."""
+    Wiring: ``/clock`` publisher, the optional pace observer (``pace_topic``, latched) and
+    script runner lease (``script_pace_topic``, latched), the ``plant/start`` service and a
+    steady-clock watchdog that starts the run once the loop is matched and re-sends a step
+    the loop has not answered.
+
+    A step held for the script runner has its ``/clock`` published at once: the runner sees
+    t_k, so it knows the loop has finished step k − 1 (the plant integrated past it) and acts
+    on it; the step's measurement follows when the lease lets it go."""
 
     def __init__(self, node, values: dict, wall) -> None:
         self.node = node
         self.pacer = LockstepPacer.from_values(values)
         self.start_subscribers = values['start_subscribers']
         self.pub_clock = node.create_publisher(ClockMsg, contract.CLOCK, contract.CLOCK_QOS)
+        self._clock_sent = -1              # stamp (ns) whose /clock went out ahead of its step
         if values['pace_topic']:
             node.create_subscription(Header, values['pace_topic'], self._on_progress,
+                                     contract.LATCHED_QOS)
+        if values['script_pace_topic']:
+            node.create_subscription(Header, values['script_pace_topic'], self._on_lease,
                                      contract.LATCHED_QOS)
         node.create_service(Trigger, contract.SRV_PLANT_START, self._on_start)
         node.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=wall)
@@ -47,9 +56,11 @@ class LockstepMode:
         """None: no wall time for a command, in lockstep a command holds for its own step."""
 
     def publish(self, stamp: int, meas, truth, pressures) -> None:
-        """``/clock`` first, the measurement last: the loop runs on its arrival."""
+        """``/clock`` first (unless it went out when the step was held), the measurement
+        last: the loop runs on its arrival."""
         node = self.node
-        self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(stamp)))
+        if stamp != self._clock_sent:
+            self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(stamp)))
         node.pub_true.publish(truth)
         node.pub_pressure.publish(pressures)
         node.pub_meas.publish(meas)
@@ -69,6 +80,9 @@ class LockstepMode:
             self.node.get_logger().info(f'end of simulation at {self.pacer.end_time} s')
         if publish:                   # else published when the pace observer catches up
             self.node.publish_step(self.pacer.stamp_ns)
+        elif self.pacer.held and self.pacer.script_held:
+            self._clock_sent = self.pacer.stamp_ns
+            self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(self._clock_sent)))
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response):
         response.success, response.message = True, self.pacer.release()
@@ -85,6 +99,10 @@ class LockstepMode:
 
     def _on_progress(self, msg: Header) -> None:
         if self.pacer.acknowledge(contract.stamp_to_ns(msg.stamp)):
+            self.node.publish_step(self.pacer.stamp_ns)
+
+    def _on_lease(self, msg: Header) -> None:
+        if self.pacer.grant(contract.stamp_to_ns(msg.stamp)):
             self.node.publish_step(self.pacer.stamp_ns)
 
 

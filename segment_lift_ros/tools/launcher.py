@@ -50,7 +50,7 @@ from typing import Callable
 
 import yaml
 
-from .. import contract
+from .. import contract, names
 from .scenario import Scenario, load_scenario, node_params, run_params
 
 # (node name, module, extra ros args)
@@ -123,9 +123,14 @@ class RunConfig:
 
 
 class Suite:
-    """Starts, watches and stops the node processes of one run."""
+    """Starts, watches and stops the node processes of one run.
 
-    def __init__(self, config: RunConfig) -> None:
+    ``script_paced`` (lockstep): the plant also paces itself on the example orchestrator's
+    lease (``orchestrator/progress``), so a script step is never late however fast the loop
+    runs; :func:`run` sets it, as it runs that orchestrator. Without it (``up``, a Suite
+    commanded by a test) the plant runs as soon as it is released."""
+
+    def __init__(self, config: RunConfig, script_paced: bool = False) -> None:
         if config.host not in ('all', 'cabinet', 'station'):
             raise ValueError(f"host must be all, cabinet or station, got {config.host!r}")
         self.config = config
@@ -144,7 +149,9 @@ class Suite:
         plant.setdefault('start_paused', config.mode == 'lockstep')
         plant.setdefault('start_subscribers', 2 if config.record else 1)
         if config.record and config.mode == 'lockstep':
-            plant.setdefault('pace_topic', 'recorder/progress')
+            plant.setdefault('pace_topic', names.RECORDER_PROGRESS)
+        if script_paced and config.mode == 'lockstep':
+            plant.setdefault('script_pace_topic', names.ORCHESTRATOR_PROGRESS)
         if config.seed is not None:
             plant['seed'] = int(config.seed)
         if config.mode == 'realtime':
@@ -445,7 +452,7 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
     """Start the suite, run the scenario's script in lockstep, stop; return (suite, orchestrator)."""
     import rclpy
     from .orchestrator import run_scenario
-    suite = Suite(config)
+    suite = Suite(config, script_paced=True)
     restore = _orchestrator_priority(config)
     rclpy.init(args=['launcher'])
     try:
@@ -453,7 +460,8 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
         suite.wait_for_nodes(ready_timeout)
         suite.nodes_up_at = time.monotonic()
         orchestrator = run_scenario(config.scenario, config.namespace, sim_time=True,
-                                    stop_check=lambda: bool(suite.check_alive()))
+                                    stop_check=lambda: bool(suite.check_alive()),
+                                    period=float(node_params(suite.params, 'plant')['period']))
         suite.script_done_at = time.monotonic()
         dead = suite.check_alive()
         if dead:
