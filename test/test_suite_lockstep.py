@@ -25,13 +25,14 @@ def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers
     from segment_lift_ros.tools.launcher import RunConfig, run
     from segment_lift_ros.tools.scenario import load_scenario
 
-    results, runs = {}, {}
+    results, runs, logs = {}, {}, {}
     for single in (False, True):
         bag = tmp_path / ('single' if single else 'multi')
         config = RunConfig(scenario=load_scenario('bench_loaded'), single_process=single,
                            record=True, bag_dir=bag, seed=7)
         suite, orchestrator = run(config)
         assert not orchestrator.refusals
+        logs[single] = [' '.join(line.split()) for line in orchestrator.log]
         results[single] = analyze_bags([str(bag)])[0]
         runs[single] = load_run(str(bag))
 
@@ -44,6 +45,9 @@ def test_loaded_scenario_meets_requirement_and_single_process_gives_same_numbers
     assert max(motion['final_error']) < 0.5e-3
     assert motion['r_end'] == pytest.approx([0.14, 0.14], abs=1e-9)
     assert motion['t_start'] == pytest.approx(1.0, abs=0.011)   # the scripted start time
+
+    # the script ran on time in both: nothing issued after the step batch issues it after
+    assert logs[False] == logs[True] == ['0.30 s enable', '0.30 s move', '32.00 s end']
 
     # same seed, same code, one process: the same numbers
     single = results[True]['motions'][0]
@@ -230,3 +234,52 @@ def test_batch_and_lockstep_fault_at_the_same_sample_on_a_sync_overrun(ros_env, 
     assert faults, 'the lockstep run never reported FAULT'
     assert {stamp for stamp, _ in faults} == {fault.stamp_ns}
     assert faults[0][1] == fault.reason
+
+
+@pytest.mark.slow
+def test_an_estop_between_two_steps_acts_after_the_same_step_in_batch_separate_and_composed(
+        ros_env, tmp_path):
+    """The orchestrator's lease (docs/contract.md §6.1): however fast the composed loop runs
+    with the in-process hand-over, the plant holds until the orchestrator has issued each
+    script step, so an estop at 2.505 s (between two steps) closes the valves after the step
+    of 2.51 s in every mode, and the runs are bit-identical to batch throughout."""
+    import dataclasses
+
+    from segment_lift_ros.bagio import load_run
+    from segment_lift_ros.core.batch import BatchRun
+    from segment_lift_ros.tools.launcher import RunConfig, run
+    from segment_lift_ros.tools.scenario import load_scenario, run_params
+
+    script = [{'at': 0.3, 'action': 'enable'},
+              {'at': 1.0, 'action': 'move', 'positions': [0.14, 0.14]},
+              {'at': 2.505, 'action': 'estop'}, {'at': 3.5, 'action': 'end'}]
+    scenario = dataclasses.replace(load_scenario('bench_loaded'), name='estop_between_steps',
+                                   script=script, duration=3.5, path=None)
+    content = run_params(scenario, {'plant': {'seed': 3}})
+    batch = BatchRun({k[4:]: v['ros__parameters'] for k, v in content.items()}, script, 3.5)
+    arrays = batch.run()
+    stamps = np.round(arrays['t'] * 1e9).astype(np.int64)
+    k = int(np.flatnonzero(stamps == 2_510_000_000)[0])
+    assert np.all(arrays['u'][k - 100:k + 1] != 0.0)     # moving up to the step of 2.51 s
+    assert np.all(arrays['u'][k + 1:] == 0.0)            # closed from the next one on
+    for single in (False, True):
+        bag = tmp_path / ('single' if single else 'multi')
+        suite, orchestrator = run(RunConfig(scenario=scenario, single_process=single,
+                                            bag_dir=bag, seed=3))
+        assert [' '.join(line.split()) for line in orchestrator.log] == [
+            '0.30 s enable', '0.30 s move', '2.51 s estop', '3.50 s end']
+        ros = load_run(str(bag))
+        common, ia, ib = np.intersect1d(ros.stamp_ns, stamps, return_indices=True)
+        assert common.size >= 345 and common[0] == 0
+        # r: none (NaN) from the estop on; the bag's r at 2.51 s is the no-point reference
+        # the lift manager sends at once on estop, stamped with that step
+        keep = common != 2_510_000_000
+        for name in ('y_true', 'u', 'r'):
+            x, y = getattr(ros, name)[ia][keep], arrays[name][ib][keep]
+            assert np.array_equal(np.isnan(x[1:-1]), np.isnan(y[1:-1])), name
+            both = np.all(np.isfinite(x) & np.isfinite(y), axis=1)
+            assert both.sum() >= (340 if name != 'r' else 245), name
+            differs = np.flatnonzero(np.any(x[both] != y[both], axis=1))
+            assert differs.size == 0, (
+                f'{"composed" if single else "separate"}: {name} differs from batch from '
+                f't = {common[keep][both][differs[0]] * 1e-9:.2f} s')

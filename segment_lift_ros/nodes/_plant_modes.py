@@ -81,8 +81,12 @@ class LockstepMode:
         if publish:                   # else published when the pace observer catches up
             self.node.publish_step(self.pacer.stamp_ns)
         elif self.pacer.held and self.pacer.script_held:
-            self._clock_sent = self.pacer.stamp_ns
-            self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(self._clock_sent)))
+            self._publish_held_clock()
+
+    def _publish_held_clock(self) -> None:
+        self._clock_sent = self.pacer.stamp_ns
+        self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(self._clock_sent)))
+        self.pacer.last_send = time.monotonic()
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response):
         response.success, response.message = True, self.pacer.release()
@@ -96,6 +100,9 @@ class LockstepMode:
             node.publish_step(self.pacer.stamp_ns)
         elif self.pacer.resend_due(time.monotonic()):
             node.publish_cached()
+        elif (self.pacer.held and self.pacer.script_held
+              and time.monotonic() - self.pacer.last_send > self.pacer.resend_timeout):
+            self._publish_held_clock()       # /clock is best effort for a use_sim_time node
 
     def _on_progress(self, msg: Header) -> None:
         if self.pacer.acknowledge(contract.stamp_to_ns(msg.stamp)):

@@ -230,9 +230,7 @@ class Suite:
             names = ','.join(self.loop_names)
             self._spawn('suite', [sys.executable, '-m', 'segment_lift_ros.tools.single_process',
                                   '--nodes', names]
-                        # lockstep keeps DDS in-process: bit-identical to separate processes
-                        # (the hand-over changed the results of a lockstep run, see the note)
-                        + ([] if config.intra_process and not sim else ['--no-intra-process'])
+                        + ([] if config.intra_process else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
                         config.loop_rt, {} if sim else COMPOSED_ENV)
         elif config.has_loop:
