@@ -17,6 +17,8 @@ Contract details beyond the base contract (docs/contract.md):
 """
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -136,33 +138,47 @@ def read_joint_state(msg: JointState, names: Sequence[str] = JOINT_NAMES,
     missing required fields or non-finite values. Fields named in ``allow_nonfinite`` are
     returned with their NaN/inf entries (a sensor dropout of one cylinder) instead.
     """
-    sizes = (len(msg.name), len(msg.position), len(msg.velocity), len(msg.effort))
-    if max(sizes) > MAX_JOINTS:
-        raise ContractError(f'message too large: {max(sizes)} elements (at most '
+    msg_names = msg.name
+    values = (msg.position, msg.velocity, msg.effort)
+    largest = max(len(msg_names), *(len(v) for v in values))
+    if largest > MAX_JOINTS:
+        raise ContractError(f'message too large: {largest} elements (at most '
                             f'{MAX_JOINTS} joints)')
-    msg_names = list(msg.name)
+    order = _joint_order(tuple(msg_names), tuple(names))
+    fields = [_joint_field(field, v, len(msg_names), order, field in require,
+                           field not in allow_nonfinite)
+              for field, v in zip(('position', 'velocity', 'effort'), values)]
+    return JointSample(stamp_to_ns(msg.header.stamp), *fields)
+
+
+@functools.lru_cache(maxsize=64)
+def _joint_order(msg_names: tuple[str, ...], names: tuple[str, ...]) -> list[int] | None:
+    """Indices of ``names`` in ``msg_names`` (None: the same order), ContractError for a
+    duplicate or missing name. Cached: a topic's messages carry the same names."""
     if len(set(msg_names)) != len(msg_names):
-        raise ContractError(f'duplicate joint names {msg_names}')
+        raise ContractError(f'duplicate joint names {list(msg_names)}')
     missing = [n for n in names if n not in msg_names]
     if missing:
-        raise ContractError(f'joint names {missing} missing (got {msg_names})')
+        raise ContractError(f'joint names {missing} missing (got {list(msg_names)})')
     order = [msg_names.index(n) for n in names]
-    fields: dict[str, np.ndarray | None] = {}
-    for field in ('position', 'velocity', 'effort'):
-        values = getattr(msg, field)
-        if len(values) == 0:
-            if field in require:
-                raise ContractError(f'{field} is required but empty')
-            fields[field] = None
-            continue
-        if len(values) != len(msg_names):
-            raise ContractError(f'{field} has {len(values)} values for {len(msg_names)} joints')
-        array = np.asarray(values, dtype=float)[order]
-        if field not in allow_nonfinite and not np.all(np.isfinite(array)):
-            raise ContractError(f'{field} contains NaN or inf: {array.tolist()}')
-        fields[field] = array
-    return JointSample(stamp_to_ns(msg.header.stamp), fields['position'], fields['velocity'],
-                       fields['effort'])
+    return None if order == list(range(len(msg_names))) else order
+
+
+def _joint_field(field: str, values, joints: int, order: list[int] | None, required: bool,
+                 finite: bool) -> np.ndarray | None:
+    """One JointState field as an array in ``names`` order (None when empty)."""
+    if len(values) == 0:
+        if required:
+            raise ContractError(f'{field} is required but empty')
+        return None
+    if len(values) != joints:
+        raise ContractError(f'{field} has {len(values)} values for {joints} joints')
+    array = np.array(values, dtype=float)
+    if order is not None:
+        array = array[order]
+    if finite and not all(map(math.isfinite, values)):
+        raise ContractError(f'{field} contains NaN or inf: {array.tolist()}')
+    return array
 
 
 # --- reference ------------------------------------------------------------------------
@@ -212,10 +228,8 @@ def read_reference(msg: JointTrajectory) -> Reference | None:
                             f'joint names, got {len(msg.points)} and {len(msg.joint_names)}')
     if len(msg.points) == 0:
         return None
-    joints = list(msg.joint_names)
-    if sorted(joints) != sorted(JOINT_NAMES) or len(joints) != 2:
-        raise ContractError(f'reference joint names must be {JOINT_NAMES}, got {joints}')
-    order = [joints.index(n) for n in JOINT_NAMES]
+    joints = tuple(msg.joint_names)
+    order = _reference_order(joints)
     point = msg.points[0]
     arrays = []
     for field in ('positions', 'velocities', 'accelerations', 'effort'):
@@ -225,11 +239,22 @@ def read_reference(msg: JointTrajectory) -> Reference | None:
             continue
         if len(values) != 2:
             raise ContractError(f'reference {field} must have 2 values, got {len(values)}')
-        array = np.asarray(values, dtype=float)[order]
-        if not np.all(np.isfinite(array)):
+        array = np.array(values, dtype=float)
+        if order is not None:
+            array = array[order]
+        if not all(map(math.isfinite, values)):
             raise ContractError(f'reference {field} contains NaN or inf')
         arrays.append(array)
     return Reference(stamp_ns, *arrays)
+
+
+@functools.lru_cache(maxsize=16)
+def _reference_order(joints: tuple[str, ...]) -> list[int] | None:
+    """Indices of JOINT_NAMES in a reference's ``joints`` (None: the same order)."""
+    if sorted(joints) != sorted(JOINT_NAMES) or len(joints) != 2:
+        raise ContractError(f'reference joint names must be {JOINT_NAMES}, got {list(joints)}')
+    order = [joints.index(n) for n in JOINT_NAMES]
+    return None if order == [0, 1] else order
 
 
 # --- model and control effort -----------------------------------------------------------

@@ -11,13 +11,14 @@ where the subscription is volatile (a latched topic keeps its DDS semantics for 
 and hands its callback the message: a plain subscription whose callback takes only the
 message, or a raw one made by ``nodes._runtime.bounded_subscription`` (size check, then
 deserialise), whose message callback is called directly (a message from a node of this
-process needs neither check). Such a subscription is
-taken out of its node's executor list but kept alive, so it still counts in the graph
-(``get_subscription_count`` / ``get_publisher_count`` and discovery see it as before); its DDS
-copy is never taken, and a publisher whose only matched readers are such hidden ones skips
-the DDS write (a reader in another process, e.g. the recorder or ``ros2 topic echo``, turns
-it back on as soon as it matches). Consequence, by design: a subscriber in the container hears the
-container's own publisher of that topic, not another process publishing the same topic.
+process needs neither check). Such a subscription is taken out of its node's executor list
+but kept alive, so it still counts in the graph (``get_subscription_count`` /
+``get_publisher_count`` and discovery see it as before); its DDS copy is never taken, and a
+volatile publisher whose only matched readers are such hidden ones, or that has none at all,
+skips the DDS write (a reader in another process, e.g. the recorder or ``ros2 topic echo``,
+turns it back on as soon as it matches). Consequence, by design: a subscriber in the
+container hears the container's own publisher of that topic, not another process publishing
+the same topic.
 
 Order: deliveries are queued first in, first out (the order DDS would deliver them) and run
 by :meth:`IntraProcessBus.drain` from the container's spin loop, never nested inside the
@@ -118,6 +119,12 @@ class IntraProcessBus:
                     route.callbacks.append(callback)
                     route.local += 1
         self._publishers = [p for pubs in publishers.values() for p in pubs]
+        for publisher in self._publishers:
+            # unrouted too: a volatile message no reader has matched is not written
+            # (DDS would drop it; converting it for the write is the cost)
+            if id(publisher) not in _ROUTES:
+                _ROUTES[id(publisher)] = _Route(
+                    publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)
         self.delivered = 0
 
     @property
