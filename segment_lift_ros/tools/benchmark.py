@@ -6,15 +6,18 @@
     segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
 
 Lockstep (``lockstep``): the scenario's script run with :func:`launcher.run` (no bag), every
-node as its own process and composed in one process (in-process DDS, no hand-over: the
-launcher keeps lockstep bit-identical), each without and with the real-time set-up
-(``--rt``, default ``launcher.LOOP_RT``). Wall time is taken from the moment every node is
-visible in the graph (``Suite.nodes_up_at``, so process start-up is not counted) to the
+node as its own process, composed in one process with the intra-process hand-over (what the
+launcher runs) and composed with in-process DDS (``--no-intra-process``), each without and
+with the real-time set-up (``--rt``, default ``launcher.LOOP_RT``); the orchestrator paces
+the plant, so every layout follows the script. Wall time is taken from the moment every node
+is visible in the graph (``Suite.nodes_up_at``, so process start-up is not counted) to the
 script's ``end`` step (``Suite.script_done_at``); simulated seconds per wall second (× real
-time) and the ring rate (steps/s) follow. A best-effort ``/clock`` monitor in its own rclpy
-context also gives the steady ring rate from ``/clock`` (sim 1 s to the end: without the
-discovery wait and the first-step resend before it) and the start-up (wall time from nodes
-up to the plant's first step, extrapolated) — ``--no-clock-monitor`` drops it.
+time) and the ring rate (steps/s) follow, and the loop processes' CPU seconds over the same
+span (sim s per CPU s: what the machine's other work hardly moves). A best-effort
+``/clock`` monitor in its own rclpy context also gives the steady ring rate from ``/clock``
+(sim 1 s to the end: without the discovery wait and the first-step resend before it) and
+the start-up (wall time from nodes up to the plant's first step, extrapolated) —
+``--no-clock-monitor`` drops it.
 
 Real time (``realtime``): the suite in ``mode: realtime`` with the recorder (the plant
 integrates one period per slot of its steady timer and stamps each measurement with its slot
@@ -247,10 +250,9 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
     config = RunConfig(scenario=scenario, single_process=single_process, record=False,
                        realtime=rt, intra_process=intra_process)
     monitor = ClockMonitor() if clock_monitor else None
-    # the launcher keeps in-process DDS for a composed lockstep run (bit-identical results)
-    result: dict = {'mode': 'lockstep', 'hosts': 1, 'rt': _rt_label(rt),
-                    'layout': 'composed, in-process DDS' if single_process
-                    else 'separate processes'}
+    layout = ('separate processes' if not single_process else
+              'composed, hand-over' if intra_process else 'composed, in-process DDS')
+    result: dict = {'mode': 'lockstep', 'hosts': 1, 'rt': _rt_label(rt), 'layout': layout}
     try:
         suite, orchestrator = run(config)
     finally:
@@ -264,6 +266,12 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
                   steps_per_s=sim / wall / period, refusals=list(orchestrator.refusals),
                   log_dir=str(suite.log_dir), logs=scan_logs(suite.log_dir),
                   exit_codes={name: proc.returncode for name, proc in suite.processes})
+    up, done = suite.cpu_at.get('up', {}), suite.cpu_at.get('done', {})
+    cpu = {name: done[name] - up[name] for name in done if name in up}
+    if cpu:
+        # the loop's own CPU: a figure the other work on a shared machine hardly moves
+        result.update(cpu_s=cpu, loop_cpu_s=sum(cpu.values()),
+                      sim_per_cpu=sim / max(sum(cpu.values()), 1e-9))
     if (monitor is not None and monitor.first and monitor.last
             and monitor.last[0] > monitor.first[0]):
         start = monitor.steady if monitor.steady and monitor.last[0] > monitor.steady[0] \
@@ -810,11 +818,12 @@ def _format_lockstep(results: dict) -> list[str]:
     first = next(iter(lock.values()))
     lines.append(f'lockstep, {results["scenario"]}: {first.get("sim_s", float("nan")):.1f} s '
                  f'simulated, period {first.get("period_s", 0.01) * 1e3:.0f} ms')
-    lines.append(f'  {"layout":<22}{"rt":<24}{"wall s":>8}{"sim s/wall s":>14}{"steps/s":>9}'
+    lines.append(f'  {"layout":<26}{"rt":<24}{"wall s":>8}{"sim s/wall s":>14}{"steps/s":>9}'
+                 f'{"loop CPU s":>11}{"sim s/CPU s":>12}'
                  f'   | /clock from {STEADY_FROM:g} s sim:{"sim s/wall s":>13}{"steps/s":>9}'
                  f'{"start-up s":>11}')
     for entry in lock.values():
-        head = f'  {entry["layout"]:<22}{entry.get("rt", ""):<24}'
+        head = f'  {entry["layout"]:<26}{entry.get("rt", ""):<24}'
         if 'error' in entry:
             lines.append(head + f'FAILED: {entry["error"].splitlines()[0]}')
             continue
@@ -823,7 +832,8 @@ def _format_lockstep(results: dict) -> list[str]:
             ring = (f'{entry["ring_sim_per_wall"]:13.2f}{entry["ring_steps_per_s"]:9.0f}'
                     f'{entry["startup_s"]:11.2f}')
         lines.append(head + f'{entry["wall_s"]:8.2f}{entry["sim_per_wall"]:14.2f}'
-                     f'{entry["steps_per_s"]:9.0f}   | {"":21}{ring}')
+                     f'{entry["steps_per_s"]:9.0f}' + _num(entry.get('loop_cpu_s'), 2, 11)
+                     + _num(entry.get('sim_per_cpu'), 2, 12) + f'   | {"":21}{ring}')
         if entry.get('sim_at_nodes_up_s', 0.0) > 0.05:
             lines.append(f'    the plant was already at ~{entry["sim_at_nodes_up_s"]:.1f} s '
                          'when the launcher saw every node: the nodes-up figure overstates '
@@ -1026,12 +1036,13 @@ def main(argv: list[str] | None = None) -> int:
 
     if 'lockstep' in parts:
         results['lockstep'] = {}
-        for single in (False, True):
+        for single, intra in ((False, True), (True, True), (True, False)):
             for spec in ('', rt) if rt else ('',):
-                key = f'{"composed" if single else "separate"}{"_rt" if spec else ""}'
+                key = (f'{"composed" if single else "separate"}{"" if intra else "_dds"}'
+                       f'{"_rt" if spec else ""}')
                 attempt(results['lockstep'], key,
                         lambda: measure_lockstep(args.scenario, single,
-                                                 not args.no_clock_monitor, spec),
+                                                 not args.no_clock_monitor, spec, intra),
                         {'layout': 'composed' if single else 'separate processes',
                          'rt': _rt_label(spec)})
     if 'realtime' in parts:

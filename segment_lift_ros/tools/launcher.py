@@ -138,6 +138,7 @@ class Suite:
         # time.monotonic() when run() saw every node up / the script end (benchmark hook).
         self.nodes_up_at: float | None = None
         self.script_done_at: float | None = None
+        self.cpu_at: dict[str, dict[str, float]] = {}   # 'up'/'done': cpu_seconds() then
         self.restarts: dict[str, int] = {}
         self.bags: list[Path] = []               # every bag the recorder(s) were given
         self.events: list[str] = []              # what supervise() saw and did
@@ -268,6 +269,18 @@ class Suite:
 
     def pid(self, name: str) -> int | None:
         return next((proc.pid for n, proc in self.processes if n == name), None)
+
+    def cpu_seconds(self) -> dict[str, float]:
+        """User + system CPU time (s) of each running process so far (``/proc/<pid>/stat``)."""
+        out = {}
+        for name, proc in self.processes:
+            try:
+                with open(f'/proc/{proc.pid}/stat', encoding='ascii') as stream:
+                    fields = stream.read().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            out[name] = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        return out
 
     def check_alive(self) -> list[str]:
         return [name for name, proc in self.processes if proc.poll() is not None]
@@ -457,10 +470,12 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
         suite.start()
         suite.wait_for_nodes(ready_timeout)
         suite.nodes_up_at = time.monotonic()
+        suite.cpu_at = {'up': suite.cpu_seconds()}
         orchestrator = run_scenario(config.scenario, config.namespace, sim_time=True,
                                     stop_check=lambda: bool(suite.check_alive()),
                                     period=float(node_params(suite.params, 'plant')['period']))
         suite.script_done_at = time.monotonic()
+        suite.cpu_at['done'] = suite.cpu_seconds()
         dead = suite.check_alive()
         if dead:
             raise RuntimeError(f'node processes died: {dead}\n{suite.log_tail()}')
