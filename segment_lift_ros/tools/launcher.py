@@ -3,12 +3,15 @@
     segment-lift demo [--scenario bench_loaded] [--single-process] [--no-record] [--seed N]
     segment-lift up   [--scenario bench_loaded] [--mode lockstep|realtime] [--composed]
                       [--host all|cabinet|station] [--rt SPEC|off] [--identifier]
+                      [--script-pace]
 
 ``demo`` starts the suite in lockstep with the scenario's configuration, records the run
 to ``bags/<date>_<scenario>/`` (recorder node), lets the example orchestrator command the
 scenario over the topics, stops every process cleanly when the script ends, and analyses
 the bag (metrics table, JSON, plots). ``up`` starts the suite and keeps it running until
-Ctrl-C (command it with ``segment-lift orchestrate`` or any orchestrator).
+Ctrl-C (command it with ``segment-lift orchestrate`` or any orchestrator; with
+``--script-pace`` the lockstep plant holds on that orchestrator's lease, so its script is
+never late, and waits for it before step 0).
 
 ``--composed`` (= ``--single-process``): the loop nodes as separate nodes in one process,
 handing messages over in-process (``tools.single_process``). ``--host`` splits the suite
@@ -529,12 +532,15 @@ def up_main(argv: list[str]) -> int:
                         'all: both (one computer)')
     parser.add_argument('--restarts', type=int, default=3,
                         help='restarts of a recorder/identifier/link watch that exits')
+    parser.add_argument('--script-pace', action='store_true',
+                        help=f'lockstep: the plant holds on {names.ORCHESTRATOR_PROGRESS} '
+                        '(segment-lift orchestrate publishes it), so the script is never late')
     args = parser.parse_args(argv)
     import rclpy
     config = _config(args, args.mode)
     if config.host == 'station' and config.mode == 'lockstep':
         parser.error('--host station runs beside a cabinet on the wall clock: use --mode realtime')
-    suite = Suite(config)
+    suite = Suite(config, script_paced=args.script_pace)
     stop = {'flag': False}
 
     def on_signal(*_):

@@ -126,12 +126,18 @@ class Orchestrator(Node):
         if action == 'end':
             self.done = True
         elif action in ('enable', 'disable'):
-            self._calls.append(self.services_[contract.SRV_ENABLE].call_async(
+            self._await(self.services_[contract.SRV_ENABLE].call_async(
                 SetBool.Request(data=action == 'enable')))
         elif action in ('stop', 'estop', 'reset', 'commission'):
-            self._calls.append(self.services_[action].call_async(Trigger.Request()))
+            self._await(self.services_[action].call_async(Trigger.Request()))
         elif action == 'move':
             self.pub_command.publish(self.goal(step))
+
+    def _await(self, future) -> None:
+        """Lockstep: hold the lease (and later steps) until the service has answered, so the
+        call takes effect before the plant's next step; on the wall clock go on at once."""
+        if self.pub_lease is not None:
+            self._calls.append(future)
 
     @staticmethod
     def goal(step: dict) -> JointTrajectory:
