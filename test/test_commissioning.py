@@ -42,6 +42,7 @@ from segment_lift_ros.core.methods import PARAMETER_DOC
 from segment_lift_ros.core.sensor import DisplacementSensor, SensorParams
 from segment_lift_ros.core.stages.filter import FILTER_PARAMETERS
 from segment_lift_ros.core.stages.identifier import ESTIMATOR_PARAMETERS, PUBLISH_PARAMETERS
+from segment_lift_ros.core.stages.supervisor import LiftSupervisor, SupervisorConfig
 from segment_lift_ros.core.trajectory import (KinematicLimits, MotionState, TrajectoryPlanner,
                                               Waypoint)
 
@@ -371,3 +372,56 @@ def test_a_finish_position_out_of_reach_or_invalid_falls_back_to_the_start():
     plan = CommissioningPlan(config, start, np.array([math.nan, 0.301]))
     np.testing.assert_array_equal(plan.finish_position, [0.25, 0.301])
     np.testing.assert_array_equal(CommissioningPlan(config, start).finish_position, start)
+
+
+P_NS = 10_000_000               # ns, the supervisor's 10 ms measurements
+
+
+def _supervisor_commissioning(held, position, raw=None, stop_at=None, steps=1500):
+    """A supervisor that holds ``held`` (enabled there), then measures ``position`` (m) with
+    the raw reading ``raw`` (default the same) and runs a commissioning from that hold on
+    it; a fixed reading moves no valve, so the plan skips both directions and finishes in
+    ~8 s. ``stop_at`` (step) calls stop. Returns (supervisor, events, last reference)."""
+    supervisor = LiftSupervisor(SupervisorConfig(enable_on_start=True, output_timeout_periods=0))
+    supervisor.step(0, np.asarray(held))
+    supervisor.step(P_NS, np.asarray(position))
+    config = CommissioningConfig(max_current=0.003, ramp_rate=0.0015)
+    assert supervisor.commission(config).accepted
+    events, reference = [], None
+    for k in range(2, steps):
+        if k == stop_at:
+            supervisor.stop()
+        reference = supervisor.step(k * P_NS, np.asarray(position),
+                                    raw=None if raw is None else np.asarray(raw))
+        events += supervisor.drain_events()
+        if supervisor.state.name == 'HOLDING':
+            break
+    assert supervisor.state.name == 'HOLDING'
+    return supervisor, events, reference
+
+
+def test_a_finished_commissioning_holds_the_reference_it_was_given_an_ended_one_where_it_is():
+    held, twisted = np.array([0.25, 0.25]), np.array([0.2505, 0.2515])
+    supervisor, events, reference = _supervisor_commissioning(held, twisted)
+    # the programme ran to its end (the fixed reading identifies nothing: the analysis says so)
+    assert any('no velocity_gain' in e.reason for e in events if e.kind == 'commissioning')
+    np.testing.assert_array_equal(reference.position, held)
+    np.testing.assert_array_equal(supervisor.goal, held)
+    # stopped (or aborted) on the way: held where the lift is, nothing analysed
+    supervisor, events, reference = _supervisor_commissioning(held, twisted, stop_at=100)
+    np.testing.assert_array_equal(reference.position, twisted)
+    assert [e.reason for e in events if e.kind == 'commissioning'] == ['stop requested']
+
+
+def test_a_plan_that_ends_itself_early_is_an_aborted_commissioning_not_analysed():
+    """The plan's own bounds (here no valid reading for sensor_timeout) abort the run: the
+    lift holds where it is and no overlay comes of it (it was analysed and adopted as
+    'done')."""
+    held = np.array([0.25, 0.25])
+    supervisor, events, reference = _supervisor_commissioning(
+        held, np.array([0.2505, 0.2515]), raw=np.full(2, np.nan), steps=200)
+    assert supervisor.commissioned is None
+    aborted = [e for e in events if e.kind == 'commissioning']
+    assert aborted and aborted[0].reason.startswith('no valid reading for'), aborted
+    assert not any('done' in e.text for e in events)
+    np.testing.assert_array_equal(reference.position, [0.2505, 0.2515])

@@ -52,8 +52,10 @@ class CommissioningRun:
 
     def step(self, stamp_ns: int, raw: np.ndarray, filtered: np.ndarray
              ) -> tuple[np.ndarray | None, str]:
-        """(stimulus A for the next period, '') — or (None, '') when the plan is done, or
-        (None, reason) when it must be aborted."""
+        """(stimulus A for the next period, '') — or (None, '') when the plan has finished
+        its programme, or (None, reason) when the run is aborted: beyond ``abort_travel``, or
+        the plan ended itself early (its travel, twist, sensor or duration bound), whose
+        record is then not analysed."""
         t = (stamp_ns - self.start_stamp_ns) * 1e-9
         travel = np.abs(np.asarray(filtered) - self.start_position)
         if np.any(travel > self.abort_travel):
@@ -61,7 +63,8 @@ class CommissioningRun:
                           f'limit {self.abort_travel * 1e3:.1f} mm')
         stimulus = self.plan.stimulus(t, np.asarray(raw, dtype=float))
         if stimulus is None:
-            return None, ''
+            reason = self.plan.reason
+            return None, '' if reason == 'done' else reason.removeprefix('aborted: ')
         stimulus = np.asarray(stimulus, dtype=float)
         self.t.append(t)
         self.current.append(stimulus)

@@ -381,7 +381,7 @@ class LiftSupervisor:
 
     def _end_commissioning(self, abort: str) -> None:
         run, self._commissioning = self._commissioning, None
-        if abort or run.plan.reason != 'done':
+        if abort:
             self._hold_here()
         else:           # the finish brought the segment back to the pose it was to be held at
             self._trajectory = ReferenceTrajectory.hold(run.plan.finish_position)
