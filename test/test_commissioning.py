@@ -374,6 +374,27 @@ def test_a_finish_position_out_of_reach_or_invalid_falls_back_to_the_start():
     np.testing.assert_array_equal(CommissioningPlan(config, start).finish_position, start)
 
 
+def test_a_finish_position_past_a_bound_of_the_plan_or_twisting_the_segment_is_not_taken():
+    config = CommissioningConfig()
+    # no nearer a stroke end than end_margin (5 mm), unless the start already was
+    plan = CommissioningPlan(config, np.array([0.006, 0.006]), np.array([0.003, 0.0065]))
+    np.testing.assert_array_equal(plan.finish_position, [0.006, 0.0065])
+    plan = CommissioningPlan(config, np.array([1.194, 1.194]), np.array([1.1955, 1.193]))
+    np.testing.assert_array_equal(plan.finish_position, [1.194, 1.193])
+    plan = CommissioningPlan(config, np.array([0.004, 0.004]), np.array([0.0045, 0.003]))
+    np.testing.assert_array_equal(plan.finish_position, [0.0045, 0.004])   # away from the end
+    # within the travel budget: 0.8 x 4 mm = 3.2 mm, below finish_reach
+    small = CommissioningConfig(max_travel=0.004)
+    plan = CommissioningPlan(small, np.array([0.25, 0.25]), np.array([0.2535, 0.2520]))
+    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.2520])
+    # each within reach, but 7 mm more twist than the start: the plan would abort at 6 mm
+    start = np.array([0.250, 0.254])
+    plan = CommissioningPlan(config, start, np.array([0.2535, 0.2505]))
+    np.testing.assert_array_equal(plan.finish_position, start)
+    plan = CommissioningPlan(config, start, np.array([0.2512, 0.2527]))    # 2.5 mm: taken
+    np.testing.assert_array_equal(plan.finish_position, [0.2512, 0.2527])
+
+
 P_NS = 10_000_000               # ns, the supervisor's 10 ms measurements
 
 

@@ -39,7 +39,9 @@ twisted segment loads the erector frame), each valve with its own magnitude. The
    segment is left level where it was to be held, not with the twist an untuned loop had let
    in before the stimulus (up to 2.5 mm on wide-family plants; every mm of it is sync error
    of the next lift). A finish position farther than ``finish_reach`` from where a cylinder
-   started, or none, means its start.
+   started, outside the travel budget or the stroke's ``end_margin``, or none, means its
+   start; one that would twist the segment by more than ``max_twist``/2 from how it started
+   means the start of both.
 
 Any phase ends early when a cylinder would pass its bound before the valves could close (half
 ``stop_time`` plus one sensor period of stale reading, at its present speed). A cylinder that
@@ -92,7 +94,7 @@ class CommissioningConfig:
     dwell_time: float = 0.35        # s per level (at least settle + 3 samples), plus stagger
     max_dwells: int = 14            # level dwells per direction
     stop_time: float = 0.6          # s of zero current after each direction
-    finish_tolerance: float = 5e-4  # m, the finish brings each cylinder this near its start
+    finish_tolerance: float = 5e-4  # m, the finish brings each cylinder this near its target
     finish_time: float = 3.0        # s, longest finish
     finish_reach: float = 0.004     # m, farthest finish position from the start it goes to
 
@@ -207,13 +209,25 @@ class CommissioningPlan:
         self._program = self._run()
 
     def _finish_target(self, finish_position: np.ndarray | None) -> np.ndarray:
-        """Where the finish brings each cylinder (m): ``finish_position`` where it is finite
-        and within ``finish_reach`` of the start, else the start."""
+        """Where the finish brings each cylinder (m): ``finish_position`` where it is finite,
+        within ``finish_reach`` and the travel budget (``travel_fraction`` · ``max_travel``)
+        of the start, and no nearer a stroke end than ``end_margin`` (or than the start, if
+        that is nearer); else the start. A target that would change the twist y_L − y_R from
+        the start's by more than ``max_twist``/2 (the plan aborts itself beyond ``max_twist``)
+        is the start of both."""
+        c = self.config
         if finish_position is None:
             return self.start.copy()
         target = np.asarray(finish_position, dtype=float).reshape(2)
-        near = np.isfinite(target) & (np.abs(target - self.start) <= self.config.finish_reach)
-        return np.where(near, target, self.start)
+        reach = min(c.finish_reach, c.travel_fraction * c.max_travel)
+        low = np.minimum(self.start, c.end_margin)
+        high = np.maximum(self.start, c.stroke - c.end_margin)
+        with np.errstate(invalid='ignore'):
+            usable = (np.isfinite(target) & (np.abs(target - self.start) <= reach)
+                      & (target >= low) & (target <= high))
+        target = np.where(usable, target, self.start)
+        twist = (target[0] - target[1]) - (self.start[0] - self.start[1])
+        return self.start.copy() if abs(twist) > 0.5 * c.max_twist else target
 
     # --- the caller's interface --------------------------------------------------------
 
