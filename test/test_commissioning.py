@@ -40,7 +40,8 @@ from segment_lift_ros.core.filtering import DisplacementKalman, KalmanConfig
 from segment_lift_ros.core.hydraulics import LPM, DualCylinderPlant, PlantParams
 from segment_lift_ros.core.methods import PARAMETER_DOC
 from segment_lift_ros.core.sensor import DisplacementSensor, SensorParams
-from segment_lift_ros.core.stages.filter import FILTER_PARAMETERS
+from segment_lift_ros.core.stages.filter import (FILTER_PARAMETERS, RANGE_PARAMETERS,
+                                                 filter_settings)
 from segment_lift_ros.core.stages.identifier import ESTIMATOR_PARAMETERS, PUBLISH_PARAMETERS
 from segment_lift_ros.core.stages.supervisor import LiftSupervisor, SupervisorConfig
 from segment_lift_ros.core.trajectory import (KinematicLimits, MotionState, TrajectoryPlanner,
@@ -446,3 +447,26 @@ def test_a_plan_that_ends_itself_early_is_an_aborted_commissioning_not_analysed(
     assert aborted and aborted[0].reason.startswith('no valid reading for'), aborted
     assert not any('done' in e.text for e in events)
     np.testing.assert_array_equal(reference.position, [0.2505, 0.2515])
+
+
+def test_a_slow_sensors_gate_floor_reaches_the_filter_as_a_setting_it_accepts_live():
+    """gate_min_abs = 2 mm + 30 mm/s · T_s behind a slow sensor (5 mm at 10 Hz), none for one
+    as fast as the loop (the filter's 2 mm default); the overlay's filter section over the
+    node's defaults is a valid live setting (``filter_settings``, as the node validates a
+    parameter change) and within each parameter's declared range."""
+    slow = design_gains(_result(sensor_period=0.1), 0.01)['displacement_filter']
+    assert slow['gate_min_abs'] == pytest.approx(0.005)
+    assert design_gains(_result(sensor_period=0.05), 0.01)['displacement_filter'][
+        'gate_min_abs'] == pytest.approx(0.0035)
+    assert 'gate_min_abs' not in design_gains(_result(sensor_period=0.01), 0.01)[
+        'displacement_filter']
+    declared = {p.name: p for p in FILTER_PARAMETERS + RANGE_PARAMETERS}
+    values = {name: p.default for name, p in declared.items()}
+    for name, value in slow.items():
+        p = declared[name]
+        assert not getattr(p, 'read_only', False), name
+        if isinstance(value, float) and p.low is not None:
+            assert p.low <= value <= p.high, name
+    settings = filter_settings({**values, **slow})
+    assert settings.config.gate_min_abs == pytest.approx(0.005)
+    assert settings.config.sample_detection == 'change' and settings.config.max_rejections == 2

@@ -20,7 +20,9 @@ the sliding surface, the reaching law and the observer:
       score               inf (sync p95 1.87)       0.93        1.03      0.65      0.56      0.63     1.66
 
   60 / 15 (the ESO slowed alone) FAULTed 13 of 23: the ratio matters, not the ESO alone;
-  20 Hz and faster sensors are not changed (the bound is then above 21.7 rad/s);
+  20 Hz and faster sensors keep the bench's ESO (the bound is then above 21.7 rad/s), but
+  behind any slow sensor the model lag is at most 21.72/0.6 = 36 rad/s (60 at 100 Hz; the
+  sweep draws no sensor between 10 and 100 Hz, so this cut was not measured);
 * ``bench_scaled``: the bench prototype slowed to the identified dead time
   (``bench_time_scale``, ``bench_law``).
 
