@@ -141,10 +141,15 @@ class DeadZoneCompensator:
         self.reset()
 
     def reset(self) -> None:
-        self._side = np.zeros_like(self.width)
-        self._holding = np.zeros(self.width.shape, dtype=bool)   # in the hold mode
-        self._settled = np.zeros_like(self.width)                # s within the band at rest
-        self._error = np.zeros_like(self.width)
+        n = self.width.size
+        # Per-cylinder state as Python lists: the step works on floats (see ``compensate``).
+        self._side = [0.0] * n             # remembered overlap side σ
+        self._holding = [False] * n        # in the hold mode
+        self._settled = [0.0] * n          # s within the band at rest
+        self._error = [0.0] * n            # low-passed r − y, m
+        self._rows = list(zip(self._w_mean.tolist(), self._w_half.tolist(),
+                              self._g_max.tolist(), self.gain_extend.tolist(),
+                              self.gain_retract.tolist()))
 
     def compensate(self, effective: np.ndarray, holding: bool = False,
                    error: np.ndarray | None = None) -> np.ndarray:
@@ -153,39 +158,78 @@ class DeadZoneCompensator:
         ``holding`` (the reference at rest) selects ``hold_hysteresis``, starting on
         ``hold_side``; with ``hold_band`` b > 0 a cylinder whose low-passed tracking error
         ``error`` = r − y (m) exceeds 2b leaves the hold mode (smooth inverse) and resumes it,
-        on ``hold_side``, within b."""
+        on ``hold_side``, within b.
+
+        Per cylinder in Python floats: the same IEEE operations as numpy's elementwise ones on
+        the pair, and numpy's tanh (``math.tanh`` differs in the last bit), so the result is
+        bit-identical to the vectorised form at a fraction of its cost."""
+        n = self.width.size
         u = np.asarray(effective, dtype=float)
+        us = u.reshape(-1).tolist() * (n if u.size == 1 else 1)
+        if len(us) != n:
+            raise ValueError(f'{n} demands expected, got shape {u.shape}')
         if error is not None:
-            self._error += min(1.0, self.period / ERROR_TIME) * (np.asarray(error) - self._error)
-        hold = np.full(self.width.shape, bool(holding and self.hold_hysteresis > 0))
-        if self.hold_band > 0 and error is not None:
-            near = np.abs(self._error) <= self.hold_band
-            far = np.abs(self._error) > 2.0 * self.hold_band
-            self._settled = np.where(hold & near, self._settled + self.period, 0.0)
-            settled = self._settled >= self.hold_dwell - 0.5 * self.period
-            hold &= np.where(self._holding, ~far, settled)
+            self._low_pass(error)
+        hold = self._hold_mode(bool(holding and self.hold_hysteresis > 0), error is not None)
+        side = float(np.sign(self.hold_side))
+        out = []
+        for i in range(n):
+            out.append(self._inverse(i, us[i], hold[i], side))
+        return np.array(out)
+
+    def _low_pass(self, error) -> None:
+        """E ← E + min(1, T/τ)·(e − E), τ = ``ERROR_TIME``: the low-passed tracking error."""
+        a = min(1.0, self.period / ERROR_TIME)
+        e = np.asarray(error, dtype=float)
+        es = e.reshape(-1).tolist() * (len(self._error) if e.size == 1 else 1)
+        self._error = [old + a * (new - old) for old, new in zip(self._error, es)]
+
+    def _hold_mode(self, hold: bool, with_error: bool) -> list[bool]:
+        """Which cylinders are in the hold mode this step (``hold``: the reference at rest
+        and a hold hysteresis set): with ``hold_band`` b > 0 a cylinder enters after
+        |E| ≤ b for ``hold_dwell`` s and leaves beyond 2b. A cylinder entering it starts on
+        ``hold_side`` (when set)."""
+        n = self.width.size
+        modes = [hold] * n
+        if self.hold_band > 0 and with_error:
+            band, far_band = self.hold_band, 2.0 * self.hold_band
+            due = self.hold_dwell - 0.5 * self.period
+            for i in range(n):
+                size = abs(self._error[i])
+                self._settled[i] = self._settled[i] + self.period if hold and size <= band else 0.0
+                modes[i] = hold and ((not size > far_band) if self._holding[i]
+                                     else self._settled[i] >= due)
         if self.hold_side != 0:
-            self._side = np.where(hold & ~self._holding, float(np.sign(self.hold_side)),
-                                  self._side)
-        self._holding = hold
-        smooth = np.tanh(u / self.smoothing)
-        h = np.where(hold, self.hold_hysteresis, self.hysteresis)
-        remembered = np.where(u > h, 1.0, np.where(u < -h, -1.0, self._side))
-        if self.hold_side != 0:
-            # back to the hold side as soon as the demand stops pulling away from it
-            s = float(np.sign(self.hold_side))
-            remembered = np.where(hold & (s * u > 0), s, remembered)
-        # In motion the side follows the demand, so a hold starts on the side it ended on.
-        following = np.where(u > 0, 1.0, np.where(u < 0, -1.0, self._side))
-        self._side = np.where(h > 0, remembered, following)
-        selector = np.where(h > 0, self._side, smooth)
-        width = self._w_mean + selector * self._w_half
-        gain = self._g_max
+            side = float(np.sign(self.hold_side))
+            self._side = [side if mode and not was else old
+                          for mode, was, old in zip(modes, self._holding, self._side)]
+        self._holding = modes
+        return modes
+
+    def _inverse(self, i: int, u: float, hold: bool, hold_side: float) -> float:
+        """Cylinder ``i``'s current for demand ``u`` (A): the side selector (remembered side
+        σ with a hysteresis h > 0, else tanh(u/δ)), then i = u(1 − w(s)/I_r)/g(u) + w_half +
+        s·w_mean."""
+        h = self.hold_hysteresis if hold else self.hysteresis
+        old = self._side[i]
+        if h > 0:
+            side = 1.0 if u > h else (-1.0 if u < -h else old)
+            if hold_side != 0 and hold and hold_side * u > 0:
+                side = hold_side       # back to the hold side once the demand stops pulling away
+            selector = side
+        else:
+            # In motion the side follows the demand, so a hold starts on the side it ended on.
+            side = 1.0 if u > 0 else (-1.0 if u < 0 else old)
+            selector = float(np.tanh(u / self.smoothing))
+        self._side[i] = side
+        w_mean, w_half, g_max, g_extend, g_retract = self._rows[i]
+        width = w_mean + selector * w_half
+        gain = g_max
         if self._gains_differ:          # equal gains: g(u) = g_max for every u, no tanh needed
-            side = np.tanh(u / self.gain_smoothing)
-            gain = (self._g_max - (self._g_max - self.gain_extend) * np.maximum(side, 0.0) ** 2
-                    - (self._g_max - self.gain_retract) * np.minimum(side, 0.0) ** 2)
-        return u * (1.0 - width / self.rated) / gain + (self._w_half + selector * self._w_mean)
+            a = float(np.tanh(u / self.gain_smoothing))
+            up, down = max(a, 0.0), min(a, 0.0)
+            gain = g_max - (g_max - g_extend) * (up * up) - (g_max - g_retract) * (down * down)
+        return u * (1.0 - width / self.rated) / gain + (w_half + selector * w_mean)
 
 
 def identify_dead_zone(current: np.ndarray, velocity: np.ndarray, threshold: float = 5e-4,

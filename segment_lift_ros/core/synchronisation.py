@@ -22,7 +22,8 @@ is limited to ``output_limit`` (A).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,43 +41,62 @@ class SingleNeuronPID:
     integral_limit: float = 50.0         # mm·s
     error_scale: float = 1000.0          # mm per m
     max_integral_share: float = 0.2      # cap on the normalised I weight
-    weights: np.ndarray = field(init=False)
     integral: float = 0.0
     _previous: float | None = None
 
     def __post_init__(self) -> None:
         self.reset()
 
+    @property
+    def weights(self) -> np.ndarray:
+        """The raw (unnormalised) weights [w_P, w_I, w_D]."""
+        return np.array(self._weights)
+
+    @weights.setter
+    def weights(self, value) -> None:
+        self._weights = [float(v) for v in value]
+
     def reset(self) -> None:
-        self.weights = np.asarray(self.initial_weights, dtype=float).copy()
+        self._weights = [float(v) for v in self.initial_weights]
         self.integral = 0.0
         self._previous = None
 
     def update(self, coupling_error: float) -> float:
-        """One period with ε(k) in m; returns the synchronising current (A)."""
+        """One period with ε(k) in m; returns the synchronising current (A).
+
+        Python floats for the three inputs and weights, in numpy's order of operations (the
+        sum of |w| left to right, clipping max then min); the output's Σ w̄_i x_i stays
+        numpy's dot (BLAS may fuse its multiply-adds), so the result is bit-identical to the
+        vectorised form."""
         e = coupling_error * self.error_scale
         previous = e if self._previous is None else self._previous
         self._previous = e
-        candidate = float(np.clip(self.integral + e * self.period,
-                                  -self.integral_limit, self.integral_limit))
-        x = np.array([e, candidate, (e - previous) / self.period])
-        self.weights = np.maximum(self.weights + np.asarray(self.learning) * e * x, 0.0)
-        total = float(np.sum(np.abs(self.weights)))
-        normalised = self.weights / total if total > 0 else self.weights
-        if normalised[1] > self.max_integral_share:
+        limit = self.integral_limit
+        candidate = min(max(self.integral + e * self.period, -limit), limit)
+        x = [e, candidate, (e - previous) / self.period]
+        self._weights = [max(w + (rate * e) * xi, 0.0)
+                         for w, rate, xi in zip(self._weights, self.learning, x)]
+        w0, w1, w2 = self._weights
+        total = abs(w0) + abs(w1) + abs(w2)
+        normalised = [w0 / total, w1 / total, w2 / total] if total > 0 else self._weights
+        share = self.max_integral_share
+        if normalised[1] > share:
             # With an integrating plant (position from flow) a neuron that learns itself into
             # pure integral action is a double integrator in the loop, i.e. unstable: cap it.
-            rest = normalised[0] + normalised[2]
-            normalised = np.array([normalised[0], 0.0, normalised[2]]) * (
-                (1.0 - self.max_integral_share) / rest if rest > 0 else 0.0)
-            normalised[1] = self.max_integral_share
-            if rest <= 0:
-                normalised[0] = 1.0 - self.max_integral_share
+            n0, _, n2 = normalised
+            rest = n0 + n2
+            scale = (1.0 - share) / rest if rest > 0 else 0.0
+            normalised = [1.0 - share if rest <= 0 else n0 * scale, share, n2 * scale]
         gain = self.gain + self.gain_rate * abs(e)
-        u = gain * float(normalised @ x)
-        if abs(u) < self.output_limit or np.sign(u) != np.sign(e):
+        u = gain * float(np.dot(normalised, x))
+        if abs(u) < self.output_limit or _sign(u) != _sign(e):
             self.integral = candidate   # conditional integration: anti-windup
-        return float(np.clip(u, -self.output_limit, self.output_limit))
+        return min(max(u, -self.output_limit), self.output_limit)
+
+
+def _sign(v: float) -> float:
+    """``np.sign`` of one float: −1, 0 or +1, NaN for NaN."""
+    return 1.0 if v > 0 else (-1.0 if v < 0 else (0.0 if v == 0 else math.nan))
 
 
 @dataclass

@@ -1,0 +1,82 @@
+"""The vectorised (numpy on the pair) forms of the batch hot path's steps, as they were before
+their scalar rewrites: the references the bit-identity tests compare the shipped code with."""
+from __future__ import annotations
+
+import numpy as np
+
+from segment_lift_ros.core.deadzone import ERROR_TIME, DeadZoneCompensator
+from segment_lift_ros.core.synchronisation import SingleNeuronPID
+
+
+class VectorDeadZone(DeadZoneCompensator):
+    """``DeadZoneCompensator.compensate`` with numpy arrays for the pair (state as arrays)."""
+
+    def reset(self) -> None:
+        super().reset()
+        self._side = np.zeros_like(self.width)
+        self._holding = np.zeros(self.width.shape, dtype=bool)
+        self._settled = np.zeros_like(self.width)
+        self._error = np.zeros_like(self.width)
+
+    def compensate(self, effective, holding=False, error=None):
+        u = np.asarray(effective, dtype=float)
+        if error is not None:
+            self._error += min(1.0, self.period / ERROR_TIME) * (np.asarray(error) - self._error)
+        hold = np.full(self.width.shape, bool(holding and self.hold_hysteresis > 0))
+        if self.hold_band > 0 and error is not None:
+            near = np.abs(self._error) <= self.hold_band
+            far = np.abs(self._error) > 2.0 * self.hold_band
+            self._settled = np.where(hold & near, self._settled + self.period, 0.0)
+            settled = self._settled >= self.hold_dwell - 0.5 * self.period
+            hold &= np.where(self._holding, ~far, settled)
+        if self.hold_side != 0:
+            self._side = np.where(hold & ~self._holding, float(np.sign(self.hold_side)),
+                                  self._side)
+        self._holding = hold
+        smooth = np.tanh(u / self.smoothing)
+        h = np.where(hold, self.hold_hysteresis, self.hysteresis)
+        remembered = np.where(u > h, 1.0, np.where(u < -h, -1.0, self._side))
+        if self.hold_side != 0:
+            s = float(np.sign(self.hold_side))
+            remembered = np.where(hold & (s * u > 0), s, remembered)
+        following = np.where(u > 0, 1.0, np.where(u < 0, -1.0, self._side))
+        self._side = np.where(h > 0, remembered, following)
+        selector = np.where(h > 0, self._side, smooth)
+        width = self._w_mean + selector * self._w_half
+        gain = self._g_max
+        if self._gains_differ:
+            side = np.tanh(u / self.gain_smoothing)
+            gain = (self._g_max - (self._g_max - self.gain_extend) * np.maximum(side, 0.0) ** 2
+                    - (self._g_max - self.gain_retract) * np.minimum(side, 0.0) ** 2)
+        return u * (1.0 - width / self.rated) / gain + (self._w_half + selector * self._w_mean)
+
+
+class VectorNeuron(SingleNeuronPID):
+    """``SingleNeuronPID.update`` with numpy arrays for the three inputs and weights."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.weights = np.asarray(self.initial_weights, dtype=float).copy()
+
+    def update(self, coupling_error):
+        e = coupling_error * self.error_scale
+        previous = e if self._previous is None else self._previous
+        self._previous = e
+        candidate = float(np.clip(self.integral + e * self.period,
+                                  -self.integral_limit, self.integral_limit))
+        x = np.array([e, candidate, (e - previous) / self.period])
+        self.weights = np.maximum(self.weights + np.asarray(self.learning) * e * x, 0.0)
+        total = float(np.sum(np.abs(self.weights)))
+        normalised = self.weights / total if total > 0 else self.weights
+        if normalised[1] > self.max_integral_share:
+            rest = normalised[0] + normalised[2]
+            normalised = np.array([normalised[0], 0.0, normalised[2]]) * (
+                (1.0 - self.max_integral_share) / rest if rest > 0 else 0.0)
+            normalised[1] = self.max_integral_share
+            if rest <= 0:
+                normalised[0] = 1.0 - self.max_integral_share
+        gain = self.gain + self.gain_rate * abs(e)
+        u = gain * float(normalised @ x)
+        if abs(u) < self.output_limit or np.sign(u) != np.sign(e):
+            self.integral = candidate
+        return float(np.clip(u, -self.output_limit, self.output_limit))

@@ -1,0 +1,106 @@
+"""The batch hot path's scalar steps give bit for bit what their vectorised forms gave.
+
+Each step was rewritten from numpy on the two cylinders to Python floats for speed (issue
+12); the vectorised forms are kept in ``scalar_reference.py``. Both run side by side on
+randomised inputs (demands spanning the dead zone's smoothing width to the rated current,
+dithering holds, motions, NaN) and every output and state must be equal, not close.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from segment_lift_ros.core.deadzone import DeadZoneCompensator
+from segment_lift_ros.core.synchronisation import SingleNeuronPID
+
+from scalar_reference import VectorDeadZone, VectorNeuron
+
+W = 0.0032
+
+
+def _demands(rng, n):
+    """Demands (A) from well inside the smoothing width δ to the rated current, both signs,
+    a few exact zeros."""
+    u = rng.choice([-1.0, 1.0], size=(n, 2)) * 10.0 ** rng.uniform(-8, np.log10(0.04), (n, 2))
+    u[rng.random((n, 2)) < 0.02] = 0.0
+    return u
+
+
+DEAD_ZONES = {
+    'smooth': dict(width=[W, W]),
+    'hysteresis': dict(width=[W, 0.8 * W], hysteresis=2e-5),
+    'hold mode (shipped)': dict(width=[W, 0.7 * W], hold_hysteresis=2e-4, hold_side=1.0,
+                                hold_band=1e-4, hold_dwell=0.05),
+    'hold lowering, no band': dict(width=[W, W], hold_hysteresis=1e-4, hold_side=-1.0),
+    'per direction': dict(width=[W, 0.5 * W], width_retract=[1.5 * W, 0.9 * W],
+                          gain_extend=[1.0, 0.8], gain_retract=[0.7, 1.1], hold_hysteresis=2e-4,
+                          hold_side=1.0, hold_band=2e-4, hold_dwell=0.03),
+}
+
+
+@pytest.mark.parametrize('name', sorted(DEAD_ZONES))
+def test_scalar_dead_zone_inverse_is_bit_identical_to_the_vectorised_one(name):
+    rng = np.random.default_rng(sorted(DEAD_ZONES).index(name))
+    kwargs = {k: np.asarray(v) if isinstance(v, list) else v for k, v in DEAD_ZONES[name].items()}
+    scalar, vector = DeadZoneCompensator(**kwargs), VectorDeadZone(**kwargs)
+    demand = _demands(rng, 4000)
+    # dithering holds around zero with small errors, motions with large ones, a few NaN
+    holding = (np.arange(4000) // 300) % 2 == 1
+    demand[holding] *= 1e-3
+    error = np.where(holding[:, None], 1e-4 * rng.standard_normal((4000, 2)),
+                     1e-3 * rng.standard_normal((4000, 2)))
+    error[rng.random((4000, 2)) < 0.002] = np.nan
+    demand[rng.random((4000, 2)) < 0.002] = np.nan
+    entered = 0
+    for k in range(4000):
+        with_error = error[k] if k % 7 else None
+        a = scalar.compensate(demand[k], bool(holding[k]), with_error)
+        b = vector.compensate(demand[k], bool(holding[k]), with_error)
+        assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), (k, a, b)
+        assert np.array_equal(scalar._side, vector._side)
+        assert list(scalar._holding) == vector._holding.tolist()
+        entered += int(np.any(vector._holding))
+    assert np.array_equal(scalar._error, vector._error, equal_nan=True)
+    if kwargs.get('hold_hysteresis'):
+        assert entered > 100          # the hold mode was exercised, not only the inverse
+
+
+def test_scalar_dead_zone_takes_one_demand_for_both_cylinders_as_numpy_broadcasts():
+    scalar, vector = DeadZoneCompensator(np.array([W, 0.5 * W])), VectorDeadZone(np.array([W, 0.5 * W]))
+    for u in (1e-3, np.array([-2e-6]), np.array(3e-7)):
+        assert np.array_equal(scalar.compensate(u), vector.compensate(u))
+    with pytest.raises(ValueError):
+        scalar.compensate(np.zeros(3))
+
+
+NEURONS = {
+    'valve coupling (paper rates)': dict(gain=2e-4, learning=(0.01, 0.01, 0.0)),
+    'reference coupling, no integral': dict(gain=5e-5, learning=(0.01, 0.0, 0.0),
+                                            initial_weights=(1.0, 0.0, 0.0), output_limit=0.002),
+    'integral-heavy, capped': dict(gain=3e-4, gain_rate=1e-4, learning=(0.0, 0.5, 0.02),
+                                   initial_weights=(0.1, 0.9, 0.0), integral_limit=0.5),
+    'pure integral start': dict(initial_weights=(0.0, 1.0, 0.0), learning=(0, 0, 0)),
+    'all weights zero': dict(initial_weights=(0.0, 0.0, 0.0), learning=(0, 0, 0)),
+}
+
+
+@pytest.mark.parametrize('name', sorted(NEURONS))
+def test_scalar_single_neuron_is_bit_identical_to_the_vectorised_one(name):
+    rng = np.random.default_rng(10 + sorted(NEURONS).index(name))
+    scalar, vector = SingleNeuronPID(**NEURONS[name]), VectorNeuron(**NEURONS[name])
+    # coupling errors (m): a slow drift, noise, bursts of centimetres, exact zeros, NaN, restarts
+    error = (np.cumsum(rng.standard_normal(6000)) * 2e-6 + 1e-5 * rng.standard_normal(6000)
+             + np.where(rng.random(6000) < 0.01, 0.05 * rng.standard_normal(6000), 0.0))
+    error[rng.random(6000) < 0.01] = 0.0
+    error[rng.random(6000) < 0.001] = np.nan
+    saturated = 0
+    for k, eps in enumerate(error.tolist()):
+        if k % 1500 == 1499:
+            scalar.reset()
+            vector.reset()
+        a, b = scalar.update(eps), vector.update(eps)
+        assert type(a) is float and (a == b or (np.isnan(a) and np.isnan(b))), (k, a, b)
+        assert np.array_equal(scalar.weights, vector.weights, equal_nan=True)
+        assert scalar.integral == vector.integral or np.isnan(vector.integral)
+        saturated += abs(b) == vector.output_limit
+    assert saturated > 0 or name == "all weights zero"    # the anti-windup branch was taken
