@@ -450,16 +450,17 @@ def test_a_plan_that_ends_itself_early_is_an_aborted_commissioning_not_analysed(
 
 
 def test_a_slow_sensors_gate_floor_reaches_the_filter_as_a_setting_it_accepts_live():
-    """gate_min_abs = 2 mm + 30 mm/s · T_s behind a slow sensor (5 mm at 10 Hz), none for one
-    as fast as the loop (the filter's 2 mm default); the overlay's filter section over the
-    node's defaults is a valid live setting (``filter_settings``, as the node validates a
-    parameter change) and within each parameter's declared range."""
+    """gate_min_abs = 2 mm + 30 mm/s · T_s behind a slow sensor (5 mm at 10 Hz), the 2 mm
+    floor for one as fast as the loop (written, so a live overlay after a slow one does not
+    keep the wide gate); the overlay's filter section over the node's defaults is a valid
+    live setting (``filter_settings``, as the node validates a parameter change) and within
+    each parameter's declared range."""
     slow = design_gains(_result(sensor_period=0.1), 0.01)['displacement_filter']
     assert slow['gate_min_abs'] == pytest.approx(0.005)
     assert design_gains(_result(sensor_period=0.05), 0.01)['displacement_filter'][
         'gate_min_abs'] == pytest.approx(0.0035)
-    assert 'gate_min_abs' not in design_gains(_result(sensor_period=0.01), 0.01)[
-        'displacement_filter']
+    assert design_gains(_result(sensor_period=0.01), 0.01)['displacement_filter'][
+        'gate_min_abs'] == pytest.approx(0.002)
     declared = {p.name: p for p in FILTER_PARAMETERS + RANGE_PARAMETERS}
     values = {name: p.default for name, p in declared.items()}
     for name, value in slow.items():

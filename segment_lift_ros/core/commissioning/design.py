@@ -88,7 +88,9 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   a 100 Hz sensor, 2 of 23 10 Hz plants of the choose set (seed 100) rejected the samples of
   a loop that had started to swing (3.5 mm off the prediction), coasted blind for two
   samples, re-initialised 7 mm away and tripped the 10 mm synchronisation interlock; with
-  5 mm none did, and no other plant's run changed (their innovations never reach 2 mm).
+  5 mm none did, and no other plant's run changed (their innovations never reach 2 mm). A
+  sensor as fast as the loop gets the 2 mm floor written too, so an overlay set live after
+  a slow one does not leave its wider gate behind.
 * **Identifier**: the valve inverse's widths and flow gains per direction, so its samples
   within the dead zone of their direction are left out and its velocity gain is per ampere
   of demand beyond it (``core/stages/identifier.py``).
@@ -255,10 +257,10 @@ def design_gains(result: CommissioningResult, period: float,
         'process_noise': _round((Q_SLOW if slow else Q_FAST) * (sigma / NOISE_REF) ** 2),
         'sensor_period': _round(sensor_period) if slow else 0.0,
         'max_rejections': 2 if slow else 5,
+        'gate_min_abs': _round(GATE_FLOOR + (GATE_SPEED * sensor_period if slow else 0.0)),
     }
     if slow:
         filter_section['sample_detection'] = 'change'
-        filter_section['gate_min_abs'] = _round(GATE_FLOOR + GATE_SPEED * sensor_period)
     return {
         'smc_left': controller('left'),
         'smc_right': controller('right'),
