@@ -280,6 +280,8 @@ def test_bench_rule_keeps_the_bench_law_and_takes_the_identified_model():
     assert fast['observer_bandwidth'] == 21.72          # the bench's, below the model lag
     twenty = design_gains(_result(sensor_period=0.05), 0.01)['smc_left']   # 20 Hz: unchanged
     assert twenty['observer_bandwidth'] == 21.72
+    quick20 = design_gains(_result(delay=0.0, lag=0.005, sensor_period=0.05), 0.01)['smc_left']
+    assert quick20['model_bandwidth'] == 60.0 and quick20['observer_bandwidth'] == 21.72
     quick = design_gains(_result(delay=0.0, lag=0.005, sensor_period=0.01), 0.01)['smc_left']
     assert quick['model_bandwidth'] == 60.0 and quick['observer_bandwidth'] == 21.72
     # time-scaled variant: a plant with 4x the bench's dead time gets a 4x slower law
@@ -364,14 +366,16 @@ def test_the_finish_levels_a_segment_that_started_twisted_at_the_pose_it_was_hel
     assert abs(ended[0] - ended[1]) < 1e-3 < abs(start[0] - start[1])
 
 
-def test_a_finish_position_out_of_reach_or_invalid_falls_back_to_the_start():
+def test_a_finish_position_out_of_reach_or_invalid_falls_back_to_the_start_of_both():
     config = CommissioningConfig()
     start = np.array([0.25, 0.30])
     far = start + np.array([config.finish_reach + 1e-4, -0.001])
-    plan = CommissioningPlan(config, start, far)
-    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.299])
+    plan = CommissioningPlan(config, start, far)     # one out of reach: neither moves there
+    np.testing.assert_array_equal(plan.finish_position, start)
     plan = CommissioningPlan(config, start, np.array([math.nan, 0.301]))
-    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.301])
+    np.testing.assert_array_equal(plan.finish_position, start)
+    plan = CommissioningPlan(config, start, start + np.array([0.001, -0.001]))
+    np.testing.assert_array_equal(plan.finish_position, [0.251, 0.299])
     np.testing.assert_array_equal(CommissioningPlan(config, start).finish_position, start)
 
 
@@ -379,15 +383,17 @@ def test_a_finish_position_past_a_bound_of_the_plan_or_twisting_the_segment_is_n
     config = CommissioningConfig()
     # no nearer a stroke end than end_margin (5 mm), unless the start already was
     plan = CommissioningPlan(config, np.array([0.006, 0.006]), np.array([0.003, 0.0065]))
-    np.testing.assert_array_equal(plan.finish_position, [0.006, 0.0065])
+    np.testing.assert_array_equal(plan.finish_position, [0.006, 0.006])
     plan = CommissioningPlan(config, np.array([1.194, 1.194]), np.array([1.1955, 1.193]))
-    np.testing.assert_array_equal(plan.finish_position, [1.194, 1.193])
-    plan = CommissioningPlan(config, np.array([0.004, 0.004]), np.array([0.0045, 0.003]))
-    np.testing.assert_array_equal(plan.finish_position, [0.0045, 0.004])   # away from the end
+    np.testing.assert_array_equal(plan.finish_position, [1.194, 1.194])
+    plan = CommissioningPlan(config, np.array([0.004, 0.004]), np.array([0.0045, 0.0042]))
+    np.testing.assert_array_equal(plan.finish_position, [0.0045, 0.0042])  # away from the end
     # within the travel budget: 0.8 x 4 mm = 3.2 mm, below finish_reach
     small = CommissioningConfig(max_travel=0.004)
     plan = CommissioningPlan(small, np.array([0.25, 0.25]), np.array([0.2535, 0.2520]))
-    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.2520])
+    np.testing.assert_array_equal(plan.finish_position, [0.25, 0.25])
+    plan = CommissioningPlan(small, np.array([0.25, 0.25]), np.array([0.2530, 0.2520]))
+    np.testing.assert_array_equal(plan.finish_position, [0.2530, 0.2520])
     # each within reach, but 7 mm more twist than the start: the plan would abort at 6 mm
     start = np.array([0.250, 0.254])
     plan = CommissioningPlan(config, start, np.array([0.2535, 0.2505]))

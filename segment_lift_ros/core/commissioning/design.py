@@ -20,9 +20,8 @@ the sliding surface, the reaching law and the observer:
       score               inf (sync p95 1.87)       0.93        1.03      0.65      0.56      0.63     1.66
 
   60 / 15 (the ESO slowed alone) FAULTed 13 of 23: the ratio matters, not the ESO alone;
-  20 Hz and faster sensors keep the bench's ESO (the bound is then above 21.7 rad/s), but
-  behind any slow sensor the model lag is at most 21.72/0.6 = 36 rad/s (60 at 100 Hz; the
-  sweep draws no sensor between 10 and 100 Hz, so this cut was not measured);
+  the model lag is lowered only where the hold bound lowers the ESO, so 20 Hz and faster
+  sensors keep the bench's ESO and model lag (the bound is then above 21.7 rad/s);
 * ``bench_scaled``: the bench prototype slowed to the identified dead time
   (``bench_time_scale``, ``bench_law``).
 
@@ -209,8 +208,9 @@ def design_gains(result: CommissioningResult, period: float,
         if bench:   # the bench's model lag unless the plant is slower, its ESO no faster
             omega_m = min(omega_m, BENCH['model_bandwidth'])
             omega_o = min(BENCH['observer_bandwidth'], sample_bound, omega_m)
-            if slow:    # behind a sample hold: the ESO by the hold's delay, the model with it
-                omega_o = min(omega_o, HOLD_PHASE / (0.5 * T + hold))
+            hold_bound = HOLD_PHASE / (0.5 * T + hold)
+            if hold_bound < omega_o:    # behind a slow hold: the ESO by it, the model with it
+                omega_o = hold_bound
                 omega_m = min(omega_m, omega_o / MODEL_OBSERVER_RATIO)
         model[side] = (omega_m, omega_o)
     omega_c = min(limits)

@@ -212,9 +212,10 @@ class CommissioningPlan:
         """Where the finish brings each cylinder (m): ``finish_position`` where it is finite,
         within ``finish_reach`` and the travel budget (``travel_fraction`` · ``max_travel``)
         of the start, and no nearer a stroke end than ``end_margin`` (or than the start, if
-        that is nearer); else the start. A target that would change the twist y_L − y_R from
-        the start's by more than ``max_twist``/2 (the plan aborts itself beyond ``max_twist``)
-        is the start of both."""
+        that is nearer), for both cylinders; else (either one unusable: one cylinder alone
+        back at its start would add a twist) the start of both. A target that would change the
+        twist y_L − y_R from the start's by more than ``max_twist``/2 (the plan aborts itself
+        beyond ``max_twist``) is the start of both."""
         c = self.config
         if finish_position is None:
             return self.start.copy()
@@ -225,7 +226,8 @@ class CommissioningPlan:
         with np.errstate(invalid='ignore'):
             usable = (np.isfinite(target) & (np.abs(target - self.start) <= reach)
                       & (target >= low) & (target <= high))
-        target = np.where(usable, target, self.start)
+        if not usable.all():    # one cylinder alone back at its start would add a twist
+            return self.start.copy()
         twist = (target[0] - target[1]) - (self.start[0] - self.start[1])
         return self.start.copy() if abs(twist) > 0.5 * c.max_twist else target
 
