@@ -53,6 +53,11 @@ class RunLog:
         return {name: np.asarray(values) for name, values in self.__dict__.items()}
 
 
+def _any(values) -> bool:
+    """``np.any`` of a reference row (NaN counts as nonzero, as there)."""
+    return any(np.asarray(values).tolist())
+
+
 class ClosedLoop:
     """A batch closed loop of the suite's stages; ``step()`` is one control period."""
 
@@ -122,7 +127,7 @@ class ClosedLoop:
                                       None if ref is None else (position, ref[0]))
                            for i, stage in enumerate(self.sides)])
         current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand,
-                                  ref is not None and not (np.any(ref[1]) or np.any(ref[2])),
+                                  ref is not None and not (_any(ref[1]) or _any(ref[2])),
                                   open_loop)
         for name in ('left', 'right', 'valve'):     # the outputs the lift manager watches
             self.supervisor.output(name, stamp_ns)
@@ -130,7 +135,7 @@ class ClosedLoop:
             self._identify(stamp_ns, position, ref, open_loop is not None, current)
         if log is not None:
             self._record(log, t, state, y_meas, position, velocity, ref, current)
-        self.plant.step(current, self.period)
+        self.plant.advance(current, self.period)
         self.k += 1
         return current
 

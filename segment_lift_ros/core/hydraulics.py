@@ -684,7 +684,13 @@ class DualCylinderPlant:
         self.t = float(t)
 
     def step(self, current: np.ndarray | tuple[float, float], dt: float) -> PlantState:
-        """Hold valve ``current`` (A, [left, right]) for ``dt`` s and integrate."""
+        """Hold valve ``current`` (A, [left, right]) for ``dt`` s and integrate; the state
+        at the end."""
+        self.advance(current, dt)
+        return self.state
+
+    def advance(self, current: np.ndarray | tuple[float, float], dt: float) -> None:
+        """``step`` without the snapshot of the state (a loop that reads it next step)."""
         current = np.asarray(current, dtype=float)
         if current.shape != (2,) or not all(map(math.isfinite, current.tolist())) or not dt > 0:
             raise ValueError(f'step needs 2 finite currents and dt > 0, got {current}, {dt}')
@@ -696,7 +702,6 @@ class DualCylinderPlant:
         self.t = integrate(self._state, self._cyl, self._glob, current, self.t, float(dt),
                            self.params.dt_sub, float(extra), self._flow, self._delay_line,
                            self._delay_pos)
-        return self.state
 
     @property
     def state(self) -> PlantState:

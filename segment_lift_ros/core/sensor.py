@@ -77,8 +77,8 @@ class DisplacementSensor:
         p, rng = self.params, self._rng
         # The draws happen on every read so the random stream does not depend on sampling.
         noise = [v * p.noise_std for v in rng.normal(0.0, 1.0, size=2).tolist()]
-        spike_draw = rng.random(2).tolist()
-        sign_draw = rng.random(2).tolist()
+        draws = rng.random(4).tolist()          # the same stream as two draws of 2
+        spike_draw, sign_draw = draws[:2], draws[2:]
         if p.sample_period > 0 and self._held is not None and t < self._next_sample_t - 1e-9:
             reading = list(self._held)
         else:

@@ -223,4 +223,6 @@ class ValveMixer:
             effective = effective + np.array([prbs.value(t) for prbs in self.excitation])
         current = (self.compensator.compensate(effective, holding, tracking_error)
                    if self.compensator is not None else effective)
-        return np.clip(current, -self.rated, self.rated), sync
+        rated = self.rated
+        # np.clip's order (max, then min) on floats: a small array's clip costs more than this
+        return np.array([min(max(c, -rated), rated) for c in current.tolist()]), sync
