@@ -477,3 +477,16 @@ def test_a_slow_sensors_gate_floor_reaches_the_filter_as_a_setting_it_accepts_li
     settings = filter_settings({**values, **slow})
     assert settings.config.gate_min_abs == pytest.approx(0.005)
     assert settings.config.sample_detection == 'change' and settings.config.max_rejections == 2
+
+
+def test_a_slow_sensor_widens_the_valve_inverses_hold_band_in_every_valve_section():
+    """dead_zone_hold_band 0.2 mm behind a slow sensor, the shipped 0.1 mm otherwise (written
+    both ways, so a live overlay after a slow one does not keep the wide band), in each
+    section that builds the valve inverse and in none that does not."""
+    for period, band in ((0.1, 2e-4), (0.05, 2e-4), (0.01, 1e-4)):
+        gains = design_gains(_result(sensor_period=period), 0.01)
+        for node in ('smc_left', 'smc_right', 'synchroniser'):
+            assert gains[node]['dead_zone_hold_band'] == pytest.approx(band), (node, period)
+        assert 'dead_zone_hold_band' not in gains['identifier']
+    from segment_lift_ros.core.methods import DEFAULTS
+    assert design.HOLD_BAND == DEFAULTS['dead_zone_hold_band']        # the shipped default

@@ -79,6 +79,27 @@ def test_commissioning_on_a_hold_that_twisted_leaves_the_segment_level_at_the_he
     assert np.max(np.abs(y[-1] - r[-1])) < 4e-4
 
 
+def test_a_10_hz_family_plant_holds_30_s_after_its_lift_without_chattering_the_coil():
+    """Wide-family plant 7 of seed 100 (10 Hz sensor, 4.1 t): after commissioning and the lift,
+    a 30 s hold reverses neither valve more than once a second (issue 10; the commissioned
+    hold band, 0.2 mm behind a slow sensor: with the 100 Hz band of 0.1 mm the right valve
+    reversed 3.4 times a second)."""
+    sc = resolve_scenario(F.SCENARIO)
+    draw = F.make_family_draws(8, seed=100)[7]
+    assert draw['sensor_rate'] == 10
+    params = node_params_of(sc, F.family_overrides(draw, F.nominal(sc)))
+    script = [s for s in sc.script if s['action'] != 'end']
+    runner = BatchRun(params, script, 118.0)                 # the lift ends at ≈ 78 s
+    arrays = runner.run()
+    assert len(runner.commissioning) == 1 and not runner.faults
+    t, u = arrays['t'], np.asarray(arrays['u'])
+    hold = t >= t[-1] - 30.0
+    for side in range(2):
+        sign = np.sign(u[hold, side])
+        sign = sign[sign != 0]
+        assert np.count_nonzero(sign[1:] != sign[:-1]) / 30.0 <= 1.0, side
+
+
 def test_short_family_sweep_commissions_each_plant_then_lifts_it(tmp_path):
     doc = F.run_family(1, choose_seed=11, report_seed=12, variants=('shipped',), jobs=1,
                        out=tmp_path, log=lambda *_: None)

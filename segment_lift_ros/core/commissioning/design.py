@@ -90,6 +90,13 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   5 mm none did, and no other plant's run changed (their innovations never reach 2 mm). A
   sensor as fast as the loop gets the 2 mm floor written too, so an overlay set live after
   a slow one does not leave its wider gate behind.
+* **Hold band of the valve inverse** (``dead_zone_hold_band``, ``deadzone.py``): 0.1 mm (the
+  shipped default), 0.2 mm behind a slow sensor. Behind a 10 Hz sensor the held cylinder's
+  low-passed error crosses 2 × 0.1 mm often enough to leave the hold mode and chatter the
+  coil: in a 30 s loaded hold after the lift, 5 of the 11 10 Hz plants among the choose set's
+  first 16 (seed 100) reversed a valve more than once a second (2.9–6.4 /s); with 0.2 mm one
+  did (1.7 /s, sensor noise ×2.8), as with 0.3 mm. The 100 Hz plants reversed ≤ 0.07 /s with
+  0.1 mm.
 * **Identifier**: the valve inverse's widths and flow gains per direction, so its samples
   within the dead zone of their direction are left out and its velocity gain is per ampere
   of demand beyond it (``core/stages/identifier.py``).
@@ -112,6 +119,7 @@ NOISE_REF = 5e-5          # m: σ of the filter's tuning table
 Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz and 10 Hz
 HOLD_PHASE = 0.66         # rad: ω_o (T/2 + T_s/2) of the bench rule behind a slow sensor
 MODEL_OBSERVER_RATIO = 0.6   # ω_o / ω_m below which the ESO lags the model it inverts
+HOLD_BAND, HOLD_BAND_SLOW = 1e-4, 2e-4   # m: the valve inverse's hold band, fast / slow sensor
 GATE_FLOOR = 0.002        # m: the filter's spike-gate floor for a sensor as fast as the loop
 GATE_SPEED = 0.030        # m/s: speed a cylinder may be off the filter's prediction (slow sensor)
 MIN_HYDRAULIC = 2 * math.pi * 15.0   # rad/s: a lower peak is not taken for the hydraulic mode
@@ -223,6 +231,7 @@ def design_gains(result: CommissioningResult, period: float,
             valve[f'flow_gain_{d}_{side}'] = _round(p['gain_by_direction'][d]
                                                     / p['velocity_gain'])
 
+    valve_hold = {'dead_zone_hold_band': HOLD_BAND_SLOW if slow else HOLD_BAND}
     gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
     sync_gain = omega_c / (SYNC_RATIO * 1000.0 * gains_sum)
     law = None
@@ -248,6 +257,7 @@ def design_gains(result: CommissioningResult, period: float,
             'pid_ki': _round(omega_c ** 2 / (4.0 * plant[side]['velocity_gain'])),
             'pid_kd': 0.0,
             **valve,
+            **valve_hold,
         }
         section.update(law or {})
         return section
@@ -264,7 +274,7 @@ def design_gains(result: CommissioningResult, period: float,
     return {
         'smc_left': controller('left'),
         'smc_right': controller('right'),
-        'synchroniser': {'sync_gain': _round(sync_gain), 'afc_step': 0.0, **valve},
+        'synchroniser': {'sync_gain': _round(sync_gain), 'afc_step': 0.0, **valve, **valve_hold},
         'displacement_filter': filter_section,
         'identifier': dict(valve),          # per direction, as the valve inverse
     }
