@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from segment_lift_ros.core.deadzone import ERROR_TIME, DeadZoneCompensator
+from segment_lift_ros.core.filtering import DisplacementKalman
+from segment_lift_ros.core.observers import ExtendedStateObserver
 from segment_lift_ros.core.synchronisation import SingleNeuronPID
 
 
@@ -80,3 +82,44 @@ class VectorNeuron(SingleNeuronPID):
         if abs(u) < self.output_limit or np.sign(u) != np.sign(e):
             self.integral = candidate
         return float(np.clip(u, -self.output_limit, self.output_limit))
+
+
+class MatmulKalman(DisplacementKalman):
+    """``DisplacementKalman`` with its predict and update as numpy matmuls on the stack."""
+
+    def _predict(self, dt):
+        F, Q = self._transition(dt)
+        s = self.state
+        s.x = s.x @ F.T
+        s.P = F @ s.P @ F.T + Q
+
+    def _update(self, mask, nu, S, r):
+        s = self.state
+        if all(mask):
+            P = s.P
+            K = P[:, :, 0] / np.array(S)[:, None]
+            s.x += K * np.array(nu)[:, None]
+        else:
+            rows = np.flatnonzero(mask)
+            P = s.P[rows]
+            K = P[:, :, 0] / np.array(S)[rows, None]
+            s.x[rows] = s.x[rows] + K * np.array(nu)[rows, None]
+        m = self.config.order
+        A = np.broadcast_to(np.eye(m), (P.shape[0], m, m)).copy()
+        A[:, :, 0] -= K
+        P = A @ P @ np.swapaxes(A, 1, 2) + r * K[:, :, None] * K[:, None, :]
+        P = 0.5 * (P + np.swapaxes(P, 1, 2))
+        if all(mask):
+            s.P = P
+        else:
+            s.P[rows] = P
+
+
+class MatmulObserver(ExtendedStateObserver):
+    """``ExtendedStateObserver.update`` as the two numpy matrix-vector products."""
+
+    def update(self, y_meas, u):
+        self.z = self._phi @ self.z + self._inputs @ np.array(
+            [u, self._last_y, (y_meas - self._last_y)])
+        self._last_y = float(y_meas)
+        return self.z

@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 
 from segment_lift_ros.core.deadzone import DeadZoneCompensator
+from segment_lift_ros.core.filtering import DisplacementKalman, KalmanConfig, Outcome
+from segment_lift_ros.core.fused import gemm
+from segment_lift_ros.core.observers import ExtendedStateObserver, _eso_step
 from segment_lift_ros.core.synchronisation import SingleNeuronPID
 
-from scalar_reference import VectorDeadZone, VectorNeuron
+from scalar_reference import MatmulKalman, MatmulObserver, VectorDeadZone, VectorNeuron
 
 W = 0.0032
 
@@ -104,3 +107,81 @@ def test_scalar_single_neuron_is_bit_identical_to_the_vectorised_one(name):
         assert scalar.integral == vector.integral or np.isnan(vector.integral)
         saturated += abs(b) == vector.output_limit
     assert saturated > 0 or name == "all weights zero"    # the anti-windup branch was taken
+
+
+FILTERS = {
+    'ca (shipped)': dict(),
+    'cv': dict(model='cv', process_noise=1e-4),
+    'ca, 10 Hz sensor': dict(sensor_period=0.1, process_noise=1e-5),
+    'ca, slow, tight gate': dict(process_noise=1e-7, gate_sigma=3.0, gate_min_abs=2e-4,
+                                 max_rejections=2),
+}
+
+
+@pytest.mark.parametrize('name', sorted(FILTERS))
+def test_compiled_kalman_steps_are_bit_identical_to_the_matmul_form(name):
+    """Lifts, holds, spikes (gated, re-initialised), dropouts of one cylinder (its update
+    alone), NaN, stamps jittered off the grid (transitions for many dt)."""
+    rng = np.random.default_rng(20 + sorted(FILTERS).index(name))
+    config = KalmanConfig(**FILTERS[name])
+    compiled, matmul = DisplacementKalman(config), MatmulKalman(config)
+    n = 3000
+    t = np.arange(n) * 0.01 + rng.uniform(-2e-4, 2e-4, n) * (rng.random(n) < 0.2)
+    speed = np.where((np.arange(n) // 400) % 2 == 0, 0.007, -0.012)[:, None] * [1.0, 0.97]
+    y = np.cumsum(speed * 0.01, axis=0) + 5e-5 * rng.standard_normal((n, 2))
+    y[rng.random((n, 2)) < 0.01] += 0.02
+    y[1200:1212, 0] += 0.05                       # a lasting jump: re-initialisation
+    y[rng.random((n, 2)) < 0.02] = np.nan
+    valid = rng.random((n, 2)) > 0.03
+    seen = set()
+    for k in range(n):
+        a = compiled.step(t[k], y[k], valid[k])
+        b = matmul.step(t[k], y[k], valid[k])
+        for u, v in zip(a, b):
+            assert np.array_equal(u, v, equal_nan=True), (k, a, b)
+        assert np.array_equal(compiled.state.P, matmul.state.P)
+        assert np.array_equal(compiled.state.x, matmul.state.x)
+        seen.update(compiled.last_outcome.tolist())
+    assert {int(Outcome.ACCEPTED), int(Outcome.REJECTED), int(Outcome.INVALID)} <= seen
+
+
+OBSERVERS = {
+    'tuned ESO': dict(aa=(0.0, 3600.0, 84.0), bb0=3.6e2, bandwidth=22.0),
+    'paper ESO': dict(aa=(0.0, 3600.0, 84.0), bb0=3.6e2, bandwidth=40.0),
+    'identified model, aa0 > 0': dict(aa=(2.5, 1900.0, 41.0), bb0=95.0, bandwidth=12.0),
+    'Luenberger (no d)': dict(aa=(0.0, 3600.0, 84.0), bb0=3.6e2, bandwidth=30.0,
+                              estimate_disturbance=False),
+}
+
+
+@pytest.mark.parametrize('name', sorted(OBSERVERS))
+def test_compiled_observer_step_is_bit_identical_to_the_matmul_form(name):
+    rng = np.random.default_rng(40 + sorted(OBSERVERS).index(name))
+    compiled = ExtendedStateObserver(period=0.01, **OBSERVERS[name])
+    matmul = MatmulObserver(period=0.01, **OBSERVERS[name])
+    y = np.cumsum(rng.standard_normal(5000)) * 1e-4 + 5e-5 * rng.standard_normal(5000)
+    u = 1e-3 * rng.standard_normal(5000) * 10.0 ** rng.uniform(-3, 1.5, 5000)
+    y[::997] = 0.0
+    u[::13] = 0.0
+    for k in range(5000):
+        if k % 1250 == 0:
+            compiled.reset(y[k], 0.0)
+            matmul.reset(y[k], 0.0)
+        a, b = compiled.update(y[k], u[k]), matmul.update(y[k], u[k])
+        assert np.array_equal(a, b), (k, a, b)
+
+
+def test_compiled_products_follow_numpy_on_random_matrices():
+    """The BLAS orders of ``core.fused`` on matrices of every scale, not only the observer's
+    and the filter's."""
+    rng = np.random.default_rng(50)
+    for _ in range(3000):
+        scale = lambda shape: rng.standard_normal(shape) * 10.0 ** rng.integers(-6, 6, shape)  # noqa: E731
+        phi, inputs, z, v = scale((4, 4)), scale((4, 3)), scale(4), scale(3)
+        out = _eso_step(phi, inputs, z, v[0], v[1], v[1] + v[2])
+        assert np.array_equal(out, phi @ z + inputs @ np.array([v[0], v[1], (v[1] + v[2]) - v[1]]))
+        a, b, c = scale((3, 3)), scale((3, 3)), np.empty((3, 3))
+        gemm(a, b, c, False)
+        assert np.array_equal(c, a @ b)
+        gemm(a, b, c, True)
+        assert np.array_equal(c, a @ b.T)

@@ -91,6 +91,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
+from .fused import fma, gemm
 
 MODELS = ('cv', 'ca')
 SAMPLE_DETECTIONS = ('clock', 'change')
@@ -208,6 +211,66 @@ def transition(model: str, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return F, Qn
 
 
+# --- the matrix steps, compiled -------------------------------------------------------------
+#
+# The covariance algebra is small (2 cylinders, 3 x 3) and ran as numpy matmuls; these kernels
+# compute every product in the order numpy's BLAS does (``core.fused``) and the elementwise
+# steps as numpy did, so the filter's numbers are the matmul form's bit for bit (tested) at a
+# fraction of its per-call cost.
+
+@njit(cache=True)
+def _predict_kernel(x, P, F, Q):
+    """x⁻ = x Fᵀ (row per cylinder) and P⁻ = F P Fᵀ + Q for each cylinder (new arrays)."""
+    n, m = x.shape
+    x_new = np.empty_like(x)
+    P_new = np.empty_like(P)
+    FP = np.empty((m, m))
+    for c in range(n):
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc = fma(x[c, k], F[j, k], acc)
+            x_new[c, j] = acc
+        gemm(F, P[c], FP, False)
+        gemm(FP, F, P_new[c], True)
+        for i in range(m):
+            for j in range(m):
+                P_new[c, i, j] += Q[i, j]
+    return x_new, P_new
+
+
+@njit(cache=True)
+def _update_kernel(x, P, S, nu, r, mask):
+    """Measurement update of the cylinders in ``mask``: K = P Hᵀ / S, x += K ν (x in place)
+    and the Joseph form P = (I − K H) P (I − K H)ᵀ + r K Kᵀ, symmetrised as ½(P + Pᵀ)
+    (a new P; H = [1, 0(, 0)])."""
+    n, m = x.shape
+    P_new = P.copy()
+    K = np.empty(m)
+    A = np.empty((m, m))
+    AP = np.empty((m, m))
+    J = np.empty((m, m))
+    for c in range(n):
+        if not mask[c]:
+            continue
+        for i in range(m):
+            K[i] = P[c, i, 0] / S[c]
+        for i in range(m):
+            x[c, i] = x[c, i] + K[i] * nu[c]
+            for j in range(m):
+                A[i, j] = 1.0 if i == j else 0.0
+            A[i, 0] = A[i, 0] - K[i]
+        gemm(A, P[c], AP, False)
+        gemm(AP, A, J, True)
+        for i in range(m):
+            for j in range(m):
+                J[i, j] = J[i, j] + r * K[i] * K[j]
+        for i in range(m):
+            for j in range(m):
+                P_new[c, i, j] = 0.5 * (J[i, j] + J[j, i])
+    return P_new
+
+
 @dataclass
 class FilterCounts:
     """Per-cylinder tallies since the last reset (arrays of shape (n,))."""
@@ -253,7 +316,6 @@ class DisplacementKalman:
         self.n = int(n)
         self.last_outcome = np.full(self.n, _IGNORED, dtype=np.int64)
         self._transitions: dict = {}
-        self._eye = np.zeros((0, 0, 0))
         self.reset()
 
     # --- state -------------------------------------------------------------------------
@@ -351,8 +413,7 @@ class DisplacementKalman:
     def _predict(self, dt: float) -> None:
         F, Q = self._transition(dt)
         s = self.state
-        s.x = s.x @ F.T
-        s.P = F @ s.P @ F.T + Q
+        s.x, s.P = _predict_kernel(s.x, s.P, F, Q)
 
     def step(self, t: float, y, valid_mask=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance to stamp ``t`` (s) with measured displacements ``y`` (m), shape (n,).
@@ -455,30 +516,7 @@ class DisplacementKalman:
     def _update(self, mask: list[bool], nu: list[float], S: list[float], r: float) -> None:
         """Measurement update (Joseph form) for the cylinders in ``mask``."""
         s = self.state
-        if all(mask):                                       # the usual step: no gathering
-            P = s.P
-            K = P[:, :, 0] / np.array(S)[:, None]           # (n, m)
-            s.x += K * np.array(nu)[:, None]
-        else:
-            rows = np.flatnonzero(mask)
-            P = s.P[rows]
-            K = P[:, :, 0] / np.array(S)[rows, None]
-            s.x[rows] = s.x[rows] + K * np.array(nu)[rows, None]
-        A = self._identity(P.shape[0])                      # I - K H, H = [1, 0(, 0)]
-        A[:, :, 0] -= K
-        P = A @ P @ np.swapaxes(A, 1, 2) + r * K[:, :, None] * K[:, None, :]
-        P = 0.5 * (P + np.swapaxes(P, 1, 2))
-        if all(mask):
-            s.P = P
-        else:
-            s.P[rows] = P
-
-    def _identity(self, k: int) -> np.ndarray:
-        """A fresh (k, m, m) stack of identity matrices (m = model order)."""
-        m = self.config.order
-        if self._eye.shape[1:] != (m, m) or self._eye.shape[0] < k:
-            self._eye = np.broadcast_to(np.eye(m), (max(k, self.n), m, m)).copy()
-        return self._eye[:k].copy()
+        s.P = _update_kernel(s.x, s.P, np.array(S), np.array(nu), r, np.array(mask))
 
     def _reinitialise(self, mask: np.ndarray, y: np.ndarray, t: float | None = None) -> None:
         """Position := measurement, covariance reset.

@@ -54,7 +54,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.linalg import expm
+
+from .fused import gemv3, gemv4
 
 
 def observer_gain(a: np.ndarray, bandwidth: float) -> np.ndarray:
@@ -72,6 +75,18 @@ def observer_gain(a: np.ndarray, bandwidth: float) -> np.ndarray:
     unit = np.zeros(n)
     unit[-1] = 1.0
     return phi @ np.linalg.solve(observability, unit)
+
+
+@njit(cache=True)
+def _eso_step(phi, inputs, z, u, last_y, y):
+    """Φ z + Γ [u, y(k−1), y(k) − y(k−1)] (a new array), each product in the order of numpy's
+    matmul on its BLAS (``core.fused``): bit-identical to ``phi @ z + inputs @ [...]``."""
+    out = np.empty(4)
+    z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
+    slope = y - last_y
+    for i in range(4):
+        out[i] = gemv4(phi, i, z0, z1, z2, z3) + gemv3(inputs, i, u, last_y, slope)
+    return out
 
 
 @dataclass
@@ -137,8 +152,8 @@ class ExtendedStateObserver:
     def update(self, y_meas: float, u: float) -> np.ndarray:
         """Advance one period with the input ``u`` (A) applied over it and the new sample
         ``y_meas`` (m) taken at its end (the previous sample is remembered)."""
-        self.z = self._phi @ self.z + self._inputs @ np.array(
-            [u, self._last_y, (y_meas - self._last_y)])
+        self.z = _eso_step(self._phi, self._inputs, self.z, float(u), self._last_y,
+                           float(y_meas))
         self._last_y = float(y_meas)
         return self.z
 
