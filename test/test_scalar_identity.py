@@ -12,7 +12,7 @@ import pytest
 
 from segment_lift_ros.core.deadzone import DeadZoneCompensator
 from segment_lift_ros.core.filtering import DisplacementKalman, KalmanConfig, Outcome
-from segment_lift_ros.core.fused import gemm
+from segment_lift_ros.core.fused import dot3, gemm
 from segment_lift_ros.core.observers import ExtendedStateObserver, _eso_step
 from segment_lift_ros.core.synchronisation import SingleNeuronPID
 
@@ -185,3 +185,14 @@ def test_compiled_products_follow_numpy_on_random_matrices():
         assert np.array_equal(c, a @ b)
         gemm(a, b, c, True)
         assert np.array_equal(c, a @ b.T)
+
+
+def test_compiled_three_term_dot_follows_numpy_including_signed_zeros():
+    rng = np.random.default_rng(60)
+    for _ in range(20000):
+        v = rng.standard_normal(6) * 10.0 ** rng.integers(-6, 6, 6)
+        v[rng.random(6) < 0.1] = 0.0
+        v[rng.random(6) < 0.05] = -0.0
+        expected = float(np.array(v[:3]) @ np.array(v[3:]))
+        got = dot3(*v.tolist())
+        assert got == expected and np.signbit(got) == np.signbit(expected), v

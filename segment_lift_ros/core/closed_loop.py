@@ -53,6 +53,9 @@ class RunLog:
         return {name: np.asarray(values) for name, values in self.__dict__.items()}
 
 
+_NAN_PAIR = np.full(2, np.nan)
+
+
 def _any(values) -> bool:
     """``np.any`` of a reference row (NaN counts as nonzero, as there)."""
     return any(np.asarray(values).tolist())
@@ -115,8 +118,8 @@ class ClosedLoop:
         test without the lift manager's logic)."""
         stamp_ns = self.stamp_ns
         t = stamp_ns * 1e-9                  # exactly as the nodes convert their stamps
-        state = self.plant.state
-        y_meas = self.sensor.read(t, state.position)
+        state = self.plant.readings()          # (position, p_rod, p_cap)
+        y_meas = self.sensor.read(t, state[0])
         position, velocity = self.filter.step(stamp_ns, y_meas, np.isfinite(y_meas), stamp_ns)
         ref = (self.supervisor.step(stamp_ns, position, stamp_ns, y_meas) if reference is None
                else reference(t, position))
@@ -176,9 +179,10 @@ class ClosedLoop:
                                            gains.get('synchroniser', {}))
 
     def _record(self, log: RunLog, t, state, y_meas, position, velocity, ref, current) -> None:
-        nan = np.full(2, np.nan)
+        nan = _NAN_PAIR                     # stacked (copied) by RunLog.arrays, never written
+        true_position, p_rod, p_cap = state
         log.t.append(t)
-        log.y_true.append(state.position)
+        log.y_true.append(true_position)
         log.y_meas.append(y_meas)
         log.y_filt.append(position.copy())
         log.v_filt.append(velocity.copy())
@@ -186,8 +190,8 @@ class ClosedLoop:
         log.dr.append(nan if ref is None else np.asarray(ref[1], dtype=float))
         log.u.append(current)
         log.u_sync.append(self.valve.last_sync.copy())
-        log.p_rod.append(state.p_rod)
-        log.p_cap.append(state.p_cap)
+        log.p_rod.append(p_rod)
+        log.p_cap.append(p_cap)
 
     def run(self, reference: Callable[[float], Reference | None], duration: float
             ) -> dict[str, np.ndarray]:

@@ -430,10 +430,14 @@ class DisplacementKalman:
         ys = y.tolist()
         valid = [math.isfinite(v) for v in ys]
         if valid_mask is not None:
-            mask = np.asarray(valid_mask, dtype=bool).reshape(-1)
-            if mask.shape != (n,):
-                raise ValueError(f'valid_mask must have {n} values, got {mask.shape}')
-            valid = [v and m for v, m in zip(valid, mask.tolist())]
+            if type(valid_mask) is list and len(valid_mask) == n:     # the filter stage's
+                mask = [bool(m) for m in valid_mask]
+            else:
+                mask = np.asarray(valid_mask, dtype=bool).reshape(-1)
+                if mask.shape != (n,):
+                    raise ValueError(f'valid_mask must have {n} values, got {mask.shape}')
+                mask = mask.tolist()
+            valid = [v and m for v, m in zip(valid, mask)]
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f'stamp must be finite, got {t!r}')

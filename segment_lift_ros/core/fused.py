@@ -10,6 +10,7 @@ reproduce the orders measured on the shipped OpenBLAS (Haswell kernels), entry f
 * dgemm, any m x k times k x n:  c_ij = fma(a_i,k−1, b_k−1,j, … fma(a_i0, b_0j, 0))
 * dgemv, 4 x 4 times 4:          y_i = (a_i0 x_0 + a_i2 x_2) + (a_i1 x_1 + a_i3 x_3)
 * dgemv, 4 x 3 times 3:          y_i = fma(a_i2, x_2, fma(a_i0, x_0, a_i1 x_1))
+* ddot, 3 elements:              fma(a_2, x_2, fma(a_1, x_1, fma(a_0, x_0, 0)))
 
 The batch arrays are then bit-identical to the matmul form's (``test/test_scalar_identity``
 compares the kernels with numpy on randomised inputs; it fails if a BLAS with other kernels
@@ -53,3 +54,9 @@ def gemv4(a, i, x0, x1, x2, x3):
 def gemv3(a, i, x0, x1, x2):
     """Row i of a (4 x 3) @ [x0, x1, x2], in dgemv's order."""
     return fma(a[i, 2], x2, fma(a[i, 0], x0, a[i, 1] * x1))
+
+
+@njit(cache=True)
+def dot3(a0, a1, a2, x0, x1, x2):
+    """[a0, a1, a2] · [x0, x1, x2] in ddot's order (called from Python: floats in and out)."""
+    return fma(a2, x2, fma(a1, x1, fma(a0, x0, 0.0)))

@@ -703,6 +703,12 @@ class DualCylinderPlant:
                            self.params.dt_sub, float(extra), self._flow, self._delay_line,
                            self._delay_pos)
 
+    def readings(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position m, p_rod Pa, p_cap Pa) of both cylinders: the rows of ``state`` a loop
+        step reads, from one copy of the state, without the rest of the snapshot."""
+        rows = self._state.T.copy()
+        return rows[S_Y], rows[S_PROD], rows[S_PCAP]
+
     @property
     def state(self) -> PlantState:
         """A snapshot: its arrays are rows of one copy of the state (never the plant's own)."""

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .deadzone import DeadZoneCompensator
+from .fused import dot3
 
 
 @dataclass
@@ -65,9 +66,9 @@ class SingleNeuronPID:
         """One period with ε(k) in m; returns the synchronising current (A).
 
         Python floats for the three inputs and weights, in numpy's order of operations (the
-        sum of |w| left to right, clipping max then min); the output's Σ w̄_i x_i stays
-        numpy's dot (BLAS may fuse its multiply-adds), so the result is bit-identical to the
-        vectorised form."""
+        sum of |w| left to right, clipping max then min); the output's Σ w̄_i x_i in the order
+        of numpy's dot on its BLAS (``core.fused.dot3``: OpenBLAS fuses the multiply-adds),
+        so the result is bit-identical to the vectorised form."""
         e = coupling_error * self.error_scale
         previous = e if self._previous is None else self._previous
         self._previous = e
@@ -88,7 +89,7 @@ class SingleNeuronPID:
             scale = (1.0 - share) / rest if rest > 0 else 0.0
             normalised = [1.0 - share if rest <= 0 else n0 * scale, share, n2 * scale]
         gain = self.gain + self.gain_rate * abs(e)
-        u = gain * float(np.dot(normalised, x))
+        u = gain * dot3(*normalised, *x)
         if abs(u) < self.output_limit or _sign(u) != _sign(e):
             self.integral = candidate   # conditional integration: anti-windup
         return min(max(u, -self.output_limit), self.output_limit)
