@@ -56,11 +56,6 @@ class RunLog:
 _NAN_PAIR = np.full(2, np.nan)
 
 
-def _any(values) -> bool:
-    """``np.any`` of a reference row (NaN counts as nonzero, as there)."""
-    return any(np.asarray(values).tolist())
-
-
 class ClosedLoop:
     """A batch closed loop of the suite's stages; ``step()`` is one control period."""
 
@@ -124,13 +119,16 @@ class ClosedLoop:
         ref = (self.supervisor.step(stamp_ns, position, stamp_ns, y_meas) if reference is None
                else reference(t, position))
         open_loop = None if ref is None or len(ref) < 4 else ref[3]
-        demand = np.array([stage.step(position[i], velocity[i],
-                                      None if ref is None else (ref[0][i], ref[1][i], ref[2][i]),
+        # Python floats for the controllers (each converts its inputs with float() anyway)
+        rows = None if ref is None else [np.asarray(row).tolist() for row in ref[:3]]
+        y, dy = position.tolist(), velocity.tolist()
+        demand = np.array([stage.step(y[i], dy[i],
+                                      None if rows is None else (rows[0][i], rows[1][i], rows[2][i]),
                                       open_loop is not None,
                                       None if ref is None else (position, ref[0]))
                            for i, stage in enumerate(self.sides)])
         current = self.valve.step(stamp_ns, position, None if ref is None else ref[0], demand,
-                                  ref is not None and not (_any(ref[1]) or _any(ref[2])),
+                                  rows is not None and not (any(rows[1]) or any(rows[2])),
                                   open_loop)
         for name in ('left', 'right', 'valve'):     # the outputs the lift manager watches
             self.supervisor.output(name, stamp_ns)

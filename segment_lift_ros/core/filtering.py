@@ -218,7 +218,7 @@ def transition(model: str, dt: float) -> tuple[np.ndarray, np.ndarray]:
 # steps as numpy did, so the filter's numbers are the matmul form's bit for bit (tested) at a
 # fraction of its per-call cost.
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _predict_kernel(x, P, F, Q):
     """x⁻ = x Fᵀ (row per cylinder) and P⁻ = F P Fᵀ + Q for each cylinder (new arrays)."""
     n, m = x.shape
@@ -239,7 +239,7 @@ def _predict_kernel(x, P, F, Q):
     return x_new, P_new
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _update_kernel(x, P, S, nu, r, mask):
     """Measurement update of the cylinders in ``mask``: K = P Hᵀ / S, x += K ν (x in place)
     and the Joseph form P = (I − K H) P (I − K H)ᵀ + r K Kᵀ, symmetrised as ½(P + Pᵀ)
@@ -269,6 +269,21 @@ def _update_kernel(x, P, S, nu, r, mask):
             for j in range(m):
                 P_new[c, i, j] = 0.5 * (J[i, j] + J[j, i])
     return P_new
+
+
+_warm = False
+
+
+def _warm_up() -> None:
+    """Load (or compile) the kernels once per process, when a filter is built: a node's first
+    step must not wait for it (0.2 s from the cache, seconds to compile, against a
+    liveness watchdog of a few periods)."""
+    global _warm
+    if not _warm:
+        x, P = np.zeros((1, 2)), np.broadcast_to(np.eye(2), (1, 2, 2)).copy()
+        _predict_kernel(x, P, np.eye(2), np.eye(2))
+        _update_kernel(x, P, np.ones(1), np.zeros(1), 1.0, np.ones(1, dtype=bool))
+        _warm = True
 
 
 @dataclass
@@ -316,6 +331,7 @@ class DisplacementKalman:
         self.n = int(n)
         self.last_outcome = np.full(self.n, _IGNORED, dtype=np.int64)
         self._transitions: dict = {}
+        _warm_up()
         self.reset()
 
     # --- state -------------------------------------------------------------------------

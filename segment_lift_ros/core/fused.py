@@ -32,7 +32,7 @@ def fma(typingctx, a, b, c):
     return signature, codegen
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def gemm(a, b, out, transpose_b):
     """out = a @ b (``transpose_b``: a @ bᵀ) for m x m a, b: the dgemm chain per entry."""
     m = a.shape[0]
@@ -44,19 +44,19 @@ def gemm(a, b, out, transpose_b):
             out[i, j] = acc
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, inline='always', error_model='numpy')
 def gemv4(a, i, x0, x1, x2, x3):
     """Row i of a (4 x 4) @ [x0, x1, x2, x3], in dgemv's order."""
     return (a[i, 0] * x0 + a[i, 2] * x2) + (a[i, 1] * x1 + a[i, 3] * x3)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, inline='always', error_model='numpy')
 def gemv3(a, i, x0, x1, x2):
     """Row i of a (4 x 3) @ [x0, x1, x2], in dgemv's order."""
     return fma(a[i, 2], x2, fma(a[i, 0], x0, a[i, 1] * x1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def dot3(a0, a1, a2, x0, x1, x2):
     """[a0, a1, a2] · [x0, x1, x2] in ddot's order (called from Python: floats in and out)."""
     return fma(a2, x2, fma(a1, x1, fma(a0, x0, 0.0)))

@@ -77,7 +77,7 @@ def observer_gain(a: np.ndarray, bandwidth: float) -> np.ndarray:
     return phi @ np.linalg.solve(observability, unit)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _eso_step(phi, inputs, z, u, last_y, y):
     """Φ z + Γ [u, y(k−1), y(k) − y(k−1)] (a new array), each product in the order of numpy's
     matmul on its BLAS (``core.fused``): bit-identical to ``phi @ z + inputs @ [...]``."""
@@ -103,6 +103,8 @@ class ExtendedStateObserver:
     def __post_init__(self) -> None:
         self._last_y = float(self.z[0])
         self._discretise()
+        # the kernel loaded (or compiled) now, not at the node's first step after enable
+        _eso_step(self._phi, self._inputs, np.zeros(4), 0.0, 0.0, 0.0)
 
     def _discretise(self) -> None:
         aa0, aa1, aa2 = self.aa

@@ -46,6 +46,7 @@ class SingleNeuronPID:
     _previous: float | None = None
 
     def __post_init__(self) -> None:
+        dot3(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)     # compiled kernel loaded now, not at a first step
         self.reset()
 
     @property
