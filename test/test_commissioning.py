@@ -479,7 +479,7 @@ def test_a_slow_sensors_gate_floor_reaches_the_filter_as_a_setting_it_accepts_li
     assert settings.config.sample_detection == 'change' and settings.config.max_rejections == 2
 
 
-def test_a_slow_sensor_widens_the_valve_inverses_hold_band_in_every_valve_section():
+def test_commissioning_sets_the_valve_inverses_hold_band_and_hysteresis_in_every_valve_section():
     """dead_zone_hold_band 0.2 mm behind a slow sensor, the shipped 0.1 mm otherwise (written
     both ways, so a live overlay after a slow one does not keep the wide band), in each
     section that builds the valve inverse and in none that does not."""
@@ -487,6 +487,7 @@ def test_a_slow_sensor_widens_the_valve_inverses_hold_band_in_every_valve_sectio
         gains = design_gains(_result(sensor_period=period), 0.01)
         for node in ('smc_left', 'smc_right', 'synchroniser'):
             assert gains[node]['dead_zone_hold_band'] == pytest.approx(band), (node, period)
+            assert gains[node]['dead_zone_hold_hysteresis'] == pytest.approx(1e-3)
         assert 'dead_zone_hold_band' not in gains['identifier']
     from segment_lift_ros.core.methods import DEFAULTS
     assert design.HOLD_BAND == DEFAULTS['dead_zone_hold_band']        # the shipped default

@@ -97,6 +97,24 @@ config/segment_lift.yaml). Per cylinder i, from the commissioning result:
   first 16 (seed 100) reversed a valve more than once a second (2.9–6.4 /s); with 0.2 mm one
   did (1.7 /s, sensor noise ×2.8), as with 0.3 mm. The 100 Hz plants reversed ≤ 0.07 /s with
   0.1 mm.
+* **Hold hysteresis of the valve inverse** (``dead_zone_hold_hysteresis``): 1 mA on a
+  commissioned machine (the bench's tuned 0.2 mA stays the shipped default). The bench's
+  value is ten times its holding demand's noise; on the wide family (noise ×0.5–×3, valve
+  gains ×0.3–×2) the demand's noise is larger and a hold reverses the coil through the
+  overlap. Chosen on the choose set (seed 100; a 30 s loaded hold after the lift on the 40
+  plants, and the sweep's targets on 60):
+
+      h (mA)                              0.2 (bench)    0.5            1.0
+      plants reversing > 1 /s, 100 Hz     4 of 22        1              1 (a 0.1 mA overlap)
+      the same, 10 Hz                     2 of 18        0              0
+      hold drift p95 / max, 100 Hz (mm)   0.163 / 0.421  0.124 / 0.285  0.124 / 0.161
+      hold drift p95, 10 Hz (mm)          0.319          0.233          0.206
+      sweep score (max p95/limit)         0.79           0.96           0.92
+
+  The cost is final error (a correction smaller than h in a hold is not delivered): 100 Hz
+  final p95 0.079 → 0.092 mm, 10 Hz 0.132 → 0.171 mm, both within target. The remaining
+  100 Hz plant reverses a valve of 0.1 mA overlap by less than a milliampere: a zero-lap
+  valve dithering, not the ±3 mA swing of a closed-centre one.
 * **Identifier**: the valve inverse's widths and flow gains per direction, so its samples
   within the dead zone of their direction are left out and its velocity gain is per ampere
   of demand beyond it (``core/stages/identifier.py``).
@@ -120,6 +138,7 @@ Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz an
 HOLD_PHASE = 0.66         # rad: ω_o (T/2 + T_s/2) of the bench rule behind a slow sensor
 MODEL_OBSERVER_RATIO = 0.6   # ω_o / ω_m below which the ESO lags the model it inverts
 HOLD_BAND, HOLD_BAND_SLOW = 1e-4, 2e-4   # m: the valve inverse's hold band, fast / slow sensor
+HOLD_HYSTERESIS = 1e-3    # A: the hold mode's reversal threshold on a commissioned machine
 GATE_FLOOR = 0.002        # m: the filter's spike-gate floor for a sensor as fast as the loop
 GATE_SPEED = 0.030        # m/s: speed a cylinder may be off the filter's prediction (slow sensor)
 MIN_HYDRAULIC = 2 * math.pi * 15.0   # rad/s: a lower peak is not taken for the hydraulic mode
@@ -231,7 +250,8 @@ def design_gains(result: CommissioningResult, period: float,
             valve[f'flow_gain_{d}_{side}'] = _round(p['gain_by_direction'][d]
                                                     / p['velocity_gain'])
 
-    valve_hold = {'dead_zone_hold_band': HOLD_BAND_SLOW if slow else HOLD_BAND}
+    valve_hold = {'dead_zone_hold_band': HOLD_BAND_SLOW if slow else HOLD_BAND,
+                  'dead_zone_hold_hysteresis': HOLD_HYSTERESIS}
     gains_sum = sum(plant[side]['velocity_gain'] for side in SIDES)
     sync_gain = omega_c / (SYNC_RATIO * 1000.0 * gains_sum)
     law = None
