@@ -70,7 +70,7 @@ class SingleNeuronPID:
         sum of |w| left to right, clipping max then min); the output's Σ w̄_i x_i in the order
         of numpy's dot on its BLAS (``core.fused.dot3``: OpenBLAS fuses the multiply-adds),
         so the result is bit-identical to the vectorised form."""
-        e = coupling_error * self.error_scale
+        e = float(coupling_error) * float(self.error_scale)    # floats into the compiled dot
         previous = e if self._previous is None else self._previous
         self._previous = e
         limit = self.integral_limit
