@@ -100,6 +100,23 @@ def test_a_10_hz_family_plant_holds_30_s_after_its_lift_without_chattering_the_c
         assert np.count_nonzero(sign[1:] != sign[:-1]) / 30.0 <= 1.0, side
 
 
+def test_a_pinned_variant_key_survives_the_commissioning_overlay():
+    """The sweep's variants pin their keys: the smooth hold (hold hysteresis 0) stays off after
+    commissioning, which writes 1 mA for a commissioned machine; unpinned, the overlay wins."""
+    sc = resolve_scenario(F.SCENARIO)
+    draw = F.make_family_draws(1, seed=100)[0]
+    variant = F.VARIANTS['smooth_hold']
+    params = node_params_of(sc, F.family_overrides(draw, F.nominal(sc), variant))
+    script = [{'at': 1.0, 'action': 'commission'}]
+    for pinned, expected in ((variant, 0.0), (None, 1e-3)):
+        runner = BatchRun(params, script, 32.0, pinned=pinned)
+        runner.run()
+        assert len(runner.commissioning) == 1
+        assert runner.loop.valve.params['dead_zone_hold_hysteresis'] == expected
+        for stage in runner.loop.sides:
+            assert stage.params['dead_zone_hold_hysteresis'] == expected
+
+
 def test_short_family_sweep_commissions_each_plant_then_lifts_it(tmp_path):
     doc = F.run_family(1, choose_seed=11, report_seed=12, variants=('shipped',), jobs=1,
                        out=tmp_path, log=lambda *_: None)

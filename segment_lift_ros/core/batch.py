@@ -99,8 +99,12 @@ class BatchRun:
     """The suite's objects for one run; ``run()`` returns the per-step arrays."""
 
     def __init__(self, node_params: dict[str, dict[str, Any]],
-                 script: list[dict[str, Any]], duration: float, identify: bool = False) -> None:
+                 script: list[dict[str, Any]], duration: float, identify: bool = False,
+                 pinned: dict[str, Any] | None = None) -> None:
+        """``pinned``: controller parameters (smc_left, smc_right, synchroniser) that an
+        adopted commissioning overlay leaves as they are (a sweep variant's own choice)."""
         self.loop = build_loop(node_params, identify)
+        self.pinned = dict(pinned or {})
         self.period = self.loop.period
         self.duration = float(duration)
         self.pending = sorted(script, key=lambda s: float(s['at']))
@@ -137,13 +141,20 @@ class BatchRun:
             outcome = self.loop.supervisor.commissioned
             if outcome is not None:          # adopted as the lift manager does over ROS
                 self.loop.supervisor.commissioned = None
-                self.loop.adopt(outcome.gains)
+                self.loop.adopt(self._unpinned(outcome.gains))
                 self.commissioning.append(outcome)
             for event in self.loop.supervisor.drain_events():
                 self.events.append(event)
                 if event.kind == 'refusal':
                     self.refusals.append(event.reason)
         return log.arrays()
+
+    def _unpinned(self, gains: dict[str, dict]) -> dict[str, dict]:
+        if not self.pinned:
+            return gains
+        return {node: ({k: v for k, v in section.items() if k not in self.pinned}
+                       if node in ('smc_left', 'smc_right', 'synchroniser') else section)
+                for node, section in gains.items()}
 
     @property
     def faults(self) -> list[Event]:

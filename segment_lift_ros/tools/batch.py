@@ -126,14 +126,16 @@ def run_data_from_arrays(arrays: dict[str, np.ndarray], *, label: str,
 
 def batch_run(scenario: Scenario | str, method: str | None = None,
               overrides: dict | None = None, seed: int | None = None, *,
-              config_dir: str | Path | None = None,
-              label: str | None = None) -> tuple[RunData, dict[str, Any]]:
+              config_dir: str | Path | None = None, label: str | None = None,
+              pinned: dict[str, Any] | None = None) -> tuple[RunData, dict[str, Any]]:
     """Run one scenario in batch mode; return (RunData, info).
 
     Params: shipped ∘ scenario ∘ ``method_overlay(method, config_dir)`` (if a method is
     given) ∘ ``overrides`` ∘ ``{plant: {seed}}`` (if a seed is given). ``info``: scenario,
     method, seed, sim_time (s), wall_time (s), sim_per_wall, refusals, faults (the FAULT
     reasons), commissioned (duration s and travel m of each finished commissioning).
+    ``pinned``: controller parameters a commissioning overlay does not override
+    (``core.batch.BatchRun``).
     """
     sc = resolve_scenario(scenario)
     layers = [method_overlay(method, config_dir) if method else None, overrides]
@@ -143,7 +145,7 @@ def batch_run(scenario: Scenario | str, method: str | None = None,
     used_method = str(params.get('synchroniser', {}).get('method', 'proposed_dz'))
     used_seed = int(params.get('plant', {}).get('seed', 0))
     started = time.perf_counter()
-    runner = BatchRun(params, sc.script, sc.duration,
+    runner = BatchRun(params, sc.script, sc.duration, pinned=pinned,
                       identify=bool(sc.extra.get('identifier')))    # as the launcher starts it
     arrays = runner.run()
     wall = time.perf_counter() - started
@@ -164,7 +166,8 @@ def batch_metrics(scenario: Scenario | str, method: str | None = None,
                   overrides: dict | None = None, seed: int | None = None, *,
                   config_dir: str | Path | None = None,
                   band: float = M.DEFAULT_BAND, final_window: float = M.DEFAULT_FINAL_WINDOW,
-                  eps: float = M.DEFAULT_MOVE_EPS, keep_run: bool = False) -> dict[str, Any]:
+                  eps: float = M.DEFAULT_MOVE_EPS, keep_run: bool = False,
+                  pinned: dict[str, Any] | None = None) -> dict[str, Any]:
     """docs/design.md §6 metrics of one batch run, computed as ``segment-lift analyze`` does.
 
     Returns the dict of ``analyze.analyze_run`` (``motions``, ``summary`` worst case over
@@ -172,7 +175,8 @@ def batch_metrics(scenario: Scenario | str, method: str | None = None,
     :func:`batch_run`'s info added (and the RunData as ``run`` with ``keep_run``).
     """
     from segment_lift_ros.tools.analyze import analyze_run
-    run, info = batch_run(scenario, method, overrides, seed, config_dir=config_dir)
+    run, info = batch_run(scenario, method, overrides, seed, config_dir=config_dir,
+                          pinned=pinned)
     result, motions = analyze_run(run, band=band, final_window=final_window, eps=eps)
     result['bag'] = None
     result['valve_saturation_time'] = (

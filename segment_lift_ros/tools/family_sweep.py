@@ -22,7 +22,8 @@ sensor_rate                 100 Hz or 10 Hz (sample-and-hold), even odds
 ==========================  ==================================================================
 
 **Choose on one set, report on another.** A rule (``VARIANTS``: where the deviation coupling
-acts, the hold mode of the valve inverse on or off) is chosen on the draws of ``choose_seed`` by the
+acts, the hold mode of the valve inverse on or off; a variant's keys are pinned, so the
+commissioning overlay does not override them) is chosen on the draws of ``choose_seed`` by the
 score max over targets of p95/limit (lower is better; a FAULT or divergence counts as a
 missed target), among the variants that meet the requirements the score does not measure
 (``INELIGIBLE``: the smooth hold chatters while holding), and every variant is then reported
@@ -182,7 +183,8 @@ def _job(args: tuple) -> dict[str, Any]:
     scenario, method, draw, base, variant_name, config_dir = args
     from segment_lift_ros.tools.batch import batch_metrics
     overrides = family_overrides(draw, base, VARIANTS[variant_name])
-    result = batch_metrics(scenario, method, overrides, config_dir=config_dir, keep_run=True)
+    result = batch_metrics(scenario, method, overrides, config_dir=config_dir, keep_run=True,
+                           pinned=VARIANTS[variant_name])    # commissioning keeps the variant
     metrics = _draw_metrics(result)
     run = result.pop('run')
     metrics['hold_reversals_per_s'] = hold_reversals(run.t, run.u, run.r_dot)
