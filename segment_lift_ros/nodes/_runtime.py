@@ -151,7 +151,12 @@ def make_executor():
     return EventsExecutor()
 
 
-BUS_CHUNK = 64      # intra-process deliveries between two looks at the executor's events
+# Intra-process deliveries between two looks at the executor's events. An unpaced lockstep
+# chain never ends, and one executor event per look must keep up with what other processes
+# send (commands, services): with 64 (≈ 4 steps) a malformed command's refusal timed out in
+# 2 of 8 runs on a loaded machine (its event queued behind others); 16 and 8: 0 of 8, at
+# 5.3–5.4 s and 6.5–7.0 s for bench_loaded composed (4.7–5.0 s with 64).
+BUS_CHUNK = 16
 
 
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
