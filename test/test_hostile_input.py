@@ -317,6 +317,10 @@ def test_the_lift_manager_counts_on_status_every_message_it_refuses(holding_fuzz
 # --- the same while moving ------------------------------------------------------------------
 
 MOVE = 0.15                # m up from wherever the lift holds, at the default 7 mm/s
+# m: how far a cylinder at 7 mm/s goes on once the valve is told to close: one period until
+# the zero command reaches the plant, and the spool's 15 ms lag (flow ∝ e^{-t/τ}: v·τ), with
+# a period of margin: 0.007 × (0.010 + 0.015 + 0.010). Measured 0.10–0.21 mm of coasting.
+STOP_COAST = 0.007 * (0.010 + 0.015 + 0.010)
 
 
 @dataclass
@@ -417,8 +421,9 @@ def test_every_hostile_message_while_moving_keeps_the_lift_on_its_path(rig, movi
 def test_a_bad_measurement_while_moving_faults_and_the_lift_stops_on_its_path(rig, moving_fuzz):
     """A NaN filtered measurement mid-lift: FAULT at once ('bad filtered measurement'), no
     motion authority, and the lift stops: from the fault on it rises no further beyond the
-    reference at the fault than its normal lead y - r + 0.1 mm, and is still
-    (leakage only) 0.2-0.5 s after it."""
+    reference at the fault than its normal lead y - r (if ahead) plus what a closing valve
+    lets through (``STOP_COAST``), and is still (leakage only) 0.2-0.5 s after it. A lift
+    that did not stop would be 4 mm further on after the 0.6 s."""
     c = _contract()
     moved_at = _start_move(rig)
     rig.spin(1.0)
@@ -444,7 +449,7 @@ def test_a_bad_measurement_while_moving_faults_and_the_lift_stops_on_its_path(ri
           f'{moving_fuzz["baseline"]:.3f} mm), coasting {coast:.3f} mm; motion 0.2-0.5 s '
           f'after {creep:.3f} mm')
     assert after_ms < 250.0
-    assert overshoot <= moving_fuzz['baseline'] + MOTION_LIMIT * 1e3
+    assert overshoot <= max(moving_fuzz['baseline'], 0.0) + STOP_COAST * 1e3
     assert creep <= MOTION_LIMIT * 1e3
 
 
