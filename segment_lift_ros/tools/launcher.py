@@ -234,7 +234,9 @@ class Suite:
             names = ','.join(self.loop_names)
             self._spawn('suite', [sys.executable, '-m', 'segment_lift_ros.tools.single_process',
                                   '--nodes', names]
-                        + ([] if config.intra_process else ['--no-intra-process'])
+                        # lockstep keeps DDS in-process: with the hand-over, three composed
+                        # lockstep tests flaked (a refusal, bag counts), see the closing note
+                        + ([] if config.intra_process and not sim else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
                         config.loop_rt, {} if sim else COMPOSED_ENV)
         elif config.has_loop:
