@@ -248,7 +248,8 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
     from .scenario import load_scenario
     scenario = load_scenario(scenario_name)
     config = RunConfig(scenario=scenario, single_process=single_process, record=False,
-                       realtime=rt, intra_process=intra_process)
+                       realtime=rt, intra_process=intra_process,
+                       lockstep_handover=intra_process)
     monitor = ClockMonitor() if clock_monitor else None
     layout = ('separate processes' if not single_process else
               'composed, hand-over' if intra_process else 'composed, in-process DDS')

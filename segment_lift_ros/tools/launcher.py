@@ -103,6 +103,7 @@ class RunConfig:
     realtime: str | None = None        # SEGMENT_LIFT_RT of the loop processes; None/'' = off
                                        # (`up --mode realtime` and `bench` pass LOOP_RT)
     intra_process: bool = True         # composed: hand messages over in-process
+    lockstep_handover: bool = False    # ... in lockstep too (off: three tests flaked with it)
     loop_timing: bool | None = None    # the loop_timing monitor (default: in real time)
     restarts: int = 3                  # up: restarts of a station process
 
@@ -236,7 +237,8 @@ class Suite:
                                   '--nodes', names]
                         # lockstep keeps DDS in-process: with the hand-over, three composed
                         # lockstep tests flaked (a refusal, bag counts), see the closing note
-                        + ([] if config.intra_process and not sim else ['--no-intra-process'])
+                        + ([] if config.intra_process and (not sim or config.lockstep_handover)
+                           else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
                         config.loop_rt, {} if sim else COMPOSED_ENV)
         elif config.has_loop:
