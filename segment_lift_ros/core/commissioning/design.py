@@ -126,6 +126,7 @@ from __future__ import annotations
 
 import math
 
+from ..methods import DEFAULTS
 from .analysis import DIRECTIONS, CommissioningResult
 from .plan import SIDES
 
@@ -137,7 +138,8 @@ NOISE_REF = 5e-5          # m: σ of the filter's tuning table
 Q_FAST, Q_SLOW = 3e-5, 1e-5   # m²/s⁵: the table's process noise at 100 Hz and 10 Hz
 HOLD_PHASE = 0.66         # rad: ω_o (T/2 + T_s/2) of the bench rule behind a slow sensor
 MODEL_OBSERVER_RATIO = 0.6   # ω_o / ω_m below which the ESO lags the model it inverts
-HOLD_BAND, HOLD_BAND_SLOW = 1e-4, 2e-4   # m: the valve inverse's hold band, fast / slow sensor
+HOLD_BAND = DEFAULTS['dead_zone_hold_band']   # m: the valve inverse's hold band (shipped)
+HOLD_BAND_SLOW = 2.0 * HOLD_BAND                 # m: the same behind a slow sensor
 HOLD_HYSTERESIS = 1e-3    # A: the hold mode's reversal threshold on a commissioned machine
 GATE_FLOOR = 0.002        # m: the filter's spike-gate floor for a sensor as fast as the loop
 GATE_SPEED = 0.030        # m/s: speed a cylinder may be off the filter's prediction (slow sensor)
