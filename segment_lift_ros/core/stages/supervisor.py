@@ -235,7 +235,10 @@ class LiftSupervisor:
         return transition.changed
 
     def _hold_here(self) -> None:
-        self._trajectory = ReferenceTrajectory.hold(self._position)
+        self._hold_at(self._position)
+
+    def _hold_at(self, position: np.ndarray) -> None:
+        self._trajectory = ReferenceTrajectory.hold(position)
         self._motion_end = -math.inf
 
     # --- the loop --------------------------------------------------------------------------
@@ -384,8 +387,7 @@ class LiftSupervisor:
         if abort:
             self._hold_here()
         else:           # the finish brought the segment back to the pose it was to be held at
-            self._trajectory = ReferenceTrajectory.hold(run.plan.finish_position)
-            self._motion_end = -math.inf
+            self._hold_at(run.plan.finish_position)
         if abort:
             self._log('warn', f'commissioning aborted: {abort}', 'commissioning', abort)
             self._after(self.machine.commissioning_done(f'commissioning aborted: {abort}'))
