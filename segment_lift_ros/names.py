@@ -45,6 +45,11 @@ PLANT_STATUS = 'plant/status'                  # DiagnosticArray, latched (real 
 LOOP_TIMING = 'loop_timing'                    # DiagnosticArray, latched (tools/loop_timing)
 LINK_STATUS = 'link_status'                    # DiagnosticArray, latched (tools/link_watch)
 
+# Published at every step of the loop (a recorder paced for lockstep waits for all of them).
+LOOP_STEP_TOPICS: tuple[str, ...] = (PLANT_DISPLACEMENT, PLANT_TRUE_DISPLACEMENT,
+                                     FILTERED_DISPLACEMENT, REFERENCE, 'left/control_effort',
+                                     'right/control_effort', VALVE_COMMAND)
+
 # Recorded besides the namespace's topics.
 GLOBAL_RECORDED_TOPICS: tuple[str, ...] = (CLOCK, '/rosout', '/parameter_events')
 

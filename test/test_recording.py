@@ -168,19 +168,47 @@ def test_discovery_subscribes_each_wanted_topic_once_and_never_retries_a_refused
     topics.subscribed['/lift/a'] = 'sub a'
     topics.refused.add('/lift/c')
     assert topics.new(found) == []
-    assert not topics.announce_now(lambda sub: 1)             # no progress source: never
+    assert not topics.announce_now(lambda name: 1, lambda name: 1)   # no progress source
+    assert not topics.announce_now(lambda name: 1, lambda name: 1)   # ... never
 
 
-def test_ready_is_announced_once_when_the_source_and_every_topic_have_publishers():
-    topics = RecordingTopics(RecordingScope.from_options('', '/lift'), '/lift/d')
-    counts = {'sub a': 1, 'sub d': 0}
+def test_ready_waits_for_every_ready_topic_matched_at_two_looks_in_a_row():
+    """The recording is announced ready only when the progress source and the ready topics
+    are subscribed and matched, twice running (the writers' side matches the new reader a
+    little later than the reader side): before, a valve_command discovered after the
+    announcement lost the first steps of a lockstep run (14 to 91 of 600 in CI)."""
+    topics = RecordingTopics(RecordingScope.from_options('', '/lift'), '/lift/d',
+                             ready_topics=['/lift/v', '/elsewhere/x', ''])
+    assert topics.ready_topics == {'/lift/v'}                 # the scope does not want x
+    matched = {'/lift/a': 1, '/lift/d': 0, '/lift/v': 1}
+    publishers = {'/lift/a': 1, '/lift/d': 1, '/lift/v': 1}
+
+    def look() -> bool:
+        return topics.announce_now(matched.get, publishers.get)
+
     topics.subscribed['/lift/a'] = 'sub a'
-    assert not topics.announce_now(counts.get)                # the source not yet in
+    assert not look()                                         # the source not yet in
     topics.subscribed['/lift/d'] = 'sub d'
-    assert not topics.announce_now(counts.get)                # d has no publisher yet
-    counts['sub d'] = 2
-    assert topics.announce_now(counts.get)
-    assert not topics.announce_now(counts.get)                # once
+    assert topics.missing(matched.get, publishers.get) == [
+        '/lift/v (not subscribed)', '/lift/d (no publisher matched)']
+    assert not look()
+    topics.subscribed['/lift/v'] = 'sub v'
+    matched['/lift/d'] = 2
+    assert topics.missing(matched.get, publishers.get) == []
+    assert not look()                                         # first look: settle
+    matched['/lift/v'] = 0                                    # lost its writer again
+    assert not look()
+    matched['/lift/v'] = 1
+    assert not look()
+    assert look()                                             # second look in a row
+    assert not look()                                         # once
+    # a topic outside the ready set whose publishers left is no reason to wait
+    other = RecordingTopics(RecordingScope.from_options('', '/lift'), '/lift/d')
+    other.subscribed.update({'/lift/d': 'sub d', '/lift/gone': 'sub g'})
+    counts = {'/lift/d': 1, '/lift/gone': 0}
+    assert other.missing(counts.get, counts.get) == []
+    assert other.missing(counts.get, {'/lift/d': 1, '/lift/gone': 1}.get) == [
+        '/lift/gone (no publisher matched)']
 
 
 def test_the_recorder_parameters_build_its_scope_and_bag(tmp_path):
@@ -193,6 +221,7 @@ def test_the_recorder_parameters_build_its_scope_and_bag(tmp_path):
     assert not scope_of(values, '/lift').wants(names.CLOCK)
     assert topics_of(values, '/crane').progress_source == '/crane/plant/displacement'
     assert topics_of({**values, 'progress_topic': ''}, '/crane').progress_source == ''
+    assert '/crane/valve_command' in topics_of(values, '/crane').ready_topics
     writer = RecordingWriter(open_bag(values))
     assert writer.path == tmp_path / 'bag' and writer.flush_period == 0.25
     assert writer.close(10.0)

@@ -53,6 +53,10 @@ PARAMETERS = (
            "a busy recorder never loses messages ('' = off)"),
     _fixed('progress_source', names.PLANT_DISPLACEMENT, 'topic (relative to the recording '
            'namespace) whose stamps progress_topic reports'),
+    _fixed('ready_topics', list(names.LOOP_STEP_TOPICS), 'topics (relative to the recording '
+           'namespace) subscribed and matched before progress_topic announces the recording '
+           "ready, so a lockstep plant pacing on it starts with all of them in the bag ('' "
+           'entries ignored)'),
 )
 
 
@@ -65,10 +69,12 @@ def scope_of(values: Mapping[str, Any], node_namespace: str) -> RecordingScope:
 
 def topics_of(values: Mapping[str, Any], node_namespace: str) -> RecordingTopics:
     """The topic table of a recorder in ``node_namespace``: its scope and progress source
-    (``progress_source`` below the recorded namespace; none when ``progress_topic`` is '')."""
+    (``progress_source`` and ``ready_topics`` below the recorded namespace; no progress source
+    when ``progress_topic`` is '')."""
     scope = scope_of(values, node_namespace)
     source = names.topic_name(scope.namespace, values['progress_source'])
-    return RecordingTopics(scope, source if values['progress_topic'] else '')
+    ready = [names.topic_name(scope.namespace, t) for t in values['ready_topics'] if t]
+    return RecordingTopics(scope, source if values['progress_topic'] else '', ready)
 
 
 def open_bag(values: Mapping[str, Any]) -> BagWriter:

@@ -78,14 +78,18 @@ class RecordingTopics:
     """The topics of a recording as discovery finds them: ``subscribed`` (name -> the
     adapter's subscription), those refused once (never tried again), and when to announce
     that the recording is ready (``progress_source``: the topic whose stamps the progress
-    topic reports, '' = no announcement)."""
+    topic reports, '' = no announcement; ``ready_topics``: absolute names that must be
+    subscribed first, those the scope does not want left out)."""
 
-    def __init__(self, scope: RecordingScope, progress_source: str = '') -> None:
+    def __init__(self, scope: RecordingScope, progress_source: str = '',
+                 ready_topics: Iterable[str] = ()) -> None:
         self.scope = scope
         self.progress_source = progress_source
+        self.ready_topics = frozenset(t for t in ready_topics if t and scope.wants(t))
         self.subscribed: dict[str, Any] = {}
         self.refused: set[str] = set()
         self.announced = False
+        self._ready_looks = 0
 
     def new(self, topics: Iterable[tuple[str, list[str]]]) -> list[tuple[str, list[str]]]:
         """The discovered ``(name, types)`` to subscribe now: wanted, not yet seen."""
@@ -93,14 +97,31 @@ class RecordingTopics:
                 if name not in self.subscribed and name not in self.refused
                 and self.scope.wants(name)]
 
-    def announce_now(self, publisher_count: Callable[[Any], int]) -> bool:
-        """True once: when the progress source is subscribed and every subscription has a
-        publisher (``publisher_count(subscription)``), so a run paced on the progress topic
-        that starts then misses no topic's first message."""
-        if self.announced or not self.progress_source \
-                or self.progress_source not in self.subscribed:
+    def missing(self, matched: Callable[[str], int], publishers: Callable[[str], int],
+                ) -> list[str]:
+        """What keeps the recording from being ready: the progress source or a ready topic
+        not subscribed or its reader not matched to a writer (``matched(name)``, the DDS
+        matched-publication count), or another subscription not yet matched to the
+        ``publishers(name)`` the graph shows (a topic whose publishers left is no reason to
+        wait)."""
+        needed = self.ready_topics | {self.progress_source}
+        missing = sorted(f'{name} (not subscribed)' for name in needed - self.subscribed.keys())
+        for name in sorted(self.subscribed):
+            if matched(name) < (1 if name in needed else min(1, publishers(name))):
+                missing.append(f'{name} (no publisher matched)')
+        return missing
+
+    def announce_now(self, matched: Callable[[str], int],
+                     publishers: Callable[[str], int]) -> bool:
+        """True once, at the second look in a row with nothing :meth:`missing`, so a run
+        paced on the progress topic that starts then misses no topic's first message. The
+        look before gives the writers time to match the new readers as well (a reliable
+        volatile writer drops what it publishes before it has): the recorder's reader
+        matching a writer does not mean the writer has matched the reader yet."""
+        if self.announced or not self.progress_source:
             return False
-        self.announced = all(publisher_count(s) >= 1 for s in self.subscribed.values())
+        self._ready_looks = 0 if self.missing(matched, publishers) else self._ready_looks + 1
+        self.announced = self._ready_looks >= 2
         return self.announced
 
 

@@ -12,6 +12,11 @@ How: ``raw=True`` subscriptions (the exact CDR wire bytes, docs/design.md §8), 
 ``bagio.recording.RecordingWriter`` (its own thread writes the bag); log time = this node's
 clock at reception (sim time under ``use_sim_time``, 0 before the first ``/clock``).
 
+Ready: with ``progress_topic`` set, a first progress message (stamp 0) goes out once
+``progress_source`` and every ``ready_topics`` entry (the loop's per-step topics) are
+subscribed and every reader has matched its writers, at two discovery looks in a row; a
+lockstep plant pacing on ``progress_topic`` starts only then (docs/contract.md §6.1).
+
 Crash safety: ``metadata.yaml`` is written at start; a chunk reaches the disk at least every
 ``flush_period`` s (the one live parameter); after a SIGKILL ``segment-lift recover BAG``
 restores the bag; SIGINT/SIGTERM close it cleanly. The run's configuration is stored in
@@ -22,6 +27,7 @@ from __future__ import annotations
 from contextlib import suppress
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Header
 
@@ -50,6 +56,7 @@ class RecorderNode(Node):
         self.output_dir = self._writer.path
         self._closed = False
         self._progress_pub = None
+        self._matched: dict[str, int] = {}      # topic -> publishers its reader has matched
         if p['progress_topic']:   # latched: a plant that matches late gets the last value
             self._progress_pub = self.create_publisher(Header, p['progress_topic'], LATCHED_QOS)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -67,7 +74,6 @@ class RecorderNode(Node):
     def _discover(self) -> None:
         if self._closed:
             return
-        self._announce_ready()
         try:
             topics = self.get_topic_names_and_types()
         except Exception as exc:  # noqa: BLE001 - context shutting down
@@ -79,12 +85,17 @@ class RecorderNode(Node):
             except Exception as exc:  # noqa: BLE001 - one bad topic never stops recording
                 self.topics.refused.add(name)
                 self.get_logger().error(f'not recording {name}: {exc}')
+        self._announce_ready()
 
     def _announce_ready(self) -> None:
-        """Once every recording subscription has matched its publishers, publish a first
-        (latched) progress message, stamp 0: a lockstep plant pacing on this topic takes its
-        step 0 only then, so the bag starts at the first step of every topic."""
-        if self.topics.announce_now(lambda sub: sub.get_publisher_count()):
+        """Once the ready topics are subscribed and every subscription has matched its
+        publishers, at two discovery looks in a row (``RecordingTopics.announce_now``),
+        publish a first (latched) progress message, stamp 0: a lockstep plant pacing on this
+        topic takes its step 0 only then, so the bag starts at the first step of every topic
+        (a topic subscribed after the loop started lost its first steps)."""
+        if self.topics.announce_now(lambda name: self._matched.get(name, 0),
+                                    lambda name: self.topics.subscribed[name]
+                                    .get_publisher_count()):
             self._progress_pub.publish(Header(frame_id='ready'))
 
     def _subscribe(self, name: str, types: list[str]) -> None:
@@ -98,9 +109,15 @@ class RecorderNode(Node):
         self._writer.add_topic(name, *entry)
         qos = qos_profile(QosSpec(self._depth, *adapted_policy(offers)))
         self.topics.subscribed[name] = self.create_subscription(
-            message_class, name, self._callback(name), qos, raw=True)
+            message_class, name, self._callback(name), qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(matched=self._on_matched(name)))
         self.get_logger().info(f'recording {name} [{type_name}] '
                                f'{qos.reliability.name.lower()}/{qos.durability.name.lower()}')
+
+    def _on_matched(self, name: str):
+        def on_matched(status) -> None:         # the DDS reader's matched writers
+            self._matched[name] = status.current_count
+        return on_matched
 
     def _callback(self, name: str):
         progress = (self._progress_pub.publish if name == self.topics.progress_source
