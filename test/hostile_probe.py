@@ -133,6 +133,7 @@ class Rig:
     executor: object = None
     status: list = field(default_factory=list)          # Sample(data=(values, level, message))
     filter_status: list = field(default_factory=list)   # Sample(data=values)
+    plant_status: list = field(default_factory=list)    # Sample(data=values), plant/status
     sync_status: list = field(default_factory=list)
     truth: list = field(default_factory=list)           # Sample(data=(position, velocity))
     valve_all: list = field(default_factory=list)       # Sample(data=effort), any stamp
@@ -202,6 +203,8 @@ class Rig:
         subscribe(DiagnosticArray, contract.STATUS, on_status, latched)
         subscribe(DiagnosticArray, contract.FILTER_STATUS, lambda m: (
             self.filter_status.append(Sample(time.monotonic(), stamp(m), _values(m)))), latched)
+        subscribe(DiagnosticArray, contract.names.PLANT_STATUS, lambda m: (
+            self.plant_status.append(Sample(time.monotonic(), stamp(m), _values(m)))), latched)
         subscribe(DiagnosticArray, contract.SYNCHRONISER_STATUS, lambda m: (
             self.sync_status.append(Sample(time.monotonic(), stamp(m), _values(m)))), latched)
         subscribe(JointState, contract.PLANT_TRUE_DISPLACEMENT, self._on_truth, loop)
@@ -295,6 +298,19 @@ class Rig:
 
     def state(self) -> str:
         return self.values().get('state', '')
+
+    def plant_timing(self, t0: float, t1: float) -> str:
+        """What the real-time plant counted between the statuses around [t0, t1]: late
+        steps, missed periods (slots integrated without their own measurement), the largest
+        lateness so far: a stalled machine shows here."""
+        before = [s.data for s in self.plant_status if s.t <= t0][-1:] or [{}]
+        after = [s.data for s in self.plant_status if s.t >= t1][:1] or \
+            [s.data for s in self.plant_status][-1:] or [{}]
+
+        def delta(key: str) -> int:
+            return int(after[0].get(key, 0)) - int(before[0].get(key, 0))
+        return (f'plant +{delta("late_steps")} late steps, +{delta("missed_periods")} missed '
+                f'periods, max lateness {after[0].get("max_lateness_ms", "?")} ms')
 
     def filter_counts(self) -> dict[str, int]:
         if not self.filter_status:

@@ -378,8 +378,17 @@ def moving_fuzz(rig, holding_fuzz) -> dict:
     records = []
     for topic, name, fuzz in _moving_cases():
         if rig.state() != 'MOVING':
+            # the case before ended the move after its record was taken (the state comes
+            # with the 10 Hz status): it is that case's outcome. The move starts again from
+            # a hold, past its acceleration before the next case, as the first one did: a
+            # case measured 0.5 s after a restart saw the restart's own 1.45 mm transient.
+            if records:
+                records[-1].state = rig.state()
+                records[-1].fault = rig.values().get('fault', '')
+                print(f'the move ended after {records[-1].topic} {records[-1].case}: '
+                      f'{records[-1].state} {records[-1].fault}; started again')
             _start_move(rig)
-            rig.spin(0.5)
+            rig.spin(1.5)
         messages = fuzz.build(rig)
         t0 = time.monotonic()
         rig.publish(topic, messages)
@@ -410,7 +419,8 @@ def test_every_hostile_message_while_moving_keeps_the_lift_on_its_path(rig, movi
     limit = moving_fuzz['baseline'] + MOTION_LIMIT * 1e3
     for record in moving_fuzz['records']:
         if record.state == 'MOVING':
-            assert record.lead_mm <= limit, record.row()
+            assert record.lead_mm <= limit, (
+                f'{record.row()}; {rig.plant_timing(record.t0 - 0.5, record.t1 + 0.5)}')
         else:
             assert 'not answering' in record.fault, record.row()
             assert not record.lead_mm > limit, record.row()
