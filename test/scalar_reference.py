@@ -2,12 +2,40 @@
 their scalar rewrites: the references the bit-identity tests compare the shipped code with."""
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+
 import numpy as np
 
 from segment_lift_ros.core.deadzone import ERROR_TIME, DeadZoneCompensator
 from segment_lift_ros.core.filtering import DisplacementKalman
 from segment_lift_ros.core.observers import ExtendedStateObserver
 from segment_lift_ros.core.synchronisation import SingleNeuronPID
+
+
+def exact_fma(a: float, b: float, c: float) -> float:
+    """a·b + c rounded once (IEEE fused multiply-add), by exact rational arithmetic: the
+    sign of an exact zero as IEEE gives it (−0 only when a·b and c are both −0); NaN and inf
+    as the unfused form gives them."""
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        return a * b + c
+    exact = Fraction(a) * Fraction(b) + Fraction(c)
+    if exact == 0:
+        product_is_negative_zero = (a == 0.0 or b == 0.0) and (
+            math.copysign(1.0, a) * math.copysign(1.0, b) < 0.0)
+        return -0.0 if product_is_negative_zero and c == 0.0 and math.copysign(1.0, c) < 0.0 \
+            else 0.0
+    return float(exact)
+
+
+def fma_chain_dot3(a, x) -> float:
+    """a · x (three terms) as ``core.fused.dot3`` defines it, fma(a2, x2, fma(a1, x1,
+    fma(a0, x0, 0))), independent of numpy: its OpenBLAS summed three terms that way when
+    the batch path was compiled, and since numpy 2.4.6 (OpenBLAS 0.3.31) sums them unfused,
+    (a0·x0 + a1·x1) + a2·x2, so numpy's own ``@`` is no fixed reference."""
+    a0, a1, a2 = (float(v) for v in a)
+    x0, x1, x2 = (float(v) for v in x)
+    return exact_fma(a2, x2, exact_fma(a1, x1, exact_fma(a0, x0, 0.0)))
 
 
 class VectorDeadZone(DeadZoneCompensator):
@@ -78,7 +106,7 @@ class VectorNeuron(SingleNeuronPID):
             if rest <= 0:
                 normalised[0] = 1.0 - self.max_integral_share
         gain = self.gain + self.gain_rate * abs(e)
-        u = gain * float(normalised @ x)
+        u = gain * fma_chain_dot3(normalised, x)
         if abs(u) < self.output_limit or np.sign(u) != np.sign(e):
             self.integral = candidate
         return float(np.clip(u, -self.output_limit, self.output_limit))

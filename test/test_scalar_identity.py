@@ -16,7 +16,8 @@ from segment_lift_ros.core.fused import dot3, gemm
 from segment_lift_ros.core.observers import ExtendedStateObserver, _eso_step
 from segment_lift_ros.core.synchronisation import SingleNeuronPID
 
-from scalar_reference import MatmulKalman, MatmulObserver, VectorDeadZone, VectorNeuron
+from scalar_reference import (MatmulKalman, MatmulObserver, VectorDeadZone, VectorNeuron,
+                              exact_fma, fma_chain_dot3)
 
 W = 0.0032
 
@@ -187,12 +188,27 @@ def test_compiled_products_follow_numpy_on_random_matrices():
         assert np.array_equal(c, a @ b.T)
 
 
-def test_compiled_three_term_dot_follows_numpy_including_signed_zeros():
+def test_compiled_three_term_dot_is_the_fma_chain_including_signed_zeros():
+    """``dot3`` against the FMA chain in exact arithmetic (``scalar_reference``), not
+    against numpy: numpy 2.4.6's OpenBLAS sums three terms unfused, which the first version
+    of this test (comparing with ``@``) took for a change of ours."""
     rng = np.random.default_rng(60)
     for _ in range(20000):
         v = rng.standard_normal(6) * 10.0 ** rng.integers(-6, 6, 6)
         v[rng.random(6) < 0.1] = 0.0
         v[rng.random(6) < 0.05] = -0.0
-        expected = float(np.array(v[:3]) @ np.array(v[3:]))
+        expected = fma_chain_dot3(v[:3], v[3:])
         got = dot3(*v.tolist())
         assert got == expected and np.signbit(got) == np.signbit(expected), v
+    assert np.signbit(dot3(-0.0, 0.0, 0.0, 1.0, 1.0, 1.0)) is np.False_   # -0 + 0 = +0
+    assert dot3(1.0, 1e-16, 0.0, 1.0, 1.0, 0.0) == fma_chain_dot3([1.0, 1e-16, 0.0],
+                                                                   [1.0, 1.0, 0.0])
+
+
+def test_the_exact_fma_reference_rounds_once():
+    """The reference itself: a·b + c with one rounding, where two roundings differ."""
+    a = 1.0 + 2.0 ** -30
+    assert exact_fma(a, a, -1.0) == 2.0 ** -29 + 2.0 ** -60      # unfused: 2^-29 only
+    assert a * a - 1.0 == 2.0 ** -29
+    assert np.signbit(exact_fma(-0.0, 1.0, -0.0)) and not np.signbit(exact_fma(-0.0, 1.0, 0.0))
+    assert np.isnan(exact_fma(np.nan, 1.0, 0.0))

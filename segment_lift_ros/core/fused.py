@@ -58,5 +58,8 @@ def gemv3(a, i, x0, x1, x2):
 
 @njit(cache=True, error_model='numpy')
 def dot3(a0, a1, a2, x0, x1, x2):
-    """[a0, a1, a2] · [x0, x1, x2] in ddot's order (called from Python: floats in and out)."""
+    """[a0, a1, a2] · [x0, x1, x2] as the FMA chain fma(a2, x2, fma(a1, x1, fma(a0, x0, 0))),
+    the order OpenBLAS's ddot had when the batch path was compiled; numpy 2.4.6 (OpenBLAS
+    0.3.31) sums unfused, so this order is ours now, tested against exact arithmetic
+    (called from Python: floats in and out)."""
     return fma(a2, x2, fma(a1, x1, fma(a0, x0, 0.0)))
