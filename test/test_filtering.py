@@ -292,3 +292,52 @@ def test_slow_tuning_at_10hz_gates_a_20mm_per_s_start_and_recovers():
     assert kf.counts.rejected[0] >= kf.config.max_rejections
     assert kf.counts.reinitialised[0] >= 1
     assert np.max(np.abs(pos[-50:] - truth[-50:])) < 0.5e-3      # back on track at the end
+
+
+@pytest.mark.parametrize('model', ['cv', 'ca'])
+def test_the_steady_fast_path_gives_the_general_paths_numbers_bit_for_bit(model, monkeypatch):
+    """``_steady_step_kernel`` (predict, gate and update in one compiled call) against the
+    general path on the same samples: a ramp with noise, 20 mm spikes on one cylinder (gated,
+    then a re-initialisation after max_rejections), NaN samples and a masked one. The state,
+    outputs, outcomes and counts must be equal exactly, and the fast path must have been
+    taken for most steps (else this compares the general path with itself)."""
+    import segment_lift_ros.core.filtering as filtering
+    rng = np.random.default_rng(11)
+    t = np.arange(600) * 0.01
+    y = np.stack([0.007 * t, 0.007 * t + 1e-3], axis=1) + rng.normal(0.0, 5e-5, (600, 2))
+    y[100, 0] += 0.02                                   # one spike, gated
+    y[300:306, 1] += 0.03                               # a real step: re-initialised
+    y[400, 0] = np.nan
+    masks = [None] * 600
+    masks[450] = [True, False]
+    runs = {}
+    for fast in (False, True):
+        monkeypatch.setattr(filtering, 'STEADY_FAST_PATH', fast)
+        kf = DisplacementKalman(KalmanConfig(model=model, max_rejections=3))
+        steps = [kf.step(tk, yk, mk) for tk, yk, mk in zip(t, y, masks)]
+        outcomes = [kf.last_outcome.copy()]
+        runs[fast] = (np.array([np.concatenate([p, v, a]) for p, v, a in steps]), kf.state.x,
+                      kf.state.P, {k: getattr(kf.counts, k).copy() for k in
+                                   ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')},
+                      outcomes)
+    (a_out, a_x, a_P, a_counts, _), (b_out, b_x, b_P, b_counts, _) = runs[False], runs[True]
+    assert np.array_equal(a_out, b_out, equal_nan=True)
+    assert np.array_equal(a_x, b_x) and np.array_equal(a_P, b_P)
+    assert all(np.array_equal(a_counts[k], b_counts[k]) for k in a_counts)
+    assert a_counts['rejected'].sum() >= 3 and a_counts['reinitialised'][1] >= 1
+    assert a_counts['invalid'][0] == 1
+
+
+def test_the_steady_fast_path_is_the_common_step():
+    """The fast path returns True (updated) for a quiet ramp and False for a spike, leaving
+    the prediction for the general path."""
+    from segment_lift_ros.core.filtering import _steady_step_kernel
+    F, Q = np.array([[1.0, 0.01], [0.0, 1.0]]), np.eye(2) * 1e-9
+    x, P = np.array([[0.1, 0.0], [0.1, 0.0]]), np.broadcast_to(np.eye(2) * 1e-8, (2, 2, 2)).copy()
+    ok, rej = np.ones(2, dtype=bool), np.zeros(2, dtype=np.int64)
+    _, _, updated = _steady_step_kernel(x, P, F, Q, np.array([0.1, 0.1]), 1e-8, 3.0, 2e-3, ok,
+                                        rej)
+    assert updated
+    x_pred, P_pred, updated = _steady_step_kernel(x, P, F, Q, np.array([0.13, 0.1]), 1e-8, 3.0,
+                                                  2e-3, ok, rej)
+    assert not updated and np.array_equal(x_pred, x) and np.all(P_pred[:, 0, 0] > P[:, 0, 0])

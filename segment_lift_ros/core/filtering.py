@@ -271,6 +271,33 @@ def _update_kernel(x, P, S, nu, r, mask):
     return P_new
 
 
+@njit(cache=True, error_model='numpy')
+def _steady_step_kernel(x, P, F, Q, y, r, gate_sigma, gate_min_abs, initialised, rejections):
+    """The common step in one call: predict (:func:`_predict_kernel`), then, when every
+    cylinder is initialised, has no rejection running and its innovation ν = y − x⁻ passes
+    the gate (|ν| ≤ gate_sigma·√S or |ν| ≤ gate_min_abs, S = P⁻₀₀ + r), the update of all
+    (:func:`_update_kernel`): ``(x, P, True)``. Otherwise ``(x⁻, P⁻, False)``: the caller
+    goes on from the prediction on the general path. The same operations in the same order
+    as that path, so the numbers are its own bit for bit (tested)."""
+    x_new, P_new = _predict_kernel(x, P, F, Q)
+    n = x.shape[0]
+    S = np.empty(n)
+    nu = np.empty(n)
+    for c in range(n):
+        if not initialised[c] or rejections[c] != 0:
+            return x_new, P_new, False
+        S[c] = P_new[c, 0, 0] + r
+        nu[c] = y[c] - x_new[c, 0]
+        size = abs(nu[c])
+        if size > gate_sigma * math.sqrt(S[c]) and size > gate_min_abs:
+            return x_new, P_new, False
+    return x_new, _update_kernel(x_new, P_new, S, nu, r, np.ones(n, dtype=np.bool_)), True
+
+
+# The steady path of DisplacementKalman.step (False: every step on the general path; the
+# identity test compares both).
+STEADY_FAST_PATH = True
+
 _warm = False
 
 
@@ -283,6 +310,8 @@ def _warm_up() -> None:
         x, P = np.zeros((1, 2)), np.broadcast_to(np.eye(2), (1, 2, 2)).copy()
         _predict_kernel(x, P, np.eye(2), np.eye(2))
         _update_kernel(x, P, np.ones(1), np.zeros(1), 1.0, np.ones(1, dtype=bool))
+        _steady_step_kernel(x, P, np.eye(2), np.eye(2), np.zeros(1), 1.0, 3.0, 0.0,
+                            np.ones(1, dtype=bool), np.zeros(1, dtype=np.int64))
         _warm = True
 
 
@@ -465,7 +494,19 @@ class DisplacementKalman:
 
         fresh = self._fresh_samples(t, ys)
         if s.t is not None:
-            self._predict(t - s.t)
+            if STEADY_FAST_PATH and all(valid) and all(fresh):
+                c = self.config
+                F, Q = self._transition(t - s.t)
+                s.x, s.P, updated = _steady_step_kernel(
+                    s.x, s.P, F, Q, y, c.measurement_noise ** 2, c.gate_sigma, c.gate_min_abs,
+                    s.initialised, s.consecutive_rejections)
+                s.t = t
+                if updated:                     # every cylinder accepted, nothing else moves
+                    s.counts.accepted += 1
+                    self.last_outcome[:] = _ACCEPTED
+                    return self.position, self.velocity, np.ones(n, dtype=bool)
+            else:
+                self._predict(t - s.t)
         s.t = t
 
         outcome = [_INVALID if f else _HELD for f in fresh]
