@@ -310,7 +310,14 @@ def test_the_steady_fast_path_gives_the_general_paths_numbers_bit_for_bit(model,
     y[400, 0] = np.nan
     masks = [None] * 600
     masks[450] = [True, False]
-    runs = {}
+    runs, taken = {}, []
+    kernel = filtering._steady_step_kernel
+
+    def counted(*args):
+        out = kernel(*args)
+        taken.append(out[2])
+        return out
+    monkeypatch.setattr(filtering, '_steady_step_kernel', counted)
     for fast in (False, True):
         monkeypatch.setattr(filtering, 'STEADY_FAST_PATH', fast)
         kf = DisplacementKalman(KalmanConfig(model=model, max_rejections=3))
@@ -326,6 +333,7 @@ def test_the_steady_fast_path_gives_the_general_paths_numbers_bit_for_bit(model,
     assert all(np.array_equal(a_counts[k], b_counts[k]) for k in a_counts)
     assert a_counts['rejected'].sum() >= 3 and a_counts['reinitialised'][1] >= 1
     assert a_counts['invalid'][0] == 1
+    assert sum(taken) >= 550 and len(taken) - sum(taken) >= 4    # both ways out were taken
 
 
 def test_the_steady_fast_path_is_the_common_step():
