@@ -26,11 +26,11 @@ find_python() {
 }
 
 setup() {
-  if [ ! -x "$venv/bin/python" ] || [ requirements.txt -nt "$venv/.installed" ] || [ setup.py -nt "$venv/.installed" ]; then
+  if [ ! -x "$venv/bin/python" ] || [ requirements.txt -nt "$venv/.installed" ] || [ constraints.txt -nt "$venv/.installed" ] || [ setup.py -nt "$venv/.installed" ]; then
     py="$(find_python)"
     [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
     "$venv/bin/python" -m pip install -q --upgrade pip
-    "$venv/bin/python" -m pip install -q -r requirements.txt
+    "$venv/bin/python" -m pip install -q -r requirements.txt -c constraints.txt
     "$venv/bin/python" -m pip install -q --no-deps -e .
     touch "$venv/.installed"
   fi
