@@ -45,10 +45,12 @@ PLANT_STATUS = 'plant/status'                  # DiagnosticArray, latched (real 
 LOOP_TIMING = 'loop_timing'                    # DiagnosticArray, latched (tools/loop_timing)
 LINK_STATUS = 'link_status'                    # DiagnosticArray, latched (tools/link_watch)
 
-# Published at every step of the loop (a recorder paced for lockstep waits for all of them).
+# Published at every step of a lockstep loop, by publishers that exist from the nodes' start
+# (a recorder paced for lockstep waits for all of them before its first progress message).
 LOOP_STEP_TOPICS: tuple[str, ...] = (PLANT_DISPLACEMENT, PLANT_TRUE_DISPLACEMENT,
-                                     FILTERED_DISPLACEMENT, REFERENCE, 'left/control_effort',
-                                     'right/control_effort', VALVE_COMMAND)
+                                     PLANT_PRESSURES, FILTERED_DISPLACEMENT, REFERENCE,
+                                     'left/control_effort', 'right/control_effort',
+                                     VALVE_COMMAND, STATE, CLOCK)
 
 # Recorded besides the namespace's topics.
 GLOBAL_RECORDED_TOPICS: tuple[str, ...] = (CLOCK, '/rosout', '/parameter_events')

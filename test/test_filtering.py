@@ -294,20 +294,25 @@ def test_slow_tuning_at_10hz_gates_a_20mm_per_s_start_and_recovers():
     assert np.max(np.abs(pos[-50:] - truth[-50:])) < 0.5e-3      # back on track at the end
 
 
-@pytest.mark.parametrize('model', ['cv', 'ca'])
-def test_the_steady_fast_path_gives_the_general_paths_numbers_bit_for_bit(model, monkeypatch):
+@pytest.mark.parametrize('model, sensor_period, detection', [
+    ('cv', 0.0, 'clock'), ('ca', 0.0, 'clock'), ('cv', 0.03, 'change'), ('ca', 0.03, 'clock')])
+def test_the_steady_fast_path_gives_the_general_paths_numbers_bit_for_bit(
+        model, sensor_period, detection, monkeypatch):
     """``_steady_step_kernel`` (predict, gate and update in one compiled call) against the
     general path on the same samples: a ramp with noise, 20 mm spikes on one cylinder (gated,
-    then a re-initialisation after max_rejections), NaN samples and a masked one. The state,
-    outputs, outcomes and counts must be equal exactly, and the fast path must have been
-    taken for most steps (else this compares the general path with itself)."""
+    then a re-initialisation after max_rejections), NaN samples, a masked one and, with a
+    sensor period, held repeats. Every step's outputs and outcome and the whole state after
+    it must be equal exactly, and the fast path must have been taken both ways (updated, and
+    left for the general path), else this compares the general path with itself."""
     import segment_lift_ros.core.filtering as filtering
     rng = np.random.default_rng(11)
     t = np.arange(600) * 0.01
     y = np.stack([0.007 * t, 0.007 * t + 1e-3], axis=1) + rng.normal(0.0, 5e-5, (600, 2))
+    if sensor_period:
+        y = y[(np.arange(600) // 3) * 3]                 # a 30 ms sensor read every 10 ms
     y[100, 0] += 0.02                                   # one spike, gated
-    y[300:306, 1] += 0.03                               # a real step: re-initialised
-    y[400, 0] = np.nan
+    y[300:, 1] += 0.03                                  # a real step: re-initialised
+    y[399, 0] = np.nan                                  # a fresh sample at 30 ms too
     masks = [None] * 600
     masks[450] = [True, False]
     runs, taken = {}, []
@@ -318,22 +323,36 @@ def test_the_steady_fast_path_gives_the_general_paths_numbers_bit_for_bit(model,
         taken.append(out[2])
         return out
     monkeypatch.setattr(filtering, '_steady_step_kernel', counted)
+
+    def snapshot(kf, out):
+        s = kf.state
+        return (np.concatenate(out), kf.last_outcome.copy(), s.x.copy(), s.P.copy(),
+                s.initialised.copy(), s.consecutive_rejections.copy(), s.t, s.sample_index,
+                s.last_reading.copy(), s.last_fresh.copy(), [list(r) for r in s.rejected_run],
+                [getattr(s.counts, k).copy() for k in
+                 ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')],
+                s.counts.ignored_steps)
+
     for fast in (False, True):
         monkeypatch.setattr(filtering, 'STEADY_FAST_PATH', fast)
-        kf = DisplacementKalman(KalmanConfig(model=model, max_rejections=3))
-        steps = [kf.step(tk, yk, mk) for tk, yk, mk in zip(t, y, masks)]
-        outcomes = [kf.last_outcome.copy()]
-        runs[fast] = (np.array([np.concatenate([p, v, a]) for p, v, a in steps]), kf.state.x,
-                      kf.state.P, {k: getattr(kf.counts, k).copy() for k in
-                                   ('accepted', 'rejected', 'invalid', 'held', 'reinitialised')},
-                      outcomes)
-    (a_out, a_x, a_P, a_counts, _), (b_out, b_x, b_P, b_counts, _) = runs[False], runs[True]
-    assert np.array_equal(a_out, b_out, equal_nan=True)
-    assert np.array_equal(a_x, b_x) and np.array_equal(a_P, b_P)
-    assert all(np.array_equal(a_counts[k], b_counts[k]) for k in a_counts)
-    assert a_counts['rejected'].sum() >= 3 and a_counts['reinitialised'][1] >= 1
-    assert a_counts['invalid'][0] == 1
-    assert sum(taken) >= 550 and len(taken) - sum(taken) >= 4    # both ways out were taken
+        kf = DisplacementKalman(KalmanConfig(model=model, max_rejections=3,
+                                             sensor_period=sensor_period,
+                                             sample_detection=detection))
+        runs[fast] = [snapshot(kf, kf.step(tk, yk, mk)) for tk, yk, mk in zip(t, y, masks)]
+    def same(a, b) -> bool:
+        if isinstance(a, list):
+            return len(a) == len(b) and all(same(x, z) for x, z in zip(a, b))
+        if isinstance(a, np.ndarray) and a.dtype.kind == 'f':
+            return np.array_equal(a, b, equal_nan=True)
+        return np.array_equal(a, b)
+    for k, (a, b) in enumerate(zip(runs[False], runs[True])):
+        assert all(same(field_a, field_b) for field_a, field_b in zip(a, b)), k
+    counts = dict(zip(('accepted', 'rejected', 'invalid', 'held', 'reinitialised'),
+                      runs[True][-1][11]))
+    assert counts['rejected'].sum() >= 2 and counts['reinitialised'][1] >= 1
+    assert counts['invalid'][0] >= 1
+    assert sum(taken) >= (550 if not sensor_period else 150)
+    assert len(taken) - sum(taken) >= 4
 
 
 def test_the_steady_fast_path_is_the_common_step():

@@ -378,24 +378,26 @@ def moving_fuzz(rig, holding_fuzz) -> dict:
     records = []
     for topic, name, fuzz in _moving_cases():
         if rig.state() != 'MOVING':
-            # the case before ended the move after its record was taken (the state comes
-            # with the 10 Hz status): it is that case's outcome. The move starts again from
-            # a hold, past its acceleration before the next case, as the first one did: a
-            # case measured 0.5 s after a restart saw the restart's own 1.45 mm transient.
-            if records:
+            # a FAULT seen only now (after the case before was recorded) is that case's
+            # outcome; a move at its goal (HOLDING) just starts again. Either way the next
+            # case comes past the new move's acceleration, as the first one did.
+            if records and records[-1].state == 'MOVING' and rig.state() in ('FAULT', 'ESTOP'):
                 records[-1].state = rig.state()
                 records[-1].fault = rig.values().get('fault', '')
+            if records:
                 print(f'the move ended after {records[-1].topic} {records[-1].case}: '
-                      f'{records[-1].state} {records[-1].fault}; started again')
+                      f'{rig.state()} {rig.values().get("fault", "")}; started again')
             _start_move(rig)
             rig.spin(1.5)
         messages = fuzz.build(rig)
         t0 = time.monotonic()
         rig.publish(topic, messages)
         rig.spin(0.05)
-        records.append(MovingCase(topic, name, fuzz.kind, t0, time.monotonic(), rig.state(),
-                                  rig.values().get('fault', '') if rig.state() == 'FAULT'
-                                  else ''))
+        t1 = time.monotonic()           # the state: the first lift manager status after this
+        rig.spin_until(lambda: rig.status and rig.status[-1].t > t1, 1.0, 'a status')
+        state = rig.state()
+        records.append(MovingCase(topic, name, fuzz.kind, t0, t1, state,
+                                  rig.values().get('fault', '') if state == 'FAULT' else ''))
     if rig.state() == 'MOVING':                # the same lift, no cases: the band after
         t = time.monotonic()
         rig.spin(1.0)

@@ -110,7 +110,11 @@ def _recover(rig, name: str) -> None:
     (DDS discovery of the new writer): enabled before, it faults on the missing output (the
     safe answer) and is reset and enabled again, three times at most."""
     rig.restart(name)
-    rig.spin_until(lambda: _loop_answers(rig), 15.0, 'the loop answering again')
+    # every peer discovers the restarted process anew: in one CI run that took over 15 s for
+    # a restarted lift manager (its status came through, its reference and services not)
+    rig.spin_until(lambda: _loop_answers(rig), 40.0, 'the loop answering again')
+    rig.spin_until(lambda: all(c.service_is_ready() for c in rig.clients.values()), 40.0,
+                   "the lift manager's services")
     faults = []
     for _ in range(3):
         rig.enable_holding(timeout=10.0)

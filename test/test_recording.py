@@ -202,6 +202,13 @@ def test_ready_waits_for_every_ready_topic_matched_at_two_looks_in_a_row():
     assert not look()
     assert look()                                             # second look in a row
     assert not look()                                         # once
+    # a ready topic that cannot be recorded is no longer waited for
+    waiting = RecordingTopics(RecordingScope.from_options('', '/lift'), '/lift/d',
+                              ready_topics=['/lift/v', '/lift/w'])
+    waiting.subscribed['/lift/d'] = 'sub d'
+    assert waiting.refuse('/lift/w') and not waiting.refuse('/lift/other')
+    assert waiting.missing(matched.get, publishers.get) == ['/lift/v (not subscribed)']
+    assert waiting.refused == {'/lift/w', '/lift/other'}
     # a topic outside the ready set whose publishers left is no reason to wait
     other = RecordingTopics(RecordingScope.from_options('', '/lift'), '/lift/d')
     other.subscribed.update({'/lift/d': 'sub d', '/lift/gone': 'sub g'})
@@ -221,7 +228,13 @@ def test_the_recorder_parameters_build_its_scope_and_bag(tmp_path):
     assert not scope_of(values, '/lift').wants(names.CLOCK)
     assert topics_of(values, '/crane').progress_source == '/crane/plant/displacement'
     assert topics_of({**values, 'progress_topic': ''}, '/crane').progress_source == ''
-    assert '/crane/valve_command' in topics_of(values, '/crane').ready_topics
+    ready = topics_of(values, '/crane').ready_topics
+    assert {'/crane/valve_command', '/crane/state'} <= ready
+    assert '/clock' not in ready                                   # the scope excludes it
+    assert '/clock' in topics_of({**values, 'exclude_regex': ''}, '/crane').ready_topics
+    every = topics_of({**values, 'namespace': '/'}, '/crane')     # '/': the node's namespace
+    assert every.progress_source == '/crane/plant/displacement'
+    assert '/crane/valve_command' in every.ready_topics
     writer = RecordingWriter(open_bag(values))
     assert writer.path == tmp_path / 'bag' and writer.flush_period == 0.25
     assert writer.close(10.0)

@@ -69,11 +69,12 @@ def scope_of(values: Mapping[str, Any], node_namespace: str) -> RecordingScope:
 
 def topics_of(values: Mapping[str, Any], node_namespace: str) -> RecordingTopics:
     """The topic table of a recorder in ``node_namespace``: its scope and progress source
-    (``progress_source`` and ``ready_topics`` below the recorded namespace; no progress source
-    when ``progress_topic`` is '')."""
+    (``progress_source`` and ``ready_topics`` below the recorded namespace, or the node's when
+    every topic is recorded; no progress source when ``progress_topic`` is '')."""
     scope = scope_of(values, node_namespace)
-    source = names.topic_name(scope.namespace, values['progress_source'])
-    ready = [names.topic_name(scope.namespace, t) for t in values['ready_topics'] if t]
+    base = scope.namespace if scope.namespace != '/' else node_namespace   # '/': every topic
+    source = names.topic_name(base, values['progress_source'])
+    ready = [names.topic_name(base, t) for t in values['ready_topics'] if t]
     return RecordingTopics(scope, source if values['progress_topic'] else '', ready)
 
 

@@ -101,9 +101,9 @@ class RecordingTopics:
                 ) -> list[str]:
         """What keeps the recording from being ready: the progress source or a ready topic
         not subscribed or its reader not matched to a writer (``matched(name)``, the DDS
-        matched-publication count), or another subscription not yet matched to the
-        ``publishers(name)`` the graph shows (a topic whose publishers left is no reason to
-        wait)."""
+        matched-publication count of the reader), or another subscription whose reader has
+        matched none of the ``publishers(name)`` the ROS graph shows (a topic whose
+        publishers left is no reason to wait)."""
         needed = self.ready_topics | {self.progress_source}
         missing = sorted(f'{name} (not subscribed)' for name in needed - self.subscribed.keys())
         for name in sorted(self.subscribed):
@@ -123,6 +123,14 @@ class RecordingTopics:
         self._ready_looks = 0 if self.missing(matched, publishers) else self._ready_looks + 1
         self.announced = self._ready_looks >= 2
         return self.announced
+
+    def refuse(self, name: str) -> bool:
+        """``name`` cannot be recorded (never tried again); True if it was a ready topic,
+        which is then no longer waited for (a lockstep plant would wait for ever)."""
+        self.refused.add(name)
+        ready = name in self.ready_topics
+        self.ready_topics = self.ready_topics - {name}
+        return ready
 
 
 class TopicEntry(NamedTuple):

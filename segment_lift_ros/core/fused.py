@@ -13,8 +13,11 @@ reproduce the orders measured on the shipped OpenBLAS (Haswell kernels), entry f
 * ddot, 3 elements:              fma(a_2, x_2, fma(a_1, x_1, fma(a_0, x_0, 0)))
 
 The batch arrays are then bit-identical to the matmul form's (``test/test_scalar_identity``
-compares the kernels with numpy on randomised inputs; it fails if a BLAS with other kernels
-orders them differently, where the matmul form's numbers would change too).
+compares the gemm and gemv kernels with numpy on randomised inputs; it fails if a BLAS with
+other kernels orders them differently, where the matmul form's numbers would change too).
+The ddot order is ours since numpy 2.4.6, whose OpenBLAS (0.3.31) sums three terms unfused:
+its test compares it with the FMA chain in exact arithmetic. ``constraints.txt`` pins the
+numpy the tests passed with.
 """
 from __future__ import annotations
 

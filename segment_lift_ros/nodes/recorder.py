@@ -27,7 +27,7 @@ from __future__ import annotations
 from contextlib import suppress
 
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import SubscriptionEventCallbacks, UnsupportedEventTypeError
 from rclpy.node import Node
 from std_msgs.msg import Header
 
@@ -56,7 +56,7 @@ class RecorderNode(Node):
         self.output_dir = self._writer.path
         self._closed = False
         self._progress_pub = None
-        self._matched: dict[str, int] = {}      # topic -> publishers its reader has matched
+        self._matched: dict[str, int | None] = {}   # topic -> writers its reader matched
         if p['progress_topic']:   # latched: a plant that matches late gets the last value
             self._progress_pub = self.create_publisher(Header, p['progress_topic'], LATCHED_QOS)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -83,8 +83,9 @@ class RecorderNode(Node):
             try:
                 self._subscribe(name, types)
             except Exception as exc:  # noqa: BLE001 - one bad topic never stops recording
-                self.topics.refused.add(name)
-                self.get_logger().error(f'not recording {name}: {exc}')
+                ready = self.topics.refuse(name)
+                self.get_logger().error(f'not recording {name}: {exc}' + (
+                    ' (no longer waited for before the ready announcement)' if ready else ''))
         self._announce_ready()
 
     def _announce_ready(self) -> None:
@@ -93,9 +94,7 @@ class RecorderNode(Node):
         publish a first (latched) progress message, stamp 0: a lockstep plant pacing on this
         topic takes its step 0 only then, so the bag starts at the first step of every topic
         (a topic subscribed after the loop started lost its first steps)."""
-        if self.topics.announce_now(lambda name: self._matched.get(name, 0),
-                                    lambda name: self.topics.subscribed[name]
-                                    .get_publisher_count()):
+        if self.topics.announce_now(self._matched_count, self.count_publishers):
             self._progress_pub.publish(Header(frame_id='ready'))
 
     def _subscribe(self, name: str, types: list[str]) -> None:
@@ -108,11 +107,23 @@ class RecorderNode(Node):
         message_class = msgdefs.message_class(type_name)     # before the bag lists the topic
         self._writer.add_topic(name, *entry)
         qos = qos_profile(QosSpec(self._depth, *adapted_policy(offers)))
-        self.topics.subscribed[name] = self.create_subscription(
-            message_class, name, self._callback(name), qos, raw=True,
-            event_callbacks=SubscriptionEventCallbacks(matched=self._on_matched(name)))
+        try:
+            subscription = self.create_subscription(
+                message_class, name, self._callback(name), qos, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(matched=self._on_matched(name)))
+        except UnsupportedEventTypeError:     # an RMW without the matched event
+            subscription = self.create_subscription(message_class, name, self._callback(name),
+                                                    qos, raw=True)
+            self._matched[name] = None        # its reader's own matched count is asked
+        self.topics.subscribed[name] = subscription
         self.get_logger().info(f'recording {name} [{type_name}] '
                                f'{qos.reliability.name.lower()}/{qos.durability.name.lower()}')
+
+    def _matched_count(self, name: str) -> int:
+        """Writers the reader of ``name`` has matched: the matched event's count, or the
+        reader's matched count where the RMW has no such event."""
+        count = self._matched.get(name, 0)
+        return self.topics.subscribed[name].get_publisher_count() if count is None else count
 
     def _on_matched(self, name: str):
         def on_matched(status) -> None:         # the DDS reader's matched writers

@@ -79,13 +79,6 @@ PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder 
 # and in lockstep the bag must hold every step: there the default synchronous write is kept.
 COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
 
-# What the recorder must have subscribed before a lockstep run is released.
-RECORDED_LOOP_TOPICS = (contract.PLANT_DISPLACEMENT, 'plant/true_displacement',
-                        contract.PLANT_PRESSURES, contract.FILTERED_DISPLACEMENT,
-                        contract.REFERENCE, contract.VALVE_COMMAND, 'left/control_effort',
-                        'right/control_effort', contract.STATE, contract.STATUS,
-                        contract.IN_POSITION, contract.COMMAND)
-
 
 @dataclass
 class RunConfig:
