@@ -31,7 +31,8 @@ def exact_fma(a: float, b: float, c: float) -> float:
 def fma_chain_dot3(a, x) -> float:
     """a · x (three terms) as ``core.fused.dot3`` defines it, fma(a2, x2, fma(a1, x1,
     fma(a0, x0, 0))), independent of numpy: its OpenBLAS summed three terms that way when
-    the batch path was compiled, and since numpy 2.4.6 (OpenBLAS 0.3.31) sums them unfused,
+    the batch path was compiled (an Intel machine, Haswell kernels), and on an AMD EPYC with
+    numpy 2.4.6 (OpenBLAS 0.3.31) sums them unfused,
     (a0·x0 + a1·x1) + a2·x2, so numpy's own ``@`` is no fixed reference."""
     a0, a1, a2 = (float(v) for v in a)
     x0, x1, x2 = (float(v) for v in x)

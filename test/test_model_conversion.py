@@ -32,7 +32,7 @@ def test_round_trip_continuous_discrete_continuous(model):
     back = discrete_to_continuous(theta, DT)
     assert np.allclose(back.as_tuple(), model.as_tuple(), rtol=1e-6, atol=1e-9)
     # back through the poles' logarithm (np.roots): the 40 Hz case's gain comes back 1.3e-9
-    # off with numpy 2.4.6's LAPACK (2.5 rad per sample), within 1e-9 before; a wrong formula
+    # off on an AMD EPYC with numpy 2.4.6 (2.5 rad per sample), within 1e-9 before; a wrong formula
     # is off by percent
     assert np.allclose(continuous_to_discrete(back, DT), theta, rtol=1e-8, atol=1e-14)
 

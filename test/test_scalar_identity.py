@@ -190,7 +190,8 @@ def test_compiled_products_follow_numpy_on_random_matrices():
 
 def test_compiled_three_term_dot_is_the_fma_chain_including_signed_zeros():
     """``dot3`` against the FMA chain in exact arithmetic (``scalar_reference``), not
-    against numpy: numpy 2.4.6's OpenBLAS sums three terms unfused, which the first version
+    against numpy: on an AMD EPYC, numpy 2.4.6's OpenBLAS sums three terms unfused (the
+    machine or the library: both changed between two runs), which the first version
     of this test (comparing with ``@``) took for a change of ours."""
     rng = np.random.default_rng(60)
     for _ in range(20000):

@@ -15,7 +15,8 @@ reproduce the orders measured on the shipped OpenBLAS (Haswell kernels), entry f
 The batch arrays are then bit-identical to the matmul form's (``test/test_scalar_identity``
 compares the gemm and gemv kernels with numpy on randomised inputs; it fails if a BLAS with
 other kernels orders them differently, where the matmul form's numbers would change too).
-The ddot order is ours since numpy 2.4.6, whose OpenBLAS (0.3.31) sums three terms unfused:
+The ddot order is ours: on an AMD EPYC with numpy 2.4.6 (OpenBLAS 0.3.31, its Zen kernels)
+numpy sums three terms unfused, while gemm and gemv kept the orders above;
 its test compares it with the FMA chain in exact arithmetic. ``constraints.txt`` pins the
 numpy the tests passed with.
 """
@@ -62,7 +63,7 @@ def gemv3(a, i, x0, x1, x2):
 @njit(cache=True, error_model='numpy')
 def dot3(a0, a1, a2, x0, x1, x2):
     """[a0, a1, a2] · [x0, x1, x2] as the FMA chain fma(a2, x2, fma(a1, x1, fma(a0, x0, 0))),
-    the order OpenBLAS's ddot had when the batch path was compiled; numpy 2.4.6 (OpenBLAS
+    the order OpenBLAS's ddot had when the batch path was compiled; on an AMD EPYC numpy 2.4.6 (OpenBLAS
     0.3.31) sums unfused, so this order is ours now, tested against exact arithmetic
     (called from Python: floats in and out)."""
     return fma(a2, x2, fma(a1, x1, fma(a0, x0, 0.0)))
