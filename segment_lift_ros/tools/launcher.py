@@ -96,7 +96,7 @@ class RunConfig:
     realtime: str | None = None        # SEGMENT_LIFT_RT of the loop processes; None/'' = off
                                        # (`up --mode realtime` and `bench` pass LOOP_RT)
     intra_process: bool = True         # composed: hand messages over in-process
-    lockstep_handover: bool = False    # ... in lockstep too (off: three tests flaked with it)
+    lockstep_handover: bool = True     # ... in lockstep too
     loop_timing: bool | None = None    # the loop_timing monitor (default: in real time)
     restarts: int = 3                  # up: restarts of a station process
 
@@ -228,8 +228,6 @@ class Suite:
             names = ','.join(self.loop_names)
             self._spawn('suite', [sys.executable, '-m', 'segment_lift_ros.tools.single_process',
                                   '--nodes', names]
-                        # lockstep keeps DDS in-process: with the hand-over, three composed
-                        # lockstep tests flaked (a refusal, bag counts), see the closing note
                         + ([] if config.intra_process and (not sim or config.lockstep_handover)
                            else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
