@@ -229,7 +229,8 @@ class Rig:
         self.spin_until(lambda: all(c.service_is_ready() for c in self.clients.values())
                         and all(p.get_subscription_count() > 0
                                 for p in self.publishers.values())
-                        and len(self.truth) > 20 and self.status, 30.0, 'discovery')
+                        and len(self.truth) > 20 and self.status and self.filter_status
+                        and self.sync_status, 30.0, 'discovery')
         return self
 
     # The real loop messages only. The probe receives its own hostile messages on these

@@ -171,7 +171,7 @@ def run_case(rig, topic: str, name: str, fuzz: Fuzz) -> Outcome:
     y0 = rig.position().copy()
     rig.publish(topic, messages)
     fresh = wall0 + int(SETTLE * 1e9)        # both carry wall-clock stamps in real time
-    rig.spin_until(lambda: rig.status[-1].stamp_ns > fresh
+    rig.spin_until(lambda: rig.status and rig.status[-1].stamp_ns > fresh and rig.filter_status
                    and rig.filter_status[-1].stamp_ns > fresh, 2.0, 'fresh status, filter/status')
     if topic in COUNTED_ON_STATUS:             # a counter moves: wait for it a little longer
         deadline = time.monotonic() + EVIDENCE_WAIT
