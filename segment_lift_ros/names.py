@@ -45,13 +45,6 @@ PLANT_STATUS = 'plant/status'                  # DiagnosticArray, latched (real 
 LOOP_TIMING = 'loop_timing'                    # DiagnosticArray, latched (tools/loop_timing)
 LINK_STATUS = 'link_status'                    # DiagnosticArray, latched (tools/link_watch)
 
-# Published at every step of a lockstep loop, by publishers that exist from the nodes' start
-# (a recorder paced for lockstep waits for all of them before its first progress message).
-LOOP_STEP_TOPICS: tuple[str, ...] = (PLANT_DISPLACEMENT, PLANT_TRUE_DISPLACEMENT,
-                                     PLANT_PRESSURES, FILTERED_DISPLACEMENT, REFERENCE,
-                                     'left/control_effort', 'right/control_effort',
-                                     VALVE_COMMAND, STATE, CLOCK)
-
 # Recorded besides the namespace's topics.
 GLOBAL_RECORDED_TOPICS: tuple[str, ...] = (CLOCK, '/rosout', '/parameter_events')
 
@@ -83,6 +76,13 @@ def topic_name(namespace: str, topic: str) -> str:
     if topic.startswith('/'):
         return topic
     return f'{namespace.rstrip("/")}/{topic}' if namespace.strip('/') else f'/{topic}'
+
+
+# Published at every step of a lockstep loop, by publishers that exist from the nodes' start
+# (a recorder paced for lockstep waits for all of them before its first progress message).
+LOOP_STEP_TOPICS: tuple[str, ...] = (
+    PLANT_DISPLACEMENT, PLANT_TRUE_DISPLACEMENT, PLANT_PRESSURES, FILTERED_DISPLACEMENT,
+    REFERENCE, *(effort_topic(side) for side in SIDES), VALVE_COMMAND, STATE, CLOCK)
 
 
 # --- services ----------------------------------------------------------------------------

@@ -200,13 +200,14 @@ class Rig:
             self.status.append(Sample(time.monotonic(), stamp(m),
                                       (_values(m), m.status[0].level, m.status[0].message)))
 
+        def into(samples: list):
+            return lambda m: samples.append(Sample(time.monotonic(), stamp(m), _values(m)))
+
         subscribe(DiagnosticArray, contract.STATUS, on_status, latched)
-        subscribe(DiagnosticArray, contract.FILTER_STATUS, lambda m: (
-            self.filter_status.append(Sample(time.monotonic(), stamp(m), _values(m)))), latched)
-        subscribe(DiagnosticArray, contract.names.PLANT_STATUS, lambda m: (
-            self.plant_status.append(Sample(time.monotonic(), stamp(m), _values(m)))), latched)
-        subscribe(DiagnosticArray, contract.SYNCHRONISER_STATUS, lambda m: (
-            self.sync_status.append(Sample(time.monotonic(), stamp(m), _values(m)))), latched)
+        for topic, samples in ((contract.FILTER_STATUS, self.filter_status),
+                               (contract.names.PLANT_STATUS, self.plant_status),
+                               (contract.SYNCHRONISER_STATUS, self.sync_status)):
+            subscribe(DiagnosticArray, topic, into(samples), latched)
         subscribe(JointState, contract.PLANT_TRUE_DISPLACEMENT, self._on_truth, loop)
         subscribe(JointState, contract.VALVE_COMMAND, self._on_valve, loop)
         subscribe(JointTrajectory, contract.REFERENCE, self._on_reference, loop)
@@ -226,7 +227,7 @@ class Rig:
             (contract.SRV_STOP, Trigger), (contract.SRV_ESTOP, Trigger))}
         self.executor = make_executor()
         self.executor.add_node(node)
-        self.spin_until(lambda: all(c.service_is_ready() for c in self.clients.values())
+        self.spin_until(lambda: self.services_ready()
                         and all(p.get_subscription_count() > 0
                                 for p in self.publishers.values())
                         and len(self.truth) > 20 and self.status and self.filter_status
@@ -299,6 +300,10 @@ class Rig:
 
     def state(self) -> str:
         return self.values().get('state', '')
+
+    def services_ready(self) -> bool:
+        """The lift manager's enable, reset, stop and estop services answer."""
+        return all(c.service_is_ready() for c in self.clients.values())
 
     def plant_timing(self, t0: float, t1: float) -> str:
         """What the real-time plant counted between the statuses around [t0, t1]: late

@@ -113,8 +113,7 @@ def _recover(rig, name: str) -> None:
     # every peer discovers the restarted process anew: in one CI run that took over 15 s for
     # a restarted lift manager (its status came through, its reference and services not)
     rig.spin_until(lambda: _loop_answers(rig), 40.0, 'the loop answering again')
-    rig.spin_until(lambda: all(c.service_is_ready() for c in rig.clients.values()), 40.0,
-                   "the lift manager's services")
+    rig.spin_until(rig.services_ready, 40.0, "the lift manager's services")
     faults = []
     for _ in range(3):
         rig.enable_holding(timeout=10.0)

@@ -500,8 +500,8 @@ class DisplacementKalman:
                 s.x, s.P, updated = _steady_step_kernel(
                     s.x, s.P, F, Q, y, c.measurement_noise ** 2, c.gate_sigma, c.gate_min_abs,
                     s.initialised, s.consecutive_rejections)
-                s.t = t
                 if updated:                     # every cylinder accepted, nothing else moves
+                    s.t = t
                     s.counts.accepted += 1
                     self.last_outcome[:] = _ACCEPTED
                     return self.position, self.velocity, np.ones(n, dtype=bool)
