@@ -373,12 +373,31 @@ class Rig:
         for msg in messages if isinstance(messages, (list, tuple)) else [messages]:
             self.publishers[topic].publish(msg)
 
-    def call(self, service: str, data: bool | None = None, timeout: float = 5.0):
+    def call(self, service: str, data: bool | None = None, timeout: float = 5.0,
+             attempt: float = 1.5):
+        """Call ``service``; send the request again every ``attempt`` s without an answer,
+        until ``timeout``. A restarted server may take a request before its response writer
+        has matched this client's reader: Fast DDS then drops the response ("client will not
+        receive response", once in CI). The lift manager's services are idempotent (enable
+        when enabled, stop when holding and reset when idle accept or refuse and change
+        nothing), so a second request is safe."""
         from std_srvs.srv import SetBool, Trigger
         request = SetBool.Request(data=data) if data is not None else Trigger.Request()
-        future = self.clients[service].call_async(request)
-        self.spin_until(future.done, timeout, f'service {service}')
-        return future.result()
+        started = time.monotonic()
+        futures = []
+        while True:
+            futures.append(self.clients[service].call_async(request))
+            left = timeout - (time.monotonic() - started)
+            try:
+                self.spin_until(lambda: any(f.done() for f in futures), min(attempt, max(left, 0.0)),
+                                f'service {service}')
+                break
+            except AssertionError:
+                if time.monotonic() - started >= timeout:
+                    raise
+        if len(futures) > 1:
+            print(f'  (service {service} answered after {len(futures)} requests)')
+        return next(f for f in futures if f.done()).result()
 
     def enable_holding(self, timeout: float = 5.0) -> np.ndarray:
         """Stop a motion or reset a latched state, enable, wait for HOLDING; return the hold

@@ -109,11 +109,15 @@ def _recover(rig, name: str) -> None:
     manager may hear a restarted node's output only some time after the synchroniser does
     (DDS discovery of the new writer): enabled before, it faults on the missing output (the
     safe answer) and is reset and enabled again, three times at most."""
+    restarted = time.monotonic()
     rig.restart(name)
     # every peer discovers the restarted process anew: in one CI run that took over 15 s for
     # a restarted lift manager (its status came through, its reference and services not)
     rig.spin_until(lambda: _loop_answers(rig), 40.0, 'the loop answering again')
     rig.spin_until(rig.services_ready, 40.0, "the lift manager's services")
+    # a state read before the restarted lift manager's first status is the dead one's
+    rig.spin_until(lambda: any(s.t > restarted for s in rig.status), 40.0,
+                   'a status after the restart')
     faults = []
     for _ in range(3):
         rig.enable_holding(timeout=10.0)
