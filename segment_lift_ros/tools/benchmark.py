@@ -1,9 +1,19 @@
 """Suite benchmark, every mode side by side (prints figures; not a test).
 
     segment-lift bench [--scenario bench_loaded] [--duration 20] [--rt SPEC]
-                       [--parts lockstep,realtime,two-hosts,rates] [--rates 100,125,150,200,400]
+                       [--parts reference,batch,lockstep,realtime,two-hosts,rates]
+                       [--rates 100,125,150,200,400]
                        [--rates-duration 10] [--rt-variants] [--json FILE] [--domain-id N]
     segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
+
+Machine reference (``reference``, ``tools.ring_reference``): a ring of 5 rclpy nodes passing
+one message around, as 5 processes and in one process: the machine's speed for rclpy, so
+figures of different days' machines can be compared (issue 12's targets were set on a
+machine at 816-869 cycles/s for 5 processes).
+
+Batch (``batch``, ``tools.bench_batch``): the scenario in one process without ROS, best of 3
+runs, in a child process with one OpenBLAS thread (as the launcher gives the loop
+processes): simulated seconds per wall and per CPU second, µs per control step.
 
 Lockstep (``lockstep``): the scenario's script run with :func:`launcher.run` (no bag), every
 node as its own process, composed in one process with the intra-process hand-over (what the
@@ -69,7 +79,8 @@ GAP_FACTOR = 1.5          # a plant period counts as missed when a stamp gap exc
 GRACE = 0.5               # s of wall time to wait for late valve commands after the window
 STEADY_FROM = 1.0         # s of sim time: the /clock ring rate is taken from here to the end
 LOG_LEVEL = re.compile(r'^\[(WARN|ERROR|FATAL)\]')
-PARTS = ('lockstep', 'realtime', 'two-hosts', 'rates')
+PARTS = ('reference', 'batch', 'lockstep', 'realtime', 'two-hosts', 'rates')
+BATCH_REPEAT = 3
 RT_VARIANTS = ('off', 'priority=80', 'priority=80,gc=freeze', 'priority=80,gc=manual',
                'priority=80,gc=freeze,mlock=1', 'priority=80,gc=freeze,cpus=1',
                'priority=80,gc=freeze,cpu_latency=0')
@@ -937,10 +948,37 @@ def _format_realtime(title: str, rt: dict) -> list[str]:
     return lines
 
 
+def measure_batch(scenario: str, repeat: int = BATCH_REPEAT, timeout: float = 600.0) -> dict:
+    """``bench_batch.measure`` of ``scenario`` in a child process with one OpenBLAS thread."""
+    code = ('import json, sys; from segment_lift_ros.tools.bench_batch import measure; '
+            'print(json.dumps(measure(sys.argv[1], int(sys.argv[2]))))')
+    done = subprocess.run([sys.executable, '-c', code, scenario, str(repeat)],
+                          env=dict(os.environ, OPENBLAS_NUM_THREADS='1'), capture_output=True,
+                          text=True, timeout=timeout)
+    lines = [line for line in done.stdout.splitlines() if line.startswith('{')]
+    if not lines:
+        return {'scenario': scenario,
+                'error': f'batch run failed (exit {done.returncode}): {done.stderr[-300:]}'}
+    return json.loads(lines[-1])
+
+
+def _format_batch(entry: dict) -> list[str]:
+    if 'error' in entry:
+        return [f'batch, {entry.get("scenario", "")}: FAILED: {entry["error"].splitlines()[0]}']
+    return [f'batch (no ROS, one process), {entry["scenario"]}: {entry["sim_per_wall"]:.0f} sim s '
+            f'per wall s (best of {BATCH_REPEAT}; median {entry["median_sim_per_wall"]:.0f}), '
+            f'{entry["us_per_step"]:.0f} µs per step; {entry["sim_per_cpu"]:.0f} sim s per CPU s']
+
+
 def format_report(results: dict) -> str:
-    lines = format_table(results)
-    if lines:
-        lines.append('')
+    from .ring_reference import format_lines
+    head = format_lines(results['reference']) if results.get('reference') else []
+    if results.get('batch'):
+        head += _format_batch(results['batch'])
+    lines: list[str] = []
+    for section in (head, format_table(results)):
+        if section:
+            lines += section + ['']
     lines += _format_lockstep(results)
     for key, entry in (results.get('realtime') or {}).items():
         lines += _format_realtime(f'real time ({key}), {results["scenario"]}', entry)
@@ -1035,6 +1073,14 @@ def main(argv: list[str] | None = None) -> int:
         if 'error' in store[key]:
             status = 1
 
+    if 'reference' in parts:
+        from .ring_reference import measure_both
+        attempt(results, 'reference', measure_both, {})
+        if any('error' in entry for entry in results['reference'].values()
+               if isinstance(entry, dict)):
+            status = 1
+    if 'batch' in parts:
+        attempt(results, 'batch', lambda: measure_batch(args.scenario), {'scenario': args.scenario})
     if 'lockstep' in parts:
         results['lockstep'] = {}
         for single, intra in ((False, True), (True, True), (True, False)):

@@ -1,0 +1,34 @@
+"""``segment-lift bench``'s machine reference and batch parts: their figures and report."""
+from __future__ import annotations
+
+from segment_lift_ros.tools import benchmark
+
+
+def test_the_batch_part_runs_the_scenario_and_reports_its_speed():
+    entry = benchmark.measure_batch('bench_loaded', repeat=1)
+    assert 'error' not in entry, entry
+    assert entry['steps'] == 3201 and abs(entry['sim_time'] - 32.0) < 1e-9
+    # sim s per wall s and µs per step are one figure seen two ways (10 ms steps)
+    assert entry['sim_per_wall'] > 1.0
+    assert abs(entry['us_per_step'] * entry['sim_per_wall'] - 1e4) < 1e4 * 0.01
+    report = benchmark.format_report({'scenario': 'bench_loaded', 'batch': entry})
+    assert f'{entry["sim_per_wall"]:.0f} sim s per wall s' in report
+
+
+def test_a_failed_part_is_reported_as_failed_not_as_figures():
+    report = benchmark.format_report({
+        'scenario': 'x', 'batch': {'scenario': 'x', 'error': 'batch run failed (exit 2): boom'},
+        'reference': {'processes': {'layout': '5 processes', 'error': 'the ring did not cycle'},
+                      'composed': {'layout': 'one process', 'size': 5, 'cycles': 900,
+                                   'cycles_per_s': 6000.0, 'hop_median_ms': 0.033,
+                                   'cycle_p99_ms': 0.4}}})
+    lines = report.splitlines()
+    assert any('5 processes' in line and 'FAILED: the ring did not cycle' in line for line in lines)
+    assert any('one process' in line and '6000 cycles/s' in line for line in lines)
+    assert any(line.startswith('batch, x: FAILED: batch run failed') for line in lines)
+    assert 'sim s per wall s' not in report
+
+
+def test_an_unknown_scenario_is_a_failed_batch_part():
+    entry = benchmark.measure_batch('no_such_scenario', repeat=1)
+    assert 'error' in entry and entry['scenario'] == 'no_such_scenario'
