@@ -13,9 +13,13 @@ built.
 
     python -m segment_lift_ros.tools.single_process --nodes plant,... [--no-intra-process]
         --ros-args ...
+
+``SEGMENT_LIFT_PROFILE=<path>`` (development): the spin runs under cProfile and its stats
+are written to ``<path>.<pid>`` at exit (``python -m pstats``).
 """
 from __future__ import annotations
 
+import os
 import sys
 
 import rclpy
@@ -27,6 +31,8 @@ from ..nodes._runtime import init_with_stop_flag, realtime_ready, spin_nodes
 LOOP = ('plant', 'displacement_filter', 'lift_manager', 'smc_left', 'smc_right',
         'synchroniser')
 OPTIONAL = ('identifier', 'loop_timing', 'link_watch')
+# A development aid: the composed process's spin under cProfile, stats written to this path.
+PROFILE_ENV = 'SEGMENT_LIFT_PROFILE'
 
 
 def build_nodes(names: list[str]):
@@ -64,6 +70,20 @@ def build_nodes(names: list[str]):
     return nodes
 
 
+def _spin_profiled(nodes, stop, bus, pacer, profile_path: str) -> None:
+    """``spin_nodes``; under cProfile when ``profile_path`` is set (stats dumped there at
+    exit, ``<path>.<pid>`` so several processes do not overwrite each other)."""
+    if not profile_path:
+        spin_nodes(nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer)
+        return
+    import cProfile
+    profiler = cProfile.Profile()
+    try:
+        profiler.runcall(spin_nodes, nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer)
+    finally:
+        profiler.dump_stats(f'{profile_path}.{os.getpid()}')
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     names = list(LOOP)
@@ -85,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
             routed = ', '.join(f'{t} ({n})' for t, n in sorted(bus.routes.items()))
             nodes[0].get_logger().info(f'intra-process delivery: {routed or "none"}')
         pacer = realtime_ready(nodes[0])
-        spin_nodes(nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer)
+        _spin_profiled(nodes, stop, bus, pacer, os.environ.get(PROFILE_ENV, ''))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
