@@ -32,3 +32,27 @@ def test_a_failed_part_is_reported_as_failed_not_as_figures():
 def test_an_unknown_scenario_is_a_failed_batch_part():
     entry = benchmark.measure_batch('no_such_scenario', repeat=1)
     assert 'error' in entry and entry['scenario'] == 'no_such_scenario'
+
+
+def test_the_composed_process_writes_a_profile_when_asked(tmp_path, ros_env):
+    import os
+    import pstats
+    import threading
+
+    import rclpy
+
+    from segment_lift_ros.tools import single_process
+    stop = threading.Event()
+    stop.set()                                    # the spin returns at once
+    rclpy.init()
+    try:
+        node = rclpy.create_node('profiled')
+        single_process._spin_profiled([node], stop, None, None, str(tmp_path / 'prof'))
+        single_process._spin_profiled([node], stop, None, None, '')      # off: no file
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    written = list(tmp_path.iterdir())
+    assert [p.name for p in written] == [f'prof.{os.getpid()}']
+    stats = pstats.Stats(str(written[0]))
+    assert any(name == 'spin_nodes' for (_, _, name) in stats.stats)
