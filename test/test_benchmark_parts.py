@@ -56,3 +56,24 @@ def test_the_composed_process_writes_a_profile_when_asked(tmp_path, ros_env):
     assert [p.name for p in written] == [f'prof.{os.getpid()}']
     stats = pstats.Stats(str(written[0]))
     assert any(name == 'spin_nodes' for (_, _, name) in stats.stats)
+
+
+def _rate(rate_hz: float, p99_ms: float, missing: int = 0, error: str = '') -> dict:
+    entry = {'rate_hz': rate_hz, 'period_s': 1.0 / rate_hz,
+             'loop_timing': {'latency': {'p99_ms': p99_ms}, 'measurements': 1000,
+                             'missing_commands': missing}}
+    if error:
+        entry['error'] = error
+    return entry
+
+
+def test_the_sustained_rate_is_the_highest_with_every_lower_rate_passing():
+    # 250 Hz fails (p99 1.06 ms > 1.00 ms); 300 Hz passing above it does not count
+    sweep = [_rate(300, 0.73), _rate(100, 1.14), _rate(200, 0.84), _rate(250, 1.06),
+             _rate(400, 0.84)]
+    assert benchmark.highest_sustained_rate(sweep) == 200
+    assert benchmark.highest_sustained_rate([_rate(100, 3.0), _rate(200, 0.5)]) is None
+    # missing commands (1 % or more) or a failed run disqualify a rate too
+    assert benchmark.highest_sustained_rate([_rate(100, 1.0), _rate(150, 1.0, missing=10),
+                                             _rate(200, 0.5)]) == 100
+    assert benchmark.highest_sustained_rate([_rate(100, 1.0), _rate(150, 1.0, error='x')]) == 100

@@ -2,7 +2,7 @@
 
     segment-lift bench [--scenario bench_loaded] [--duration 20] [--rt SPEC]
                        [--parts reference,batch,lockstep,realtime,two-hosts,rates]
-                       [--rates 100,125,150,200,400]
+                       [--rates 100,125,150,200,250,300,400]
                        [--rates-duration 10] [--rt-variants] [--json FILE] [--domain-id N]
     segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
 
@@ -614,18 +614,25 @@ def measure_rates(scenario_name: str, rates: list[float], duration: float,
     return out
 
 
+def _rate_qualifies(e: dict) -> bool:
+    timing = e.get('loop_timing') or {}
+    p99 = timing.get('latency', {}).get('p99_ms', math.nan)
+    n = max(1, timing.get('measurements', 0))
+    return ('error' not in e and p99 < 0.25 * e['period_s'] * 1e3
+            and timing.get('missing_commands', n) < 0.01 * n)
+
+
 def highest_sustained_rate(entries: list[dict]) -> float | None:
-    """The highest rate whose p99 at the plant is below a quarter period and whose missing
-    commands stay below 1 % (None when no rate qualifies). Missed periods are reported
-    beside it: they follow the machine's stalls (the floor), not the rate."""
+    """The highest rate that, with every lower rate swept, has its p99 at the plant below a
+    quarter period and its missing commands below 1 % (None when the lowest fails): a rate
+    that passes above one that failed is luck of its window, not a rate the loop sustains.
+    Missed periods are reported beside it: they follow the machine's stalls (the floor),
+    not the rate."""
     best = None
-    for e in entries:
-        timing = e.get('loop_timing') or {}
-        p99 = timing.get('latency', {}).get('p99_ms', math.nan)
-        n = max(1, timing.get('measurements', 0))
-        if ('error' not in e and p99 < 0.25 * e['period_s'] * 1e3
-                and timing.get('missing_commands', n) < 0.01 * n):
-            best = max(best or 0.0, e['rate_hz'])
+    for e in sorted(entries, key=lambda e: e['rate_hz']):
+        if not _rate_qualifies(e):
+            break
+        best = e['rate_hz']
     return best
 
 
@@ -1001,8 +1008,9 @@ def format_report(results: dict) -> str:
                          f'missing {timing.get("missing_commands")}  missed '
                          f'{timing.get("missed_periods")}  late {timing.get("late_steps")}')
         best = highest_sustained_rate(rates)
-        lines.append(f'  highest rate with p99 below a quarter period (missing commands < 1 %): '
-                     f'{best:.0f} Hz' if best else '  no rate met p99 < period/4')
+        lines.append(f'  highest rate with p99 below a quarter period (missing commands < 1 %), '
+                     f'every lower rate too: {best:.0f} Hz' if best
+                     else '  the lowest rate did not meet p99 < period/4')
     return '\n'.join(lines)
 
 
@@ -1023,7 +1031,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rt', default=LOOP_RT,
                         help=f"real-time set-up of the loop processes (default '{LOOP_RT}'; "
                         "'off' = none)")
-    parser.add_argument('--rates', default='100,125,150,200,400',
+    parser.add_argument('--rates', default='100,125,150,200,250,300,400',
                         help='loop rates (Hz) of the rate sweep')
     parser.add_argument('--rates-duration', type=float, default=10.0,
                         help='s held at each rate of the sweep')
