@@ -374,42 +374,58 @@ class Rig:
             self.publishers[topic].publish(msg)
 
     def call(self, service: str, data: bool | None = None, timeout: float = 5.0,
-             attempt: float = 1.5):
-        """Call ``service``; send the request again every ``attempt`` s without an answer,
-        until ``timeout``. A restarted server may take a request before its response writer
-        has matched this client's reader: Fast DDS then drops the response ("client will not
-        receive response", once in CI). The lift manager's services are idempotent (enable
-        when enabled, stop when holding and reset when idle accept or refuse and change
-        nothing), so a second request is safe."""
+             took_effect: Callable[[], bool] | None = None, attempt: float = 1.5):
+        """Call ``service`` and return its answer (None if the call only took effect).
+
+        With ``took_effect`` (a predicate on the status), a request without an answer after
+        ``attempt`` s is sent again unless the status shows it took effect: a restarted
+        server may take a request before its response writer has matched this client's
+        reader, and Fast DDS then drops the response ("client will not receive response",
+        once in CI). Only the caller knows what a second request would do, so without the
+        predicate nothing is sent twice. Requests left unanswered are withdrawn."""
         from std_srvs.srv import SetBool, Trigger
         request = SetBool.Request(data=data) if data is not None else Trigger.Request()
+        client = self.clients[service]
         started = time.monotonic()
-        futures = []
-        while True:
-            futures.append(self.clients[service].call_async(request))
-            left = timeout - (time.monotonic() - started)
-            try:
-                self.spin_until(lambda: any(f.done() for f in futures), min(attempt, max(left, 0.0)),
-                                f'service {service}')
-                break
-            except AssertionError:
-                if time.monotonic() - started >= timeout:
-                    raise
+        futures = [client.call_async(request)]
+        try:
+            while True:
+                left = timeout - (time.monotonic() - started)
+                wait = min(attempt, max(left, 0.0)) if took_effect is not None else left
+                try:
+                    self.spin_until(lambda: any(f.done() for f in futures), wait,
+                                    f'service {service}')
+                    break
+                except AssertionError:
+                    if took_effect is not None and took_effect():
+                        print(f'  (service {service}: no answer, but its effect shows)')
+                        return None
+                    if time.monotonic() - started >= timeout:
+                        raise
+                    futures.append(client.call_async(request))
+        finally:
+            for future in futures:
+                if not future.done():
+                    client.remove_pending_request(future)
         if len(futures) > 1:
             print(f'  (service {service} answered after {len(futures)} requests)')
         return next(f for f in futures if f.done()).result()
 
     def enable_holding(self, timeout: float = 5.0) -> np.ndarray:
         """Stop a motion or reset a latched state, enable, wait for HOLDING; return the hold
-        position."""
+        position. Each call is sent again while the status does not show its effect (a
+        restarted lift manager's answer may be lost), and the state, not the answer, says
+        whether it worked."""
         if self.state() == 'MOVING':
-            self.call('stop')
+            self.call('stop', timeout=timeout, took_effect=lambda: self.state() != 'MOVING')
         if self.state() in ('FAULT', 'ESTOP'):
-            self.call('reset')
+            self.call('reset', timeout=timeout,
+                      took_effect=lambda: self.state() not in ('FAULT', 'ESTOP'))
             self.spin_until(lambda: self.state() == 'IDLE', timeout, 'IDLE after reset')
         if self.state() == 'IDLE':
-            answer = self.call('enable', True)
-            assert answer.success, answer.message
+            answer = self.call('enable', True, timeout=timeout,
+                               took_effect=lambda: self.state() != 'IDLE')
+            assert answer is None or answer.success or self.state() != 'IDLE', answer.message
         self.spin_until(lambda: self.state() == 'HOLDING', timeout + 5.0, 'HOLDING')
         return self.hold_position()
 

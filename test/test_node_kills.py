@@ -119,8 +119,12 @@ def _recover(rig, name: str) -> None:
     rig.spin_until(lambda: any(s.t > restarted for s in rig.status), 40.0,
                    'a status after the restart')
     faults = []
-    for _ in range(3):
-        rig.enable_holding(timeout=10.0)
+    for attempt in range(3):
+        try:
+            rig.enable_holding(timeout=10.0)
+        except AssertionError:          # it faulted before HOLDING showed: reset, enable again
+            if attempt == 2:
+                raise
         rig.spin(1.0)
         if rig.state() == 'HOLDING':
             break
