@@ -7,12 +7,12 @@ from segment_lift_ros.tools import benchmark
 def test_the_batch_part_runs_the_scenario_and_reports_its_speed():
     entry = benchmark.measure_batch('bench_loaded', repeat=1)
     assert 'error' not in entry, entry
+    # the whole scenario ran (32 s at 10 ms: 3201 steps), timed from wall and CPU clocks
     assert entry['steps'] == 3201 and abs(entry['sim_time'] - 32.0) < 1e-9
-    # sim s per wall s and µs per step are one figure seen two ways (10 ms steps)
-    assert entry['sim_per_wall'] > 1.0
-    assert abs(entry['us_per_step'] * entry['sim_per_wall'] - 1e4) < 1e4 * 0.01
+    assert entry['repeat'] == 1 and entry['best_wall'] > 0 and entry['first_wall'] > 0
+    assert abs(entry['sim_per_wall'] - 32.0 / entry['best_wall']) < 1e-6 * entry['sim_per_wall']
     report = benchmark.format_report({'scenario': 'bench_loaded', 'batch': entry})
-    assert f'{entry["sim_per_wall"]:.0f} sim s per wall s' in report
+    assert f'{entry["sim_per_wall"]:.0f} sim s per wall s (best of 1;' in report
 
 
 def test_a_failed_part_is_reported_as_failed_not_as_figures():
@@ -29,9 +29,15 @@ def test_a_failed_part_is_reported_as_failed_not_as_figures():
     assert 'sim s per wall s' not in report
 
 
-def test_an_unknown_scenario_is_a_failed_batch_part():
+def test_an_unknown_scenario_is_a_failed_batch_part_with_its_cause():
     entry = benchmark.measure_batch('no_such_scenario', repeat=1)
-    assert 'error' in entry and entry['scenario'] == 'no_such_scenario'
+    assert entry['scenario'] == 'no_such_scenario'
+    assert 'no_such_scenario' in entry['error'], entry['error']      # the exception's line
+
+
+def test_a_reference_part_that_raised_is_reported_as_failed():
+    report = benchmark.format_report({'scenario': 'x', 'reference': {'error': 'boom\nmore'}})
+    assert '  FAILED: boom' in report.splitlines()
 
 
 def test_the_composed_process_writes_a_profile_when_asked(tmp_path, ros_env):

@@ -13,9 +13,12 @@ def test_a_token_lost_before_the_ring_closed_is_sent_again(ros_env):
     import rclpy
     rclpy.init()
     try:
-        head, last = ring_reference.RingMember(0, 3), ring_reference.RingMember(2, 3)
+        run = ring_reference.new_run_id()
+        head, last = ring_reference.RingMember(0, 3, run), ring_reference.RingMember(2, 3, run)
         head.send()                           # no member 1 to take it yet: lost
-        middle = ring_reference.RingMember(1, 3)
+        middle = ring_reference.RingMember(1, 3, run)
+        # another run's ring has topics of its own: two rings on one domain never mix
+        assert ring_reference.RingMember(0, 3, ring_reference.new_run_id()).inbound != head.inbound
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()
         for m in (head, middle, last):

@@ -957,24 +957,26 @@ def _format_realtime(title: str, rt: dict) -> list[str]:
 
 def measure_batch(scenario: str, repeat: int = BATCH_REPEAT, timeout: float = 600.0) -> dict:
     """``bench_batch.measure`` of ``scenario`` in a child process with one OpenBLAS thread."""
+    from .ring_reference import last_error_line, last_json_line
     code = ('import json, sys; from segment_lift_ros.tools.bench_batch import measure; '
             'print(json.dumps(measure(sys.argv[1], int(sys.argv[2]))))')
     done = subprocess.run([sys.executable, '-c', code, scenario, str(repeat)],
                           env=dict(os.environ, OPENBLAS_NUM_THREADS='1'), capture_output=True,
                           text=True, timeout=timeout)
-    lines = [line for line in done.stdout.splitlines() if line.startswith('{')]
-    if not lines:
-        return {'scenario': scenario,
-                'error': f'batch run failed (exit {done.returncode}): {done.stderr[-300:]}'}
-    return json.loads(lines[-1])
+    entry = last_json_line(done.stdout)
+    if entry is None:
+        return {'scenario': scenario, 'repeat': repeat, 'error': f'batch run failed (exit '
+                f'{done.returncode}): {last_error_line(done.stderr)}'}
+    return {**entry, 'repeat': repeat}
 
 
 def _format_batch(entry: dict) -> list[str]:
     if 'error' in entry:
         return [f'batch, {entry.get("scenario", "")}: FAILED: {entry["error"].splitlines()[0]}']
     return [f'batch (no ROS, one process), {entry["scenario"]}: {entry["sim_per_wall"]:.0f} sim s '
-            f'per wall s (best of {BATCH_REPEAT}; median {entry["median_sim_per_wall"]:.0f}), '
-            f'{entry["us_per_step"]:.0f} µs per step; {entry["sim_per_cpu"]:.0f} sim s per CPU s']
+            f'per wall s (best of {entry.get("repeat", BATCH_REPEAT)}; median '
+            f'{entry["median_sim_per_wall"]:.0f}), {entry["us_per_step"]:.0f} µs per step; '
+            f'{entry["sim_per_cpu"]:.0f} sim s per CPU s']
 
 
 def format_report(results: dict) -> str:

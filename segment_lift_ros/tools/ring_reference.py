@@ -7,8 +7,9 @@ project runs on have differed by more than 2x from one day to the next. Printed 
 benchmark, these figures say which machine it ran on. Issue 12 gave its targets with this
 reference: a 5-process ring at 816-869 cycles/s, and five nodes in one process at about 6,000.
 
-The ring: member i subscribes ``ring_reference/m<i>`` and publishes the message it gets on
-``ring_reference/m<i+1>`` (std_msgs/Header, reliable, volatile, depth 10); member 0 closes
+The ring: member i subscribes ``ring_reference_<run>/m<i>`` and publishes the message it gets
+on ``ring_reference_<run>/m<i+1>`` (``<run>`` is unique to a run, so two rings on one domain
+never mix) (std_msgs/Header, reliable, volatile, depth 10); member 0 closes
 the ring. Member 0 sends a token (``frame_id`` = its sequence number). When the token comes
 back it counts one cycle and sends the next one. A token that has not come back after
 ``RESEND_S`` is sent again under a new number: a link that had not matched yet loses the
@@ -17,10 +18,11 @@ first token. Tokens that come back late under an old number are dropped. The fir
 median cycle time / size.
 
     python -m segment_lift_ros.tools.ring_reference [--size 5] [--seconds 5]
-        [--composed | --member I]
+        [--composed | --member I --run R]
 
-``--member I`` is one member of a multi-process ring (the parent starts them); without it the
-tool runs the two rings and prints both as JSON.
+``--member I`` is one member of a multi-process ring (the parent starts them; a member also
+stops on SIGINT, when its parent is gone, or at the run's deadline); without it the tool runs
+the two rings and prints their figures.
 """
 from __future__ import annotations
 
@@ -33,10 +35,30 @@ import subprocess
 import sys
 import time
 
-TOPIC = 'ring_reference/m{}'
+import numpy as np
+
+TOPIC = 'ring_reference_{run}/m{index}'
 RESEND_S = 0.5
 WARMUP_CYCLES = 50
 DEFAULT_SIZE = 5
+START_TIMEOUT_S = 30.0
+
+
+def new_run_id() -> str:
+    """A name for one run's topics: the process id and random bits."""
+    return f'{os.getpid()}_{os.urandom(4).hex()}'
+
+
+def last_json_line(stdout: str) -> dict | None:
+    """The last line of a child's ``stdout`` that is a JSON object, or None."""
+    lines = [line for line in stdout.splitlines() if line.startswith('{')]
+    return json.loads(lines[-1]) if lines else None
+
+
+def last_error_line(stderr: str) -> str:
+    """The last non-empty line of a child's ``stderr`` (the exception, in a traceback)."""
+    lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    return lines[-1] if lines else ''
 
 
 def _qos():
@@ -48,14 +70,15 @@ class RingMember:
     """One member: forwards what it gets to the next member; member 0 also times the
     cycles."""
 
-    def __init__(self, index: int, size: int, node_name_suffix: str = '') -> None:
+    def __init__(self, index: int, size: int, run: str) -> None:
         import rclpy
         from std_msgs.msg import Header
         self.index, self.size = index, size
-        self.node = rclpy.create_node(f'ring_member_{index}{node_name_suffix}')
-        self.publisher = self.node.create_publisher(Header, TOPIC.format((index + 1) % size),
-                                                    _qos())
-        self.node.create_subscription(Header, TOPIC.format(index), self._on_message, _qos())
+        self.inbound = TOPIC.format(run=run, index=index)
+        self.node = rclpy.create_node(f'ring_member_{index}')
+        self.publisher = self.node.create_publisher(
+            Header, TOPIC.format(run=run, index=(index + 1) % size), _qos())
+        self.node.create_subscription(Header, self.inbound, self._on_message, _qos())
         self.token = 0
         self.sent_at = 0.0
         self.cycles: list[float] = []        # member 0: each cycle's duration (s)
@@ -95,33 +118,37 @@ def figures(member: RingMember, seconds: float) -> dict:
     return {'size': member.size, 'seconds': seconds, 'cycles': len(times),
             'cycles_per_s': (len(times) - 1) / span if span > 0 else float('nan'),
             'hop_median_ms': 1e3 * statistics.median(cycles) / member.size,
-            'cycle_p99_ms': 1e3 * sorted(cycles)[int(0.99 * (len(cycles) - 1))]}
+            'cycle_p99_ms': 1e3 * float(np.percentile(cycles, 99))}
 
 
-def _spin_ring(members: list[RingMember], seconds: float, start_timeout: float = 30.0) -> dict:
+def _spin_ring(members: list[RingMember], seconds: float,
+               start_timeout: float = START_TIMEOUT_S) -> dict:
     """Spin the members of this process on one EventsExecutor. Member 0 (if here) starts
-    the ring, times it, and returns its figures; other members spin until SIGTERM."""
+    the ring, times it, and returns its figures. Other members spin until SIGTERM or SIGINT,
+    until their parent is gone, or until the run's deadline (start timeout + window + 10 s)."""
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor()
     for m in members:
         executor.add_node(m.node)
     head = next((m for m in members if m.index == 0), None)
     stop = {'flag': False}
-    signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.update(flag=True))
+    parent, started = os.getppid(), time.monotonic()
     try:
         if head is None:
-            while not stop['flag']:
+            deadline = started + start_timeout + seconds + 10.0
+            while not stop['flag'] and os.getppid() == parent and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.1)
             return {}
-        started = time.monotonic()
         while head.publisher.get_subscription_count() == 0 or head.node.count_publishers(
-                TOPIC.format(0)) == 0:
-            if time.monotonic() - started > start_timeout:
+                head.inbound) == 0:
+            if time.monotonic() - started > start_timeout or stop['flag']:
                 return {'size': head.size, 'error': 'ring members not discovered'}
             executor.spin_once(timeout_sec=0.05)
         head.send()
         deadline = None
-        while deadline is None or time.perf_counter() < deadline:
+        while (deadline is None or time.perf_counter() < deadline) and not stop['flag']:
             executor.spin_once(timeout_sec=0.05)
             head.resend_if_lost()
             if deadline is None and len(head.returned_at) >= WARMUP_CYCLES:
@@ -133,11 +160,11 @@ def _spin_ring(members: list[RingMember], seconds: float, start_timeout: float =
         executor.shutdown()
 
 
-def _run_here(indices: list[int], size: int, seconds: float) -> dict:
+def _run_here(indices: list[int], size: int, seconds: float, run: str) -> dict:
     import rclpy
     rclpy.init()
     try:
-        members = [RingMember(i, size) for i in indices]
+        members = [RingMember(i, size, run) for i in indices]
         return _spin_ring(members, seconds)
     finally:
         rclpy.try_shutdown()
@@ -152,8 +179,9 @@ def measure(size: int = DEFAULT_SIZE, seconds: float = 5.0, composed: bool = Fal
     """Run one ring in child processes (every member its own process, or all in one) and
     return member 0's figures, plus the layout. ``env``: the children's environment
     (default this process's)."""
+    from .bench_recorder import stop_process
     env = dict(os.environ if env is None else env, PYTHONUNBUFFERED='1')
-    args = ['--size', str(size), '--seconds', str(seconds)]
+    args = ['--size', str(size), '--seconds', str(seconds), '--run', new_run_id()]
     others = []
     if composed:
         head_argv = _python() + args + ['--composed']
@@ -165,19 +193,13 @@ def measure(size: int = DEFAULT_SIZE, seconds: float = 5.0, composed: bool = Fal
     try:
         done = subprocess.run(head_argv, env=env, capture_output=True, text=True,
                               timeout=timeout)
-        lines = [line for line in done.stdout.splitlines() if line.startswith('{')]
-        result = json.loads(lines[-1]) if lines else {
-            'error': f'no figures (exit {done.returncode}): {done.stderr.strip()[-300:]}'}
+        result = last_json_line(done.stdout) or {
+            'error': f'no figures (exit {done.returncode}): {last_error_line(done.stderr)}'}
     except subprocess.TimeoutExpired:
         result = {'error': f'the ring did not finish in {timeout:.0f} s'}
     finally:
         for proc in others:
-            proc.terminate()
-        for proc in others:
-            try:
-                proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            stop_process(proc, signal.SIGTERM, timeout=5.0)
     result['layout'] = 'one process' if composed else f'{size} processes'
     return result
 
@@ -188,11 +210,16 @@ def measure_both(size: int = DEFAULT_SIZE, seconds: float = 5.0) -> dict:
 
 
 def format_lines(reference: dict) -> list[str]:
-    lines = ['machine reference (rclpy ring, Fast DDS, EventsExecutor; issue 12 was written '
-             'on a machine at 816-869 cycles/s for 5 processes, about 6,000 in one process):']
+    lines = ['machine reference (rclpy ring, Fast DDS, EventsExecutor; issue 12 gives 816-869 '
+             'cycles/s for 5 processes and about 6,000 in one process on the machine its '
+             'targets were set on):']
+    if 'error' in reference:                  # the part itself failed
+        return lines + [f'  FAILED: {str(reference["error"]).splitlines()[0]}']
     for entry in reference.values():
-        if 'error' in entry:
-            lines.append(f'  {entry.get("layout", ""):<14} FAILED: {entry["error"]}')
+        if not isinstance(entry, dict) or 'error' in entry:
+            error = entry.get('error') if isinstance(entry, dict) else entry
+            layout = entry.get('layout', '') if isinstance(entry, dict) else ''
+            lines.append(f'  {layout:<14} FAILED: {error}')
             continue
         lines.append(f'  {entry["layout"]:<14} {entry["cycles_per_s"]:8.0f} cycles/s  '
                      f'hop median {entry["hop_median_ms"]:.3f} ms  cycle p99 '
@@ -209,16 +236,20 @@ def main(argv: list[str] | None = None) -> int:
     group = parser.add_mutually_exclusive_group()
     group.add_argument('--composed', action='store_true', help='every member in this process')
     group.add_argument('--member', type=int, default=None, help='this process is member I')
+    parser.add_argument('--run', default='', help='the run name of the ring topics (default: new)')
     args = parser.parse_args(argv)
     if args.size < 2 or args.seconds <= 0:
         parser.error('--size must be at least 2 and --seconds > 0')
     if args.member is not None and not 0 <= args.member < args.size:
         parser.error('--member must be in [0, size)')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    run = args.run or new_run_id()
     if args.composed:
-        print(json.dumps(_run_here(list(range(args.size)), args.size, args.seconds)))
+        print(json.dumps(_run_here(list(range(args.size)), args.size, args.seconds, run)))
     elif args.member is not None:
-        result = _run_here([args.member], args.size, args.seconds)
+        if not args.run:
+            parser.error('--member needs the --run of its ring')
+        result = _run_here([args.member], args.size, args.seconds, run)
         if args.member == 0:
             print(json.dumps(result))
     else:
