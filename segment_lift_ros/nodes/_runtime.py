@@ -151,12 +151,17 @@ def make_executor():
     return EventsExecutor()
 
 
-# Intra-process deliveries between two looks at the executor's events. An unpaced lockstep
-# chain never ends, and one executor event per look must keep up with what other processes
-# send (commands, services): with 64 (≈ 4 steps) a malformed command's refusal timed out in
-# 2 of 8 runs on a loaded machine (its event queued behind others); 16 and 8: 0 of 8, at
-# 5.3–5.4 s and 6.5–7.0 s for bench_loaded composed (4.7–5.0 s with 64).
-BUS_CHUNK = 16
+# Wall time of intra-process deliveries between two looks at the executor's events. An
+# unpaced lockstep chain never ends, and the looks must keep up with what other processes
+# send (commands, services, the recorder's progress); a look (EventsExecutor.spin_once(0))
+# runs every ready event but costs about 70 µs even when none is. History: with a look every
+# 64 deliveries (≈ 4 steps) a malformed command's refusal timed out in 2 of 8 runs on a
+# loaded machine; every 16 (≈ 1 step): 0 of 8, but the look then cost a quarter of a composed
+# lockstep step on a fast machine (20× against 27× with 64, 2026-12-24). Counted in time, a
+# look comes at least every millisecond of deliveries whatever the machine's speed: more
+# often than every 16 where a step takes over 1 ms (a slow or loaded machine), and a real-time
+# step's chain (≈ 0.5 ms) runs through without a look in its middle.
+BUS_LOOK_PERIOD = 1e-3
 
 
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
@@ -176,7 +181,7 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     try:
         while rclpy.ok() and not should_stop():
             if bus is not None and bus.pending:
-                bus.drain(BUS_CHUNK)
+                bus.drain(until=time.perf_counter() + BUS_LOOK_PERIOD)
                 if bus.pending:
                     executor.spin_once(timeout_sec=0.0)
                 continue

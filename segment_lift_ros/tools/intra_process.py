@@ -27,6 +27,7 @@ rclcpp's unique_ptr publish); the loop nodes build a new message per publish.
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 from typing import Iterable
 
@@ -131,13 +132,17 @@ class IntraProcessBus:
     def pending(self) -> bool:
         return bool(_QUEUE)
 
-    def drain(self, limit: int = 1 << 30) -> int:
-        """Run up to ``limit`` queued deliveries (first in, first out); return how many ran."""
+    def drain(self, limit: int = 1 << 30, until: float | None = None) -> int:
+        """Run queued deliveries (first in, first out): up to ``limit``, and with ``until``
+        (``time.perf_counter()`` s) none after that time (the one running then completes);
+        return how many ran."""
         done = 0
         while _QUEUE and done < limit:
             callback, msg = _QUEUE.popleft()
             callback(msg)
             done += 1
+            if until is not None and time.perf_counter() >= until:
+                break
         self.delivered += done
         return done
 
