@@ -132,12 +132,12 @@ class IntraProcessBus:
     def pending(self) -> bool:
         return bool(_QUEUE)
 
-    def drain(self, limit: int = 1 << 30, until: float | None = None) -> int:
-        """Run queued deliveries (first in, first out): up to ``limit``, and with ``until``
+    def drain(self, until: float | None = None) -> int:
+        """Run the queued deliveries (first in, first out); with ``until``
         (``time.perf_counter()`` s) none after that time (the one running then completes);
         return how many ran."""
         done = 0
-        while _QUEUE and done < limit:
+        while _QUEUE:
             callback, msg = _QUEUE.popleft()
             callback(msg)
             done += 1
