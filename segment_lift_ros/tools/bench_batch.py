@@ -1,7 +1,7 @@
 """Benchmark of the batch loop (no ROS, one process): simulated seconds per wall second.
 
     python -m segment_lift_ros.tools.bench_batch [--scenario S ...] [--repeat N] [--seed N]
-                                                 [--profile K]
+                                                 [--profile K] [--json]
 
 Each scenario is run ``repeat`` times in this process with ``core.batch.BatchRun`` on the
 params ``segment-lift batch`` uses (``tools.batch.node_params_of``); the first run also
@@ -12,15 +12,17 @@ from the process CPU time (best run). On a shared machine the best of several re
 the figure to compare (CPU time suffers less from the other processes); the median shows
 the noise.
 
-``--profile K`` adds a cProfile of one more run per scenario: the K functions with the
-largest own time, in µs per control step (cProfile's overhead inflates every entry alike,
-so the figures compare code paths, not absolute speed).
+``--json`` prints each scenario's figures as one JSON line (what ``segment-lift bench``'s batch
+part reads) instead of the table. ``--profile K`` adds a cProfile of one more run per
+scenario: the K functions with the largest own time, in µs per control step (cProfile's
+overhead inflates every entry alike, so the figures compare code paths, not absolute speed).
 """
 from __future__ import annotations
 
 import argparse
 import cProfile
 import io
+import json
 import pstats
 import statistics
 import sys
@@ -92,11 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=7, help='plant/sensor seed')
     p.add_argument('--profile', type=int, default=0, metavar='K',
                    help='also profile one run: the K largest own times per step')
+    p.add_argument('--json', action='store_true',
+                   help='print each scenario\'s figures as one JSON line instead of the table')
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.json:
+        for scenario in args.scenario:
+            print(json.dumps({**measure(scenario, args.repeat, args.seed), 'repeat': args.repeat}),
+                  flush=True)
+        return 0
     print(f'{"scenario":<20} {"steps":>6} {"sim s":>6} {"first s":>8} {"best s":>7} '
           f'{"median s":>8} {"sim/wall":>8} {"(median)":>8} {"µs/step":>8} {"sim/cpu":>8} '
           f'{"cpu µs/step":>11}')

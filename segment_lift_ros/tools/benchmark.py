@@ -956,18 +956,18 @@ def _format_realtime(title: str, rt: dict) -> list[str]:
 
 
 def measure_batch(scenario: str, repeat: int = BATCH_REPEAT, timeout: float = 600.0) -> dict:
-    """``bench_batch.measure`` of ``scenario`` in a child process with one OpenBLAS thread."""
+    """``segment-lift bench-batch --json`` of ``scenario`` in a child process with one
+    OpenBLAS thread."""
     from .ring_reference import last_error_line, last_json_line
-    code = ('import json, sys; from segment_lift_ros.tools.bench_batch import measure; '
-            'print(json.dumps(measure(sys.argv[1], int(sys.argv[2]))))')
-    done = subprocess.run([sys.executable, '-c', code, scenario, str(repeat)],
+    done = subprocess.run([sys.executable, '-m', 'segment_lift_ros.tools.bench_batch', '--json',
+                           '--scenario', scenario, '--repeat', str(repeat)],
                           env=dict(os.environ, OPENBLAS_NUM_THREADS='1'), capture_output=True,
                           text=True, timeout=timeout)
     entry = last_json_line(done.stdout)
     if entry is None:
         return {'scenario': scenario, 'repeat': repeat, 'error': f'batch run failed (exit '
                 f'{done.returncode}): {last_error_line(done.stderr)}'}
-    return {**entry, 'repeat': repeat}
+    return entry
 
 
 def _format_batch(entry: dict) -> list[str]:
