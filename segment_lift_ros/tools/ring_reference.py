@@ -4,8 +4,9 @@ costs. Nothing of the suite runs in it.
 
 Why: the suite's lockstep and real-time figures follow the machine, and the 2-core VMs this
 project runs on have differed by more than 2x from one day to the next. Printed beside a
-benchmark, these figures say which machine it ran on. Issue 12 gave its targets with this
-reference: a 5-process ring at 816-869 cycles/s, and five nodes in one process at about 6,000.
+benchmark, these figures say which machine it ran on. For comparison, issue 12's text gives
+a 5-process rclpy ring at 816-869 cycles/s and five nodes in one process at about 6,000 on
+the machine its targets were set on (how that ring was built is not known).
 
 The ring: member i subscribes ``ring_reference_<run>/m<i>`` and publishes the message it gets
 on ``ring_reference_<run>/m<i+1>`` (``<run>`` is unique to a run, so two rings on one domain
@@ -126,8 +127,8 @@ def _spin_ring(members: list[RingMember], seconds: float,
     """Spin the members of this process on one EventsExecutor. Member 0 (if here) starts
     the ring, times it, and returns its figures. Other members spin until SIGTERM or SIGINT,
     until their parent is gone, or until the run's deadline (start timeout + window + 10 s)."""
-    from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor()
+    from ..nodes._runtime import make_executor
+    executor = make_executor()                # the suite's executor (EventsExecutor)
     for m in members:
         executor.add_node(m.node)
     head = next((m for m in members if m.index == 0), None)
