@@ -27,7 +27,7 @@ from builtin_interfaces.msg import Duration, Time
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from .names import (CLOCK, COMMAND, DEFAULT_NAMESPACE, FILTER_STATUS,  # noqa: F401
                     FILTERED_DISPLACEMENT, IDENTIFICATION_STATUS, IN_POSITION, JOINT_NAMES,
@@ -37,7 +37,7 @@ from .names import (CLOCK, COMMAND, DEFAULT_NAMESPACE, FILTER_STATUS,  # noqa: F
                     SRV_COMMISSION, SRV_ESTOP, SRV_PLANT_START, SRV_RESET, SRV_STOP, STATE, STATUS,
                     SYNCHRONISER_STATUS, VALVE_COMMAND, QosSpec, effort_topic, model_topic,
                     side_index)
-from . import names
+from . import fast_messages, names
 
 
 def qos_profile(spec: QosSpec) -> QoSProfile:
@@ -73,8 +73,7 @@ def stamp_to_ns(stamp: Time) -> int:
 
 
 def ns_to_stamp(ns: int) -> Time:
-    ns = int(ns)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return fast_messages.stamp(ns)
 
 
 def sec_to_ns(seconds: float) -> int:
@@ -96,17 +95,10 @@ def make_joint_state(stamp_ns: int, position: Sequence[float] | None = None,
                      velocity: Sequence[float] | None = None,
                      effort: Sequence[float] | None = None,
                      names: Sequence[str] = JOINT_NAMES) -> JointState:
-    """Build a JointState with the contract's joint names; absent fields stay empty."""
-    msg = JointState()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.name = list(names)
-    if position is not None:
-        msg.position = [float(v) for v in position]
-    if velocity is not None:
-        msg.velocity = [float(v) for v in velocity]
-    if effort is not None:
-        msg.effort = [float(v) for v in effort]
-    return msg
+    """Build a JointState with the contract's joint names; absent fields stay empty
+    (``fast_messages``: the slots filled directly, the generated constructor's overhead
+    skipped)."""
+    return fast_messages.joint_state(stamp_ns, names, position, velocity, effort)
 
 
 def plant_messages(stamp_ns: int, reading: Sequence[float], state,
@@ -199,25 +191,13 @@ def make_reference(stamp_ns: int, position: Sequence[float], velocity: Sequence[
                    effort: Sequence[float] | None = None) -> JointTrajectory:
     """One-point reference; ``effort`` (A) = an open-loop valve current the synchroniser sends
     as it is while the controllers stand aside (commissioning stimulus)."""
-    msg = JointTrajectory()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.joint_names = list(JOINT_NAMES)
-    point = JointTrajectoryPoint()
-    point.positions = [float(v) for v in position]
-    point.velocities = [float(v) for v in velocity]
-    point.accelerations = [float(v) for v in acceleration]
-    if effort is not None:
-        point.effort = [float(v) for v in effort]
-    msg.points = [point]
-    return msg
+    point = fast_messages.trajectory_point(position, velocity, acceleration, effort)
+    return fast_messages.joint_trajectory(stamp_ns, JOINT_NAMES, [point])
 
 
 def make_disabled_reference(stamp_ns: int) -> JointTrajectory:
     """A reference with no points: no motion authority, valves to zero."""
-    msg = JointTrajectory()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.joint_names = list(JOINT_NAMES)
-    return msg
+    return fast_messages.joint_trajectory(stamp_ns, JOINT_NAMES)
 
 
 def read_reference(msg: JointTrajectory) -> Reference | None:

@@ -15,7 +15,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from .. import contract, names
+from .. import contract, fast_messages, names
 from ..core.lockstep import LockstepPacer, RealtimePacer
 from ._diagnostics import status_array
 
@@ -60,7 +60,7 @@ class LockstepMode:
         last: the loop runs on its arrival."""
         node = self.node
         if stamp != self._clock_sent:
-            self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(stamp)))
+            self.pub_clock.publish(fast_messages.clock(stamp))
         node.pub_true.publish(truth)
         node.pub_pressure.publish(pressures)
         node.pub_meas.publish(meas)
@@ -85,7 +85,7 @@ class LockstepMode:
 
     def _publish_held_clock(self) -> None:
         self._clock_sent = self.pacer.stamp_ns
-        self.pub_clock.publish(ClockMsg(clock=contract.ns_to_stamp(self._clock_sent)))
+        self.pub_clock.publish(fast_messages.clock(self._clock_sent))
         self.pacer.last_send = time.monotonic()
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response):
