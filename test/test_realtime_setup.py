@@ -266,3 +266,36 @@ print('OK', bus.delivered)
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          env=ros_env, timeout=60)
     assert out.returncode == 0 and 'OK 50' in out.stdout, out.stdout + out.stderr[-3000:]
+
+
+def test_the_spin_thread_runs_with_a_tight_timer_slack(ros_env):
+    """The executor's zero-timeout look waits out the thread's timer slack (50 µs by
+    default): spin_nodes sets 1 ns on the thread that spins."""
+    import ctypes
+    import threading
+
+    import rclpy
+
+    from segment_lift_ros.nodes._runtime import spin_nodes
+
+    pr_get_timerslack = 30
+    libc = ctypes.CDLL(None)
+    seen: dict = {}
+
+    def spin() -> None:
+        _realtime.set_timer_slack(50_000)              # an ordinary thread's default
+        seen['before'] = libc.prctl(pr_get_timerslack, 0, 0, 0, 0)
+        spin_nodes([node], should_stop=lambda: True)
+        seen['after'] = libc.prctl(pr_get_timerslack, 0, 0, 0, 0)
+
+    rclpy.init()
+    try:
+        node = rclpy.create_node('slack_probe')
+        thread = threading.Thread(target=spin)
+        thread.start()
+        thread.join(30)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert seen['before'] == 50_000
+    assert seen['after'] == _realtime.SPIN_TIMER_SLACK_NS == 1

@@ -153,6 +153,20 @@ def apply_undoable(options: RealtimeOptions):
     return restore
 
 
+# Timer slack of every spin thread (``_runtime.spin_nodes``) unless ``timerslack`` is given:
+# an ordinary thread's default 50 µs slack is added to every timed wait, and the executor's
+# zero-timeout look (``EventsExecutor.spin_once(0)``) is one: 63 µs with the default slack,
+# 11 µs with 1 ns (2026-12-24, 2-core VM, 0-6 nodes alike). A composed lockstep step looks
+# about once, so the default slack alone cost a tenth of its time.
+SPIN_TIMER_SLACK_NS = 1
+
+
+def set_timer_slack(ns: int) -> bool:
+    """``prctl(PR_SET_TIMERSLACK, ns)`` for the calling thread (threads it starts later inherit
+    it); False if the kernel refused. Ignored by the kernel for a SCHED_FIFO thread."""
+    return _libc().prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(int(ns)), 0, 0, 0) == 0
+
+
 def apply_process(options: RealtimeOptions) -> dict:
     """Scheduling, affinity, memory lock and timer slack of the calling thread (and of every
     thread it creates afterwards). Returns what was done and what was refused, by item."""
@@ -170,7 +184,7 @@ def apply_process(options: RealtimeOptions) -> dict:
         except (OSError, AttributeError) as err:
             report['scheduler'] = f'SCHED_FIFO refused: {getattr(err, "strerror", err)}'
     if options.timerslack_ns:
-        if _libc().prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(options.timerslack_ns), 0, 0, 0):
+        if not set_timer_slack(options.timerslack_ns):
             report['timerslack'] = f'refused: {os.strerror(ctypes.get_errno())}'
         else:
             report['timerslack'] = f'{options.timerslack_ns} ns'

@@ -172,9 +172,12 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     ``bus`` (``tools.intra_process.IntraProcessBus``): its queued deliveries run before the
     executor waits again, so a step's chain inside the process finishes before any timer or
     service of the process; a chain that never ends (lockstep) lets one executor event in
-    every ``BUS_CHUNK`` deliveries. ``gc_pacer``: explicit collections when a wait ran out
-    without an event (``_realtime``, gc mode ``manual``).
+    every ``BUS_LOOK_PERIOD`` of deliveries. ``gc_pacer``: explicit collections when a wait ran out
+    without an event (``_realtime``, gc mode ``manual``). The calling thread's timer slack
+    becomes ``_realtime.SPIN_TIMER_SLACK_NS`` unless the real-time set-up gives one.
     """
+    if not REALTIME['options'].timerslack_ns:
+        _realtime.set_timer_slack(_realtime.SPIN_TIMER_SLACK_NS)   # before the executor's threads
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
