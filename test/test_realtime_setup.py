@@ -268,6 +268,52 @@ print('OK', bus.delivered)
     assert out.returncode == 0 and 'OK 50' in out.stdout, out.stdout + out.stderr[-3000:]
 
 
+def test_a_chain_in_the_composed_process_writes_to_other_processes_after_it_ends(ros_env):
+    """A message a bus-run callback publishes reaches the next node of the process at once
+    and another process after the drain, in publish order; one published outside a drain
+    (an executor callback, here the test itself) is written at once."""
+    code = r'''
+import time, rclpy
+from std_msgs.msg import Header
+from segment_lift_ros.tools import intra_process
+intra_process.install()
+from segment_lift_ros.nodes._runtime import spin_nodes
+rclpy.init()
+a = rclpy.create_node('a', namespace='/ipd'); b = rclpy.create_node('b', namespace='/ipd')
+first = a.create_publisher(Header, 'first', 10)
+second = b.create_publisher(Header, 'second', 10)
+held_when_delivered = []
+b.create_subscription(Header, 'first', lambda m: second.publish(Header(frame_id=m.frame_id)), 10)
+a.create_subscription(Header, 'second',
+                      lambda m: held_when_delivered.append(len(intra_process._DEFERRED)), 10)
+outside = rclpy.Context(); rclpy.init(context=outside)
+c = rclpy.create_node('c', namespace='/ipd', context=outside)
+far = []
+c.create_subscription(Header, 'first', lambda m: far.append('first ' + m.frame_id), 10)
+c.create_subscription(Header, 'second', lambda m: far.append('second ' + m.frame_id), 10)
+bus = intra_process.IntraProcessBus([a, b])
+deadline = time.monotonic() + 10
+while (first.get_subscription_count() < 2 or second.get_subscription_count() < 2) \
+        and time.monotonic() < deadline:
+    time.sleep(0.05)
+from rclpy.experimental import EventsExecutor
+far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
+first.publish(Header(frame_id='0'))            # outside a drain: written at once
+assert intra_process._DEFERRED == []
+spin_nodes([a, b], should_stop=lambda: len(held_when_delivered) >= 1, bus=bus)
+assert held_when_delivered == [1], held_when_delivered    # 'second' held while the chain ran
+assert intra_process._DEFERRED == []                      # and written when the drain ended
+end = time.monotonic() + 5
+while len(far) < 2 and time.monotonic() < end:
+    far_ex.spin_once(timeout_sec=0.05)
+assert sorted(far) == ['first 0', 'second 0'], far
+print('OK')
+'''
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=ros_env, timeout=60)
+    assert out.returncode == 0 and 'OK' in out.stdout, out.stdout + out.stderr[-3000:]
+
+
 def test_the_spin_thread_runs_with_a_tight_timer_slack(ros_env):
     """The executor's zero-timeout look waits out the thread's timer slack (50 µs by
     default): spin_nodes sets 1 ns on the thread that spins."""

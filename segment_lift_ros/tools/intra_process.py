@@ -24,6 +24,14 @@ Order: deliveries are queued first in, first out (the order DDS would deliver th
 by :meth:`IntraProcessBus.drain` from the container's spin loop, never nested inside the
 publishing callback. A publisher must not modify a message after publishing it (as with
 rclcpp's unique_ptr publish); the loop nodes build a new message per publish.
+
+DDS writes of a chain come after it: a message published by a callback the bus runs (a step
+of the loop) and wanted by another process is written when that drain ends (the chain is
+done, or its time is up), in publish order, so the loop's next message in the process does
+not wait for the conversion and write of this one (30-100 µs each on the 2-core machines,
+five to eight of them a step with the recorder on). What an executor callback (timer,
+service, a message from another process) publishes is written at once, so a service's
+answer never overtakes what its callback published.
 """
 from __future__ import annotations
 
@@ -48,6 +56,8 @@ class _Route:
 
 _ROUTES: dict[int, _Route] = {}    # id(publisher) -> its route
 _QUEUE: deque = deque()
+_DEFERRED: list = []               # (publisher, message): DDS writes held until the drain ends
+_DRAINING = [False]                # whether the bus is running a delivery now
 _original_publish = Publisher.publish
 
 
@@ -59,9 +69,21 @@ def _publish(self: Publisher, msg) -> None:
     # DDS only when a reader outside this container listens: the hidden readers are
     # matched but never read, so with no one else a DDS write would only be thrown away.
     if route.always or self.get_subscription_count() > route.local:
-        _original_publish(self, msg)
+        if _DRAINING[0]:
+            _DEFERRED.append((self, msg))
+        else:
+            _original_publish(self, msg)
     for callback in route.callbacks:
         _QUEUE.append((callback, msg))
+
+
+def _write_deferred() -> None:
+    """The DDS writes the last drain held back, in publish order."""
+    while _DEFERRED:
+        batch = _DEFERRED[:]
+        _DEFERRED.clear()
+        for publisher, msg in batch:
+            _original_publish(publisher, msg)
 
 
 def install() -> None:
@@ -135,15 +157,20 @@ class IntraProcessBus:
     def drain(self, until: float | None = None) -> int:
         """Run the queued deliveries (first in, first out); with ``until``
         (``time.perf_counter()`` s) none after that time (the one running then completes);
-        return how many ran."""
+        then the DDS writes the deliveries published (module text); return how many ran."""
         done = 0
-        while _QUEUE:
-            callback, msg = _QUEUE.popleft()
-            callback(msg)
-            done += 1
-            if until is not None and time.perf_counter() >= until:
-                break
-        self.delivered += done
+        _DRAINING[0] = True
+        try:
+            while _QUEUE:
+                callback, msg = _QUEUE.popleft()
+                callback(msg)
+                done += 1
+                if until is not None and time.perf_counter() >= until:
+                    break
+        finally:
+            _DRAINING[0] = False
+            self.delivered += done
+            _write_deferred()
         return done
 
     def close(self) -> None:
@@ -151,6 +178,7 @@ class IntraProcessBus:
         for publisher in self._publishers:
             _ROUTES.pop(id(publisher), None)
         _QUEUE.clear()
+        _DEFERRED.clear()
         for node, subscription in self.hidden:
             node._subscriptions.append(subscription)      # destroy_node() destroys it
         self.hidden.clear()
