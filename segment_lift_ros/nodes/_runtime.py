@@ -145,6 +145,16 @@ def bounded_subscription(node: Node, msg_type, topic: str, callback: Callable, q
     return node.create_subscription(msg_type, topic, on_raw, qos, raw=True)
 
 
+def now_ns(node: Node) -> int:
+    """``node.get_clock().now().nanoseconds`` without building an ``rclpy.time.Time`` (whose
+    constructor makes an rcl time point: 3.6 µs a call against 2.4 here; the composed loop
+    reads its clocks about 11 times a step). Reads the clock's rcl handle under the same
+    guard ``Clock.now`` takes."""
+    handle = node.get_clock().handle
+    with handle:
+        return handle.get_now().nanoseconds
+
+
 def make_executor():
     """The executor every node and the single-process suite use (EventsExecutor)."""
     from rclpy.experimental import EventsExecutor

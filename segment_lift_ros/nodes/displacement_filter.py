@@ -96,7 +96,7 @@ class DisplacementFilterNode(Node):
         if reading is None:
             return
         try:
-            estimate = self.stage.step(stamp_ns, *reading, self.get_clock().now().nanoseconds)
+            estimate = self.stage.step(stamp_ns, *reading, _runtime.now_ns(self))
         except Exception as exc:  # noqa: BLE001 - still answer this stamp
             self._problems.report('internal', f'filter step failed, publishing the estimate: '
                                   f'{exc!r}')

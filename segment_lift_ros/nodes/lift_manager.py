@@ -57,7 +57,7 @@ class LiftManagerNode(Node):
         return self.supervisor.state
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return _runtime.now_ns(self)
 
     # --- the loop --------------------------------------------------------------------------
 

@@ -57,7 +57,7 @@ class SMCControllerNode(Node):
         return self.stage.controller
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return _runtime.now_ns(self)
 
     def _compute(self, stamp: int, inputs: dict) -> JointState:
         sample, ref = inputs['filtered'], inputs['reference']

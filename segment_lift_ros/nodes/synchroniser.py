@@ -60,7 +60,7 @@ class SynchroniserNode(Node):
         self.joiner.add(side, stamp, current)
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return _runtime.now_ns(self)
 
     def _compute(self, stamp: int, inputs: dict) -> JointState:
         sample, reference = inputs['filtered'], inputs['reference']
