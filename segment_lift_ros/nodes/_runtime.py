@@ -175,14 +175,17 @@ BUS_LOOK_PERIOD = 1e-3
 
 
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
-               period: float = 0.05, bus=None, gc_pacer: _realtime.GcPacer | None = None
-               ) -> None:
+               period: float = 0.05, bus=None, gc_pacer: _realtime.GcPacer | None = None,
+               look_period: float | None = BUS_LOOK_PERIOD) -> None:
     """Spin ``nodes`` on one EventsExecutor until shutdown, Ctrl-C or ``should_stop()``.
 
     ``bus`` (``tools.intra_process.IntraProcessBus``): its queued deliveries run before the
     executor waits again, so a step's chain inside the process finishes before any timer or
     service of the process; a chain that never ends (lockstep) lets one executor event in
-    every ``BUS_LOOK_PERIOD`` of deliveries. ``gc_pacer``: explicit collections when a wait ran out
+    every ``look_period`` s of deliveries (None: a chain runs to its end first, as in real
+    time, where the plant's timer starts every chain and the valve command ends it; a look in
+    its middle would delay the command by the look and by the DDS writes the bus holds until
+    the drain ends). ``gc_pacer``: explicit collections when a wait ran out
     without an event (``_realtime``, gc mode ``manual``). The calling thread's timer slack
     becomes ``_realtime.SPIN_TIMER_SLACK_NS`` unless the real-time set-up gives one.
     """
@@ -194,7 +197,8 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     try:
         while rclpy.ok() and not should_stop():
             if bus is not None and bus.pending:
-                bus.drain(until=time.perf_counter() + BUS_LOOK_PERIOD)
+                bus.drain(until=None if look_period is None
+                          else time.perf_counter() + look_period)
                 if bus.pending:
                     executor.spin_once(timeout_sec=0.0)
                 continue

@@ -26,7 +26,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 
-from ..nodes._runtime import init_with_stop_flag, realtime_ready, spin_nodes
+from ..nodes._runtime import BUS_LOOK_PERIOD, init_with_stop_flag, realtime_ready, spin_nodes
 
 LOOP = ('plant', 'displacement_filter', 'lift_manager', 'smc_left', 'smc_right',
         'synchroniser')
@@ -70,16 +70,26 @@ def build_nodes(names: list[str]):
     return nodes
 
 
+def look_period(nodes) -> float | None:
+    """How long in-process deliveries run between two looks at the executor: a real-time
+    plant's chains end with their valve command, so they run to their end (None); a lockstep
+    chain never ends, so ``BUS_LOOK_PERIOD``."""
+    plant = next((n for n in nodes if n.get_name() == 'plant'), None)
+    return None if getattr(plant, 'mode', None) == 'realtime' else BUS_LOOK_PERIOD
+
+
 def _spin_profiled(nodes, stop, bus, pacer, profile_path: str) -> None:
     """``spin_nodes``; under cProfile when ``profile_path`` is set (stats dumped there at
     exit, ``<path>.<pid>`` so several processes do not overwrite each other)."""
+    look = look_period(nodes)
     if not profile_path:
-        spin_nodes(nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer)
+        spin_nodes(nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer, look_period=look)
         return
     import cProfile
     profiler = cProfile.Profile()
     try:
-        profiler.runcall(spin_nodes, nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer)
+        profiler.runcall(spin_nodes, nodes, should_stop=stop.is_set, bus=bus, gc_pacer=pacer,
+                         look_period=look)
     finally:
         profiler.dump_stats(f'{profile_path}.{os.getpid()}')
 
