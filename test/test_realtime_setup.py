@@ -269,9 +269,9 @@ print('OK', bus.delivered)
 
 
 def test_a_chain_in_the_composed_process_writes_to_other_processes_after_it_ends(ros_env):
-    """A message a bus-run callback publishes reaches the next node of the process at once
-    and another process after the drain, in publish order; one published outside a drain
-    (an executor callback, here the test itself) is written at once."""
+    """A message published while a chain runs or is queued reaches the next node of the
+    process at once and another process after the drain, in publish order; one published
+    with no chain queued is written at once."""
     code = r'''
 import time, rclpy
 from std_msgs.msg import Header
@@ -282,6 +282,7 @@ rclpy.init()
 a = rclpy.create_node('a', namespace='/ipd'); b = rclpy.create_node('b', namespace='/ipd')
 first = a.create_publisher(Header, 'first', 10)
 second = b.create_publisher(Header, 'second', 10)
+lone = b.create_publisher(Header, 'lone', 10)
 held_when_delivered = []
 b.create_subscription(Header, 'first', lambda m: second.publish(Header(frame_id=m.frame_id)), 10)
 a.create_subscription(Header, 'second',
@@ -291,22 +292,25 @@ c = rclpy.create_node('c', namespace='/ipd', context=outside)
 far = []
 c.create_subscription(Header, 'first', lambda m: far.append('first ' + m.frame_id), 10)
 c.create_subscription(Header, 'second', lambda m: far.append('second ' + m.frame_id), 10)
+c.create_subscription(Header, 'lone', lambda m: far.append('lone ' + m.frame_id), 10)
 bus = intra_process.IntraProcessBus([a, b])
 deadline = time.monotonic() + 10
-while (first.get_subscription_count() < 2 or second.get_subscription_count() < 2) \
-        and time.monotonic() < deadline:
+while (first.get_subscription_count() < 2 or second.get_subscription_count() < 2
+       or lone.get_subscription_count() < 1) and time.monotonic() < deadline:
     time.sleep(0.05)
 from rclpy.experimental import EventsExecutor
 far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
-first.publish(Header(frame_id='0'))            # outside a drain: written at once
+lone.publish(Header(frame_id='0'))             # no chain queued: written at once
 assert intra_process._DEFERRED == []
+first.publish(Header(frame_id='0'))            # starts a chain: held until the drain ends
+assert len(intra_process._DEFERRED) == 1
 spin_nodes([a, b], should_stop=lambda: len(held_when_delivered) >= 1, bus=bus)
-assert held_when_delivered == [1], held_when_delivered    # 'second' held while the chain ran
+assert held_when_delivered == [2], held_when_delivered    # both held while the chain ran
 assert intra_process._DEFERRED == []                      # and written when the drain ended
 end = time.monotonic() + 5
-while len(far) < 2 and time.monotonic() < end:
+while len(far) < 3 and time.monotonic() < end:
     far_ex.spin_once(timeout_sec=0.05)
-assert sorted(far) == ['first 0', 'second 0'], far
+assert sorted(far) == ['first 0', 'lone 0', 'second 0'], far
 print('OK')
 '''
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -25,13 +25,15 @@ by :meth:`IntraProcessBus.drain` from the container's spin loop, never nested in
 publishing callback. A publisher must not modify a message after publishing it (as with
 rclcpp's unique_ptr publish); the loop nodes build a new message per publish.
 
-DDS writes of a chain come after it: a message published by a callback the bus runs (a step
-of the loop) and wanted by another process is written when that drain ends (the chain is
-done, or its time is up), in publish order, so the loop's next message in the process does
-not wait for the conversion and write of this one (30-100 µs each on the 2-core machines,
-five to eight of them a step with the recorder on). What an executor callback (timer,
-service, a message from another process) publishes is written at once, so a service's
-answer never overtakes what its callback published.
+DDS writes of a chain come after it: a message wanted by another process and published while
+a chain runs or is queued (by a callback the bus runs, or by the executor callback that
+starts the chain: the plant's tick publishing its measurement) is written when the drain
+ends (the chain is done, or its time is up), in publish order, so the loop's next message in
+the process does not wait for the conversion and write of this one (50-150 µs each on the
+2-core machines, eight of them a step with the recorder on). A publish with no chain queued
+is written at once. A service's answer may then reach a client before what its callback
+published on a topic that starts a chain (DDS never ordered the two: they are different
+writers).
 """
 from __future__ import annotations
 
@@ -68,13 +70,13 @@ def _publish(self: Publisher, msg) -> None:
         return
     # DDS only when a reader outside this container listens: the hidden readers are
     # matched but never read, so with no one else a DDS write would only be thrown away.
-    if route.always or self.get_subscription_count() > route.local:
-        if _DRAINING[0]:
-            _DEFERRED.append((self, msg))
-        else:
-            _original_publish(self, msg)
     for callback in route.callbacks:
         _QUEUE.append((callback, msg))
+    if route.always or self.get_subscription_count() > route.local:
+        if _DRAINING[0] or _QUEUE:
+            _DEFERRED.append((self, msg))       # a chain runs (or is about to): after it
+        else:
+            _original_publish(self, msg)
 
 
 def _write_deferred() -> None:
