@@ -23,17 +23,17 @@ PERIOD_NS = 10 * MS
 
 def test_rt_spec_parses_each_option_and_round_trips():
     options = _realtime.parse('priority=80, cpus=0-1, mlock=1, timerslack=1000, gc=manual,'
-                              'gc_period=2, cpu_latency=0')
+                              'gc_period=2, cpu_latency=0, poll=200')
     assert options == _realtime.RealtimeOptions(priority=80, cpus=(0, 1), mlock=True,
                                                 timerslack_ns=1000, gc='manual', gc_period=2.0,
-                                                cpu_latency_us=0)
+                                                cpu_latency_us=0, poll_us=200)
     assert _realtime.parse(options.spec()) == options
     for text in ('', 'off', 'none', None):
         assert not _realtime.parse(text).active
 
 
 @pytest.mark.parametrize('text', ['priority=100', 'gc=sometimes', 'colour=red', 'priority',
-                                  'cpu_latency=-1'])
+                                  'cpu_latency=-1', 'poll=-5', 'poll=fast'])
 def test_rt_spec_refuses_bad_options(text):
     with pytest.raises(ValueError):
         _realtime.parse(text)
@@ -349,3 +349,39 @@ def test_the_spin_thread_runs_with_a_tight_timer_slack(ros_env):
         rclpy.try_shutdown()
     assert seen['before'] == 50_000
     assert seen['after'] == _realtime.SPIN_TIMER_SLACK_NS == 1
+
+
+def test_the_poll_option_caps_the_spin_loops_wait(ros_env, monkeypatch):
+    """poll=2000: an idle spin loop comes round every 2 ms instead of sleeping its 50 ms."""
+    import rclpy
+
+    from segment_lift_ros.nodes import _runtime
+
+    def rounds(options) -> int:
+        monkeypatch.setitem(_runtime.REALTIME, 'options', options)
+        count, end = [0], time.monotonic() + 0.3
+
+        def should_stop() -> bool:
+            count[0] += 1
+            return time.monotonic() >= end
+        _runtime.spin_nodes([node], should_stop=should_stop)
+        return count[0]
+
+    rclpy.init()
+    try:
+        node = rclpy.create_node('poll_probe')
+        polled = rounds(_realtime.RealtimeOptions(poll_us=2000))
+        blocking = rounds(_realtime.RealtimeOptions())
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert 40 <= polled <= 160, polled           # 0.3 s / 2 ms = 150, fewer on a slow machine
+    assert blocking <= 8, blocking               # 0.3 s / 50 ms = 6
+
+
+def test_the_composed_real_time_process_polls_unless_told_otherwise():
+    from segment_lift_ros.tools.launcher import COMPOSED_POLL, LOOP_RT, composed_rt
+    assert composed_rt(LOOP_RT) == f'{LOOP_RT},{COMPOSED_POLL}'
+    assert _realtime.parse(composed_rt(LOOP_RT)).poll_us == 200
+    assert composed_rt('priority=80,poll=50') == 'priority=80,poll=50'     # its own poll
+    assert composed_rt('') == ''                                             # off stays off

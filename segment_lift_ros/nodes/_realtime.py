@@ -14,6 +14,11 @@ What a real-time Linux program does to bound its worst case, for an rclpy proces
 * ``cpu_latency``: hold ``/dev/cpu_dma_latency`` at this many µs while the process runs (the
   PM QoS request every real-time program makes): 0 keeps idle CPUs polling instead of
   halting, so a wake-up does not wait for the CPU (on a VM: the host) to bring it back.
+* ``poll``: the spin loop's longest wait in µs (0 = wait for the next event however long):
+  with ``poll=200`` an idle loop wakes every 200 µs. A loop that sleeps through most of its
+  period runs its next step on a cold CPU (the VM's host reclaims an idle vCPU, caches go
+  cold): on the 2-core VMs here the composed loop's step took 1.3-1.4 ms after an 8 ms sleep
+  and well under 1 ms when busy. Polling costs a few % of a core per process.
 * ``gc``: ``auto`` leaves Python's collector alone; ``freeze`` collects once after start-up
   and freezes the start-up heap (``gc.freeze``), so later collections scan only objects made
   since; ``manual`` also disables automatic collection and collects explicitly, at most every
@@ -49,6 +54,7 @@ class RealtimeOptions:
     mlock: bool = False
     timerslack_ns: int = 0                # 0 = untouched
     cpu_latency_us: int = -1              # /dev/cpu_dma_latency request; -1 = none
+    poll_us: int = 0                      # longest wait of the spin loop; 0 = none
     gc: str = 'auto'
     gc_period: float = 1.0                # manual: explicit collection at most this often, s
 
@@ -69,6 +75,8 @@ class RealtimeOptions:
             parts.append(f'timerslack={self.timerslack_ns}')
         if self.cpu_latency_us >= 0:
             parts.append(f'cpu_latency={self.cpu_latency_us}')
+        if self.poll_us:
+            parts.append(f'poll={self.poll_us}')
         if self.gc != 'auto':
             parts.append(f'gc={self.gc}')
         if self.gc == 'manual' and self.gc_period != 1.0:
@@ -114,6 +122,10 @@ def parse(text: str | None) -> RealtimeOptions:
             values['cpu_latency_us'] = int(value)
             if values['cpu_latency_us'] < 0:
                 raise ValueError(f'{ENV}: cpu_latency must be >= 0 µs, got {value}')
+        elif key == 'poll':
+            values['poll_us'] = int(value)
+            if values['poll_us'] < 0:
+                raise ValueError(f'{ENV}: poll must be >= 0 µs, got {value}')
         elif key == 'gc':
             if value not in GC_MODES:
                 raise ValueError(f'{ENV}: gc must be one of {GC_MODES}, got {value!r}')
@@ -246,6 +258,9 @@ def watch_gc() -> GcStats:
 
 def after_startup(options: RealtimeOptions) -> str:
     """Apply the gc mode once the nodes are built (the start-up heap is then frozen)."""
+    if options.poll_us:
+        return f'spin loop polls every {options.poll_us} µs; ' + after_startup(
+            RealtimeOptions(gc=options.gc, gc_period=options.gc_period))
     if options.gc == 'auto':
         return 'gc automatic'
     gc.collect()

@@ -187,10 +187,14 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     its middle would delay the command by the look and by the DDS writes the bus holds until
     the drain ends). ``gc_pacer``: explicit collections when a wait ran out
     without an event (``_realtime``, gc mode ``manual``). The calling thread's timer slack
-    becomes ``_realtime.SPIN_TIMER_SLACK_NS`` unless the real-time set-up gives one.
+    becomes ``_realtime.SPIN_TIMER_SLACK_NS`` unless the real-time set-up gives one; its
+    ``poll`` caps every wait.
     """
-    if not REALTIME['options'].timerslack_ns:
+    options = REALTIME['options']
+    if not options.timerslack_ns:
         _realtime.set_timer_slack(_realtime.SPIN_TIMER_SLACK_NS)   # before the executor's threads
+    if options.poll_us:
+        period = min(period, options.poll_us * 1e-6)               # keep the CPU warm
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)

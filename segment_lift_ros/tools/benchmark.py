@@ -545,7 +545,10 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
                        overrides=_period_overrides(period) if period else {})
     suite = Suite(config)
     period = _period(suite.params)
-    result: dict = {'mode': 'realtime', 'hosts': 1, 'rt': _rt_label(config.loop_rt),
+    from .launcher import composed_rt
+    result: dict = {'mode': 'realtime', 'hosts': 1,
+                    'rt': _rt_label(composed_rt(config.loop_rt) if single_process
+                                    else config.loop_rt),
                     'duration_s': duration, 'period_s': period, 'goal_m': goal,
                     'layout': ('composed' if single_process else 'separate processes')
                     + (' + recorder' if record else ''), 'log_dir': str(suite.log_dir)}
@@ -651,9 +654,10 @@ def measure_two_hosts(scenario_name: str, duration: float, goal: float = 0.05,
     if reason:
         result['skipped'] = reason
         return result
-    from .launcher import LOOP_RT, STATION_RT
+    from .launcher import LOOP_RT, STATION_RT, composed_rt
     from .scenario import load_scenario, run_params
-    result['rt'] = _rt_label(LOOP_RT if rt is None else rt)
+    spec = LOOP_RT if rt is None else rt
+    result['rt'] = _rt_label(composed_rt(spec) if composed else spec)
     result['period_s'] = _period(run_params(load_scenario(scenario_name)))
     work = Path(tempfile.mkdtemp(prefix='bench_two_hosts_'))
     log_dirs: dict[str, str] = {}

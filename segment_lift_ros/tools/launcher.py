@@ -78,6 +78,21 @@ PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder 
 # the recorder on another host). Between separate processes every write is a hop of the loop,
 # and in lockstep the bag must hold every step: there the default synchronous write is kept.
 COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
+# ... and its spin loop polls (``nodes._realtime``, ``poll``): a loop that sleeps out most of
+# its period runs its next step on a cold CPU. Measured 2026-12-24 (2-core VM, 20 s windows,
+# recorder on): composed p99 2.3-3.1 -> 1.6 ms, median 1.8-2.0 -> 1.1 ms, for no more CPU
+# (24-30 % of a core either way: a warm step costs less). Separate processes gained too (p99
+# 5.4 -> 4.7 ms) but six polling processes took 38 % of a core more, so they do not poll
+# unless ``--rt`` says so.
+COMPOSED_POLL = 'poll=200'
+
+
+def composed_rt(spec: str) -> str:
+    """The composed real-time process's set-up: ``spec`` plus ``COMPOSED_POLL`` unless
+    ``spec`` is off or sets its own ``poll``."""
+    if not spec or 'poll=' in spec:
+        return spec
+    return f'{spec},{COMPOSED_POLL}'
 
 
 @dataclass
@@ -231,7 +246,8 @@ class Suite:
                         + ([] if config.intra_process and (not sim or config.lockstep_handover)
                            else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
-                        config.loop_rt, {} if sim else COMPOSED_ENV)
+                        config.loop_rt if sim else composed_rt(config.loop_rt),
+                        {} if sim else COMPOSED_ENV)
         elif config.has_loop:
             for name, module, extra in LOOP_NODES:
                 node_sim = sim and name != 'plant'
@@ -485,6 +501,13 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
     return suite, orchestrator
 
 
+def _loop_rt_text(config: RunConfig) -> str:
+    """The loop processes' real-time set-up as started (the composed real-time one polls)."""
+    if config.single_process and config.mode == 'realtime':
+        return composed_rt(config.loop_rt)
+    return config.loop_rt
+
+
 def _orchestrator_priority(config: RunConfig) -> Callable[[], None]:
     """With a real-time loop, the orchestrator (this thread and the DDS threads its context
     starts) runs FIFO just below it, so a busy machine cannot make it miss script steps the
@@ -551,8 +574,8 @@ def up_main(argv: list[str]) -> int:
         print(f'suite up in {config.namespace} ({config.mode}, host {config.host}: {parts}); '
               f'logs in {suite.log_dir}'
               + (f'; recording to {config.bag_dir}' if config.record else '')
-              + (f'; loop real-time set-up {config.loop_rt}' if config.loop_rt and config.has_loop
-                 else '') + '; Ctrl-C stops', flush=True)
+              + (f'; loop real-time set-up {_loop_rt_text(config)}'
+                 if config.loop_rt and config.has_loop else '') + '; Ctrl-C stops', flush=True)
         return suite.supervise(report=lambda text: print(text, flush=True),
                                should_stop=lambda: stop['flag'])
     except KeyboardInterrupt:
