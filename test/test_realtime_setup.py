@@ -379,9 +379,12 @@ def test_the_poll_option_caps_the_spin_loops_wait(ros_env, monkeypatch):
     assert blocking <= 8, blocking               # 0.3 s / 50 ms = 6
 
 
-def test_the_composed_real_time_process_polls_unless_told_otherwise():
-    from segment_lift_ros.tools.launcher import COMPOSED_POLL, LOOP_RT, composed_rt
-    assert composed_rt(LOOP_RT) == f'{LOOP_RT},{COMPOSED_POLL}'
-    assert _realtime.parse(composed_rt(LOOP_RT)).poll_us == 200
-    assert composed_rt('priority=80,poll=50') == 'priority=80,poll=50'     # its own poll
-    assert composed_rt('') == ''                                             # off stays off
+def test_real_time_loop_processes_poll_unless_told_otherwise():
+    from segment_lift_ros.tools.launcher import (COMPOSED_POLL, LOOP_RT, SEPARATE_POLL,
+                                                 with_poll)
+    assert with_poll(LOOP_RT, True) == f'{LOOP_RT},{COMPOSED_POLL}'
+    assert with_poll(LOOP_RT, False) == f'{LOOP_RT},{SEPARATE_POLL}'
+    assert _realtime.parse(with_poll(LOOP_RT, True)).poll_us == 200
+    assert _realtime.parse(with_poll(LOOP_RT, False)).poll_us == 1000
+    assert with_poll('priority=80,poll=0', True) == 'priority=80,poll=0'     # its own poll
+    assert with_poll('', False) == ''                                         # off stays off

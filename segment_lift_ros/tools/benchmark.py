@@ -545,10 +545,9 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
                        overrides=_period_overrides(period) if period else {})
     suite = Suite(config)
     period = _period(suite.params)
-    from .launcher import composed_rt
+    from .launcher import with_poll
     result: dict = {'mode': 'realtime', 'hosts': 1,
-                    'rt': _rt_label(composed_rt(config.loop_rt) if single_process
-                                    else config.loop_rt),
+                    'rt': _rt_label(with_poll(config.loop_rt, single_process)),
                     'duration_s': duration, 'period_s': period, 'goal_m': goal,
                     'layout': ('composed' if single_process else 'separate processes')
                     + (' + recorder' if record else ''), 'log_dir': str(suite.log_dir)}
@@ -654,10 +653,10 @@ def measure_two_hosts(scenario_name: str, duration: float, goal: float = 0.05,
     if reason:
         result['skipped'] = reason
         return result
-    from .launcher import LOOP_RT, STATION_RT, composed_rt
+    from .launcher import LOOP_RT, STATION_RT, with_poll
     from .scenario import load_scenario, run_params
     spec = LOOP_RT if rt is None else rt
-    result['rt'] = _rt_label(composed_rt(spec) if composed else spec)
+    result['rt'] = _rt_label(with_poll(spec, composed))
     result['period_s'] = _period(run_params(load_scenario(scenario_name)))
     work = Path(tempfile.mkdtemp(prefix='bench_two_hosts_'))
     log_dirs: dict[str, str] = {}

@@ -78,21 +78,23 @@ PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder 
 # the recorder on another host). Between separate processes every write is a hop of the loop,
 # and in lockstep the bag must hold every step: there the default synchronous write is kept.
 COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
-# ... and its spin loop polls (``nodes._realtime``, ``poll``): a loop that sleeps out most of
-# its period runs its next step on a cold CPU. Measured 2026-12-24 (2-core VM, 20 s windows,
-# recorder on): composed p99 2.3-3.1 -> 1.6 ms, median 1.8-2.0 -> 1.1 ms, for no more CPU
-# (24-30 % of a core either way: a warm step costs less). Separate processes gained too (p99
-# 5.4 -> 4.7 ms) but six polling processes took 38 % of a core more, so they do not poll
-# unless ``--rt`` says so.
+# In real time every loop process's spin loop polls (``nodes._realtime``, ``poll``): a loop
+# that sleeps out most of its period runs its next step on a cold CPU. Measured 2026-12-24
+# (2-core VM, 20-30 s windows, recorder on): composed with a 200 µs poll, 6 runs against 7,
+# median 1.8 -> 1.4 ms, p99 2.6 -> 2.2 ms, for a few % of a core; separate processes with a
+# 1 ms poll, 2 runs against 2, median 4.1 -> 3.5 ms, p99 6.3 -> 5.2 ms, for no more CPU (a
+# 200 µs poll there took 38 % of a core more: six processes wake). ``--rt`` with its own
+# ``poll`` (``poll=0``: none) overrides.
 COMPOSED_POLL = 'poll=200'
+SEPARATE_POLL = 'poll=1000'
 
 
-def composed_rt(spec: str) -> str:
-    """The composed real-time process's set-up: ``spec`` plus ``COMPOSED_POLL`` unless
-    ``spec`` is off or sets its own ``poll``."""
+def with_poll(spec: str, composed: bool) -> str:
+    """A real-time loop process's set-up: ``spec`` plus the layout's poll unless ``spec`` is
+    off or sets its own ``poll``."""
     if not spec or 'poll=' in spec:
         return spec
-    return f'{spec},{COMPOSED_POLL}'
+    return f'{spec},{COMPOSED_POLL if composed else SEPARATE_POLL}'
 
 
 @dataclass
@@ -246,7 +248,7 @@ class Suite:
                         + ([] if config.intra_process and (not sim or config.lockstep_handover)
                            else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
-                        config.loop_rt if sim else composed_rt(config.loop_rt),
+                        config.loop_rt if sim else with_poll(config.loop_rt, True),
                         {} if sim else COMPOSED_ENV)
         elif config.has_loop:
             for name, module, extra in LOOP_NODES:
@@ -257,7 +259,8 @@ class Suite:
                             '--nodes', 'plant,loop_timing']
                 else:
                     argv = [sys.executable, '-m', f'segment_lift_ros.nodes.{module}']
-                self._spawn(name, argv + self._ros_args(extra, node_sim), config.loop_rt)
+                self._spawn(name, argv + self._ros_args(extra, node_sim),
+                            config.loop_rt if sim else with_poll(config.loop_rt, False))
         for name in self.station_names:
             if name == 'identifier':
                 self._spawn(name, [sys.executable, '-m', 'segment_lift_ros.nodes.identifier']
@@ -502,9 +505,9 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
 
 
 def _loop_rt_text(config: RunConfig) -> str:
-    """The loop processes' real-time set-up as started (the composed real-time one polls)."""
-    if config.single_process and config.mode == 'realtime':
-        return composed_rt(config.loop_rt)
+    """The loop processes' real-time set-up as started (in real time with the poll)."""
+    if config.mode == 'realtime':
+        return with_poll(config.loop_rt, config.single_process)
     return config.loop_rt
 
 
