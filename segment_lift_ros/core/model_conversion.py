@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.signal import cont2discrete
 
 # Poles with |ln z|/dt below this (rad/s) count as the integrator of the cylinder.
 INTEGRATOR_TOL = 0.05
@@ -133,6 +132,7 @@ def discrete_to_continuous(theta: Sequence[float], dt: float,
 
 def zoh_transfer(model: ContinuousModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of bb0/(s³ + aa2 s² + aa1 s + aa0): (num, den) in z⁻¹."""
+    from scipy.signal import cont2discrete    # here: scipy.signal takes ~1 s to import
     dt = _check_dt(dt)
     num, den, _ = cont2discrete(([model.bb0], model.denominator), dt, method='zoh')
     return np.asarray(num, dtype=float).ravel(), np.asarray(den, dtype=float).ravel()
