@@ -7,7 +7,8 @@ inside it) and goes through one property setter per field. For a ``JointState`` 
 about 6.5 µs on the 2-core machines here, and a composed lockstep step builds about ten
 messages (``contract.make_joint_state`` took 11 µs a message in all). The builders here fill
 the slots directly with what the setters store when field checks are off (``array.array('d')``
-for a float64 sequence, ``int`` / ``str`` / a list as given): 3-4 times faster, and the message
+for a float64 sequence, ``int`` / ``str`` / a list as given): 1.9 µs for a loop JointState
+against 10.8 µs through the generated constructor and setters, and the message
 is the same (``==``, the same serialized bytes; tested).
 
 They are used only where the slots are exactly the fields the builder knows and checks are
@@ -45,8 +46,10 @@ FAST = (os.environ.get('ROS_PYTHON_CHECK_FIELDS', '') != '1'
                                                    JointTrajectory, JointTrajectoryPoint)))
 
 
-def _doubles(values: Sequence[float] | None) -> array.array:
+def _doubles(values: Sequence[float] | None, optional: bool = True) -> array.array:
     if values is None:
+        if not optional:
+            raise TypeError('a required float64 sequence is None')
         return array.array('d')
     tolist = getattr(values, 'tolist', None)          # a numpy array: its floats at once
     return array.array('d', tolist() if tolist is not None else values)
@@ -115,17 +118,18 @@ def _duration_zero() -> Duration:
 def trajectory_point(positions: Sequence[float], velocities: Sequence[float],
                      accelerations: Sequence[float],
                      effort: Sequence[float] | None = None) -> JointTrajectoryPoint:
-    """``trajectory_msgs/JointTrajectoryPoint`` with ``time_from_start`` zero."""
+    """``trajectory_msgs/JointTrajectoryPoint`` with ``time_from_start`` zero (positions,
+    velocities and accelerations required: None raises TypeError)."""
     if not FAST:
-        return JointTrajectoryPoint(positions=_doubles(positions),
-                                    velocities=_doubles(velocities),
-                                    accelerations=_doubles(accelerations),
+        return JointTrajectoryPoint(positions=_doubles(positions, False),
+                                    velocities=_doubles(velocities, False),
+                                    accelerations=_doubles(accelerations, False),
                                     effort=_doubles(effort))
     msg = JointTrajectoryPoint.__new__(JointTrajectoryPoint)
     msg._check_fields = False
-    msg._positions = _doubles(positions)
-    msg._velocities = _doubles(velocities)
-    msg._accelerations = _doubles(accelerations)
+    msg._positions = _doubles(positions, False)
+    msg._velocities = _doubles(velocities, False)
+    msg._accelerations = _doubles(accelerations, False)
     msg._effort = _doubles(effort)
     msg._time_from_start = _duration_zero()
     return msg

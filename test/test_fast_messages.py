@@ -29,6 +29,8 @@ def _reference_joint_state(position, velocity, effort, names=JOINT_NAMES):
 
 
 def test_the_builders_run_the_fast_path_here():
+    if os.environ.get('ROS_PYTHON_CHECK_FIELDS') == '1':
+        pytest.skip('rosidl field checks are on: the generated constructors are used')
     assert fast_messages.FAST          # else the rest compares the generated path to itself
 
 
@@ -70,9 +72,26 @@ def test_a_clock_equals_the_generated_one():
                                                                 nanosec=NS % 10**9))
 
 
-def test_a_non_number_is_refused():
+def test_a_non_number_or_a_missing_reference_field_is_refused():
     with pytest.raises(TypeError):
         contract.make_joint_state(NS, ['a', 'b'])
+    with pytest.raises(TypeError):
+        contract.make_reference(NS, [0.1, 0.2], None, [0.0, 0.0])
+
+
+def test_message_classes_with_other_slots_get_the_generated_constructors():
+    """A rosidl whose classes keep other slots: the builders must not fill unknown slots."""
+    code = ('from sensor_msgs.msg import JointState\n'
+            'JointState.__slots__ = list(JointState.__slots__) + ["_extra"]\n'
+            'from segment_lift_ros import fast_messages as f\n'
+            'assert not f.FAST\n'
+            'm = f.joint_state(5, ["left", "right"], [0.1, 0.2])\n'
+            'assert list(m.position) == [0.1, 0.2] and m.header.stamp.nanosec == 5\n'
+            'print("generated")\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == 'generated'
 
 
 def test_with_rosidl_field_checks_on_the_generated_constructors_are_used():

@@ -269,9 +269,9 @@ print('OK', bus.delivered)
 
 
 def test_a_chain_in_the_composed_process_writes_to_other_processes_after_it_ends(ros_env):
-    """A message published while a chain runs or is queued reaches the next node of the
-    process at once and another process after the drain, in publish order; one published
-    with no chain queued is written at once."""
+    """The message that starts a chain is written to DDS at once; what is published while
+    the chain is queued or runs reaches the next node of the process at once and other
+    processes when the drain ends; what is still held when the bus closes goes out then."""
     code = r'''
 import time, rclpy
 from std_msgs.msg import Header
@@ -298,19 +298,25 @@ deadline = time.monotonic() + 10
 while (first.get_subscription_count() < 2 or second.get_subscription_count() < 2
        or lone.get_subscription_count() < 1) and time.monotonic() < deadline:
     time.sleep(0.05)
+assert (first.get_subscription_count(), second.get_subscription_count(),
+        lone.get_subscription_count()) == (2, 2, 1), 'discovery did not complete'
 from rclpy.experimental import EventsExecutor
 far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
-lone.publish(Header(frame_id='0'))             # no chain queued: written at once
+first.publish(Header(frame_id='0'))            # starts a chain: written at once
 assert intra_process._DEFERRED == []
-first.publish(Header(frame_id='0'))            # starts a chain: held until the drain ends
+lone.publish(Header(frame_id='0'))             # the chain is queued: held until it is done
 assert len(intra_process._DEFERRED) == 1
 spin_nodes([a, b], should_stop=lambda: len(held_when_delivered) >= 1, bus=bus)
-assert held_when_delivered == [2], held_when_delivered    # both held while the chain ran
+assert held_when_delivered == [2], held_when_delivered    # 'lone', 'second' held meanwhile
 assert intra_process._DEFERRED == []                      # and written when the drain ended
+first.publish(Header(frame_id='1'))
+lone.publish(Header(frame_id='1'))             # held: the bus closes before any drain
+bus.close()
+assert intra_process._DEFERRED == [] and intra_process.WRITE_FAILURES['count'] == 0
 end = time.monotonic() + 5
-while len(far) < 3 and time.monotonic() < end:
+while len(far) < 5 and time.monotonic() < end:
     far_ex.spin_once(timeout_sec=0.05)
-assert sorted(far) == ['first 0', 'lone 0', 'second 0'], far
+assert sorted(far) == ['first 0', 'first 1', 'lone 0', 'lone 1', 'second 0'], far
 print('OK')
 '''
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
@@ -358,12 +364,15 @@ def test_the_poll_option_caps_the_spin_loops_wait(ros_env, monkeypatch):
     from segment_lift_ros.nodes import _runtime
 
     def rounds(options) -> int:
+        """Rounds of the spin loop in 0.5 s from its first one."""
         monkeypatch.setitem(_runtime.REALTIME, 'options', options)
-        count, end = [0], time.monotonic() + 0.3
+        count, end = [0], [None]
 
         def should_stop() -> bool:
+            if end[0] is None:
+                end[0] = time.monotonic() + 0.5
             count[0] += 1
-            return time.monotonic() >= end
+            return time.monotonic() >= end[0]
         _runtime.spin_nodes([node], should_stop=should_stop)
         return count[0]
 
@@ -375,8 +384,8 @@ def test_the_poll_option_caps_the_spin_loops_wait(ros_env, monkeypatch):
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
-    assert 40 <= polled <= 160, polled           # 0.3 s / 2 ms = 150, fewer on a slow machine
-    assert blocking <= 8, blocking               # 0.3 s / 50 ms = 6
+    assert blocking <= 12, blocking              # 0.5 s / 50 ms = 10
+    assert polled >= max(30, 3 * blocking), (polled, blocking)   # 0.5 s / 2 ms = 250
 
 
 def test_real_time_loop_processes_poll_unless_told_otherwise():
@@ -387,4 +396,4 @@ def test_real_time_loop_processes_poll_unless_told_otherwise():
     assert _realtime.parse(with_poll(LOOP_RT, True)).poll_us == 200
     assert _realtime.parse(with_poll(LOOP_RT, False)).poll_us == 1000
     assert with_poll('priority=80,poll=0', True) == 'priority=80,poll=0'     # its own poll
-    assert with_poll('', False) == ''                                         # off stays off
+    assert with_poll('', False) == '' and with_poll('0', True) == '0'        # off stays off

@@ -26,14 +26,15 @@ publishing callback. A publisher must not modify a message after publishing it (
 rclcpp's unique_ptr publish); the loop nodes build a new message per publish.
 
 DDS writes of a chain come after it: a message wanted by another process and published while
-a chain runs or is queued (by a callback the bus runs, or by the executor callback that
-starts the chain: the plant's tick publishing its measurement) is written when the drain
-ends (the chain is done, or its time is up), in publish order, so the loop's next message in
-the process does not wait for the conversion and write of this one (50-150 µs each on the
-2-core machines, eight of them a step with the recorder on). A publish with no chain queued
-is written at once. A service's answer may then reach a client before what its callback
-published on a topic that starts a chain (DDS never ordered the two: they are different
-writers).
+a chain runs or is queued (by a callback the bus runs, or after the first message of the
+executor callback that starts the chain: the plant's tick publishes its measurement, then
+its true displacement and pressures) is written when the drain ends (the chain is done, or
+its time is up), in publish order, so the loop's next message in the process does not wait
+for the conversion and write of this one (50-150 µs each on the 2-core machines, eight of
+them a step with the recorder on). A publish with no chain queued, such as the message that
+starts one, is written at once: other processes see a measurement when it is taken. A
+service's answer may reach a client before what its callback published after starting a
+chain (DDS never ordered the two: they are different writers).
 """
 from __future__ import annotations
 
@@ -68,24 +69,33 @@ def _publish(self: Publisher, msg) -> None:
     if route is None or isinstance(msg, bytes):
         _original_publish(self, msg)
         return
-    # DDS only when a reader outside this container listens: the hidden readers are
-    # matched but never read, so with no one else a DDS write would only be thrown away.
+    hold = _DRAINING[0] or bool(_QUEUE)      # a chain runs or is queued: write after it
     for callback in route.callbacks:
         _QUEUE.append((callback, msg))
+    # DDS only when a reader outside this container listens: the hidden readers are
+    # matched but never read, so with no one else a DDS write would only be thrown away.
     if route.always or self.get_subscription_count() > route.local:
-        if _DRAINING[0] or _QUEUE:
-            _DEFERRED.append((self, msg))       # a chain runs (or is about to): after it
+        if hold:
+            _DEFERRED.append((self, msg))
         else:
             _original_publish(self, msg)
 
 
+WRITE_FAILURES: dict = {'count': 0, 'last': ''}    # held writes that raised (e.g. at shutdown)
+
+
 def _write_deferred() -> None:
-    """The DDS writes the last drain held back, in publish order."""
+    """The DDS writes held back, in publish order; one that raises is counted in
+    ``WRITE_FAILURES`` and the rest are still written."""
     while _DEFERRED:
         batch = _DEFERRED[:]
         _DEFERRED.clear()
         for publisher, msg in batch:
-            _original_publish(publisher, msg)
+            try:
+                _original_publish(publisher, msg)
+            except Exception as err:  # noqa: BLE001 - the other writes still go out
+                WRITE_FAILURES['count'] += 1
+                WRITE_FAILURES['last'] = f'{publisher.topic_name}: {err}'
 
 
 def install() -> None:
@@ -180,7 +190,7 @@ class IntraProcessBus:
         for publisher in self._publishers:
             _ROUTES.pop(id(publisher), None)
         _QUEUE.clear()
-        _DEFERRED.clear()
+        _write_deferred()                 # what the last step published still goes out
         for node, subscription in self.hidden:
             node._subscriptions.append(subscription)      # destroy_node() destroys it
         self.hidden.clear()

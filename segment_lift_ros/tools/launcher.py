@@ -92,8 +92,12 @@ SEPARATE_POLL = 'poll=1000'
 def with_poll(spec: str, composed: bool) -> str:
     """A real-time loop process's set-up: ``spec`` plus the layout's poll unless ``spec`` is
     off or sets its own ``poll``."""
-    if not spec or 'poll=' in spec:
-        return spec
+    from ..nodes import _realtime
+    try:
+        if not _realtime.parse(spec).active or 'poll=' in spec:
+            return spec                 # off ('', 'off', '0'), or its own poll
+    except ValueError:
+        return spec                     # the process reports the bad spec
     return f'{spec},{COMPOSED_POLL if composed else SEPARATE_POLL}'
 
 

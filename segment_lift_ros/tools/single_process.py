@@ -121,6 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if bus is not None:
             bus.close()
+            if intra_process.WRITE_FAILURES['count'] and nodes:
+                nodes[0].get_logger().warning(
+                    f'{intra_process.WRITE_FAILURES["count"]} held DDS writes failed, the last: '
+                    f'{intra_process.WRITE_FAILURES["last"]}')
         for node in nodes:
             close = getattr(node, 'close', None)
             if callable(close):
