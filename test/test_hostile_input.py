@@ -31,6 +31,10 @@ MOTION_LIMIT = 1e-4        # m: "nothing moves" = no cylinder leaves its positio
 SETTLE = 0.1               # s after a case: then status and filter/status (0.1 s periods)
 EVIDENCE_WAIT = 0.5        # s more for a count on a topic counted per message on a status
 COUNTED_ON_STATUS = ('plant/displacement', 'filtered/displacement', 'command')
+# The status whose count a topic's refusal must move (the lift manager also hears the
+# measurement and may count it first: waiting for any change missed the filter's once, CI
+# 2026-12-24 under load).
+EVIDENCE_PREFIX = {'plant/displacement': 'filter.'}
 
 
 def _contract():
@@ -175,7 +179,9 @@ def run_case(rig, topic: str, name: str, fuzz: Fuzz) -> Outcome:
                    and rig.filter_status[-1].stamp_ns > fresh, 2.0, 'fresh status, filter/status')
     if topic in COUNTED_ON_STATUS:             # a counter moves: wait for it a little longer
         deadline = time.monotonic() + EVIDENCE_WAIT
-        while not _changes(before, _snapshot(rig)) and time.monotonic() < deadline:
+        prefix = EVIDENCE_PREFIX.get(topic, '')
+        while (not any(key.startswith(prefix) for key in _changes(before, _snapshot(rig)))
+               and time.monotonic() < deadline):
             rig.spin(0.02)
     fault = rig.values().get('fault', '') if rig.state() == 'FAULT' else ''
     outcome = Outcome(topic, name, fuzz.kind, 0.0, rig.state(), fault,
