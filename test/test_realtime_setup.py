@@ -269,9 +269,10 @@ print('OK', bus.delivered)
 
 
 def test_a_chain_in_the_composed_process_writes_to_other_processes_after_it_ends(ros_env):
-    """The message that starts a chain is written to DDS at once; what is published while
-    the chain is queued or runs reaches the next node of the process at once and other
-    processes when the drain ends; what is still held when the bus closes goes out then."""
+    """The message that starts a chain is written to DDS at once (held too with
+    ``hold_chain_start``); what is published while the chain is queued or runs reaches the
+    next node of the process at once and other processes when the drain ends; what is still
+    held when the bus closes goes out then."""
     code = r'''
 import time, rclpy
 from std_msgs.msg import Header
@@ -317,6 +318,14 @@ end = time.monotonic() + 5
 while len(far) < 5 and time.monotonic() < end:
     far_ex.spin_once(timeout_sec=0.05)
 assert sorted(far) == ['first 0', 'first 1', 'lone 0', 'lone 1', 'second 0'], far
+bus = intra_process.IntraProcessBus([a, b], hold_chain_start=True)   # the composed loop's bus
+first.publish(Header(frame_id='2'))            # starts a chain, and its write is held too
+assert len(intra_process._DEFERRED) == 1
+bus.close()
+end = time.monotonic() + 5
+while len(far) < 6 and time.monotonic() < end:
+    far_ex.spin_once(timeout_sec=0.05)
+assert 'first 2' in far, far
 print('OK')
 '''
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -31,8 +31,11 @@ executor callback that starts the chain: the plant's tick publishes its measurem
 its true displacement and pressures) is written when the drain ends (the chain is done, or
 its time is up), in publish order, so the loop's next message in the process does not wait
 for the conversion and write of this one (50-150 µs each on the 2-core machines, eight of
-them a step with the recorder on). A publish with no chain queued, such as the message that
-starts one, is written at once: other processes see a measurement when it is taken. A
+them a step with the recorder on). A publish with no chain queued is written at once, and so
+is the message that starts a chain unless the bus is built with ``hold_chain_start`` (the
+composed loop: its measurement then reaches other processes after the step's valve command,
+about 1 ms later, and the valve command 0.25-0.35 ms sooner; a process whose chain continues
+in other processes, such as the separate plant beside ``loop_timing``, must not hold it). A
 service's answer may reach a client before what its callback published after starting a
 chain (DDS never ordered the two: they are different writers).
 """
@@ -61,6 +64,7 @@ _ROUTES: dict[int, _Route] = {}    # id(publisher) -> its route
 _QUEUE: deque = deque()
 _DEFERRED: list = []               # (publisher, message): DDS writes held until the drain ends
 _DRAINING = [False]                # whether the bus is running a delivery now
+_HOLD_CHAIN_START = [False]        # hold the write of the message that starts a chain too
 _original_publish = Publisher.publish
 
 
@@ -69,7 +73,8 @@ def _publish(self: Publisher, msg) -> None:
     if route is None or isinstance(msg, bytes):
         _original_publish(self, msg)
         return
-    hold = _DRAINING[0] or bool(_QUEUE)      # a chain runs or is queued: write after it
+    # a chain runs or is queued (or this message starts one, where the bus holds that too)
+    hold = _DRAINING[0] or bool(_QUEUE) or (_HOLD_CHAIN_START[0] and bool(route.callbacks))
     for callback in route.callbacks:
         _QUEUE.append((callback, msg))
     # DDS only when a reader outside this container listens: the hidden readers are
@@ -125,7 +130,7 @@ def message_callback(subscription: Subscription):
 class IntraProcessBus:
     """Routes the topics the given nodes both publish and subscribe; see the module text."""
 
-    def __init__(self, nodes: Iterable) -> None:
+    def __init__(self, nodes: Iterable, hold_chain_start: bool = False) -> None:
         if Publisher.publish is not _publish:
             raise RuntimeError('intra_process.install() must run before the nodes are built')
         nodes = list(nodes)
@@ -161,6 +166,7 @@ class IntraProcessBus:
                 _ROUTES[id(publisher)] = _Route(
                     publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)
         self.delivered = 0
+        _HOLD_CHAIN_START[0] = bool(hold_chain_start)
 
     @property
     def pending(self) -> bool:
@@ -190,6 +196,7 @@ class IntraProcessBus:
         for publisher in self._publishers:
             _ROUTES.pop(id(publisher), None)
         _QUEUE.clear()
+        _HOLD_CHAIN_START[0] = False
         _write_deferred()                 # what the last step published still goes out
         for node, subscription in self.hidden:
             node._subscriptions.append(subscription)      # destroy_node() destroys it

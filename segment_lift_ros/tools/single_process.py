@@ -111,7 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         nodes = build_nodes(names)
         if intra:
-            bus = intra_process.IntraProcessBus(nodes)
+            # the whole loop here: its measurement's DDS write waits for the step's chain
+            bus = intra_process.IntraProcessBus(
+                nodes, hold_chain_start='displacement_filter' in names)
             routed = ', '.join(f'{t} ({n})' for t, n in sorted(bus.routes.items()))
             nodes[0].get_logger().info(f'intra-process delivery: {routed or "none"}')
         pacer = realtime_ready(nodes[0])
