@@ -258,19 +258,17 @@ def watch_gc() -> GcStats:
 
 def after_startup(options: RealtimeOptions) -> str:
     """Apply the gc mode once the nodes are built (the start-up heap is then frozen)."""
-    if options.poll_us:
-        return f'spin loop polls every {options.poll_us} µs; ' + after_startup(
-            RealtimeOptions(gc=options.gc, gc_period=options.gc_period))
+    poll = f'spin loop polls every {options.poll_us} µs; ' if options.poll_us else ''
     if options.gc == 'auto':
-        return 'gc automatic'
+        return poll + 'gc automatic'
     gc.collect()
     gc.freeze()
     frozen = gc.get_freeze_count()
     if options.gc == 'manual':
         gc.disable()
-        return f'gc frozen ({frozen} objects), automatic collection off, ' \
-               f'explicit every {options.gc_period:g} s when idle'
-    return f'gc frozen ({frozen} objects), automatic collection on'
+        return poll + f'gc frozen ({frozen} objects), automatic collection off, ' \
+            f'explicit every {options.gc_period:g} s when idle'
+    return poll + f'gc frozen ({frozen} objects), automatic collection on'
 
 
 class GcPacer:

@@ -41,14 +41,17 @@ time of every ``plant/displacement`` and ``valve_command``. Figures, per mode:
   the next measurement), missed periods (lost ticks), late steps (a measurement arriving
   > period/4 after its slot);
 * at the probe (another process, one more hop; at the station processes' priority when the
-  loop is real-time): the same latency, the plant → probe hop, measurements without a
-  command, missed periods (stamp gaps > 1.5 periods);
+  loop is real-time): the same latency, the plant → probe hop (measurement stamp → probe;
+  a composed loop writes its measurement for other processes once the step's chain is done,
+  ``intra_process`` ``hold_chain_start``, so its hop includes that chain, about 1 ms here),
+  measurements without a command, missed periods (stamp gaps > 1.5 periods);
 * the lift manager's states, CPU and page faults per process, warnings in the node logs,
   and the lift's control figures from the recorded bag (``analyze``).
 
 Two hosts (``two-hosts``; root only, ``tools.two_hosts``): the cabinet (composed loop) in one
 network namespace, the station (recorder, link watch) in another, joined by a veth pair; the
-probe runs on the station, so its plant → probe hop is the cross-host hop.
+probe runs on the station, so its plant → probe hop is the cross-host hop (the composed
+cabinet's step chain included, as above).
 
 Rates (``rates``): the composed loop holding at each rate of ``--rates`` (every node's
 period set to match) for ``--rates-duration`` s: the highest rate whose p99 at the plant stays
@@ -545,9 +548,7 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
                        overrides=_period_overrides(period) if period else {})
     suite = Suite(config)
     period = _period(suite.params)
-    from .launcher import with_poll
-    result: dict = {'mode': 'realtime', 'hosts': 1,
-                    'rt': _rt_label(with_poll(config.loop_rt, single_process)),
+    result: dict = {'mode': 'realtime', 'hosts': 1, 'rt': _rt_label(config.started_rt),
                     'duration_s': duration, 'period_s': period, 'goal_m': goal,
                     'layout': ('composed' if single_process else 'separate processes')
                     + (' + recorder' if record else ''), 'log_dir': str(suite.log_dir)}

@@ -127,6 +127,13 @@ class RunConfig:
         return '' if text.lower() in ('', 'off', 'none') else text
 
     @property
+    def started_rt(self) -> str:
+        """The loop processes' real-time set-up as started: in real time with the layout's
+        poll (``with_poll``)."""
+        return self.loop_rt if self.mode == 'lockstep' else with_poll(self.loop_rt,
+                                                                      self.single_process)
+
+    @property
     def has_loop(self) -> bool:
         return self.host in ('all', 'cabinet')
 
@@ -252,7 +259,7 @@ class Suite:
                         + ([] if config.intra_process and (not sim or config.lockstep_handover)
                            else ['--no-intra-process'])
                         + self._ros_args([], False) + (['-p', 'use_sim_time:=true'] if sim else []),
-                        config.loop_rt if sim else with_poll(config.loop_rt, True),
+                        config.started_rt,
                         {} if sim else COMPOSED_ENV)
         elif config.has_loop:
             for name, module, extra in LOOP_NODES:
@@ -263,8 +270,7 @@ class Suite:
                             '--nodes', 'plant,loop_timing']
                 else:
                     argv = [sys.executable, '-m', f'segment_lift_ros.nodes.{module}']
-                self._spawn(name, argv + self._ros_args(extra, node_sim),
-                            config.loop_rt if sim else with_poll(config.loop_rt, False))
+                self._spawn(name, argv + self._ros_args(extra, node_sim), config.started_rt)
         for name in self.station_names:
             if name == 'identifier':
                 self._spawn(name, [sys.executable, '-m', 'segment_lift_ros.nodes.identifier']
@@ -508,13 +514,6 @@ def run(config: RunConfig, ready_timeout: float = 40.0):
     return suite, orchestrator
 
 
-def _loop_rt_text(config: RunConfig) -> str:
-    """The loop processes' real-time set-up as started (in real time with the poll)."""
-    if config.mode == 'realtime':
-        return with_poll(config.loop_rt, config.single_process)
-    return config.loop_rt
-
-
 def _orchestrator_priority(config: RunConfig) -> Callable[[], None]:
     """With a real-time loop, the orchestrator (this thread and the DDS threads its context
     starts) runs FIFO just below it, so a busy machine cannot make it miss script steps the
@@ -581,7 +580,7 @@ def up_main(argv: list[str]) -> int:
         print(f'suite up in {config.namespace} ({config.mode}, host {config.host}: {parts}); '
               f'logs in {suite.log_dir}'
               + (f'; recording to {config.bag_dir}' if config.record else '')
-              + (f'; loop real-time set-up {_loop_rt_text(config)}'
+              + (f'; loop real-time set-up {config.started_rt}'
                  if config.loop_rt and config.has_loop else '') + '; Ctrl-C stops', flush=True)
         return suite.supervise(report=lambda text: print(text, flush=True),
                                should_stop=lambda: stop['flag'])
