@@ -323,6 +323,9 @@ def test_the_lift_manager_counts_on_status_every_message_it_refuses(holding_fuzz
 # --- the same while moving ------------------------------------------------------------------
 
 MOVE = 0.15                # m up from wherever the lift holds, at the default 7 mm/s
+# m: a move this close to its goal starts again before the next case: a case's window (0.05 s,
+# a status up to 1 s, the lead's 0.2 s) and the path's deceleration fit in 2 s at 7 mm/s.
+GOAL_MARGIN = 0.007 * 2.0
 # m: how far a cylinder at 7 mm/s goes on once the valve is told to close: one period until
 # the zero command reaches the plant, and the spool's 15 ms lag (flow ∝ e^{-t/τ}: v·τ), with
 # a period of margin: 0.007 × (0.010 + 0.015 + 0.010). Measured 0.10–0.21 mm of coasting.
@@ -361,6 +364,14 @@ def _start_move(rig) -> float:
     return rig.move(float(rig.position().mean()) + MOVE)
 
 
+def _near_goal(rig) -> bool:
+    """The move's path is within ``GOAL_MARGIN`` of its end (the goal on the lift manager's
+    status against its latest reference): it would reach its goal, HOLDING, the normal end of
+    a move, while a case is under way (CI 2026-12-24: the case then read as a stall)."""
+    references = [r.data for r in rig.reference_all[-1:] if r.data is not None]
+    return bool(references) and float(np.max(rig.hold_position() - references[0])) < GOAL_MARGIN
+
+
 def _moving_cases() -> list[tuple[str, str, Fuzz]]:
     """Every case but the ones that fault the lift by design (a filtered measurement the
     lift manager cannot use): those while moving are `test_a_bad_measurement_while_moving_*`."""
@@ -383,6 +394,10 @@ def moving_fuzz(rig, holding_fuzz) -> dict:
     baseline = _lead(rig, moved_at + 0.5, time.monotonic())
     records = []
     for topic, name, fuzz in _moving_cases():
+        if rig.state() == 'MOVING' and _near_goal(rig):
+            print(f'the move is near its goal before {topic} {name}: started again')
+            _start_move(rig)                   # from where it is: the same lift goes on
+            rig.spin(1.5)
         if rig.state() != 'MOVING':
             # a FAULT seen only now (after the case before was recorded) is that case's
             # outcome; a move at its goal (HOLDING) just starts again. Either way the next
