@@ -333,6 +333,58 @@ print('OK')
     assert out.returncode == 0 and 'OK' in out.stdout, out.stdout + out.stderr[-3000:]
 
 
+def test_a_held_write_that_fails_is_counted_and_reported_while_the_process_runs(ros_env):
+    """A held DDS write that raises (here: a message of the wrong type) is counted, the
+    writes held beside it still go out, and the composed process's watcher logs it within
+    its period instead of only at shutdown."""
+    code = r'''
+import time, rclpy
+from std_msgs.msg import Header, String
+from segment_lift_ros.tools import intra_process, single_process
+intra_process.install()
+from segment_lift_ros.nodes._runtime import spin_nodes
+rclpy.init()
+a = rclpy.create_node('a', namespace='/ipf'); b = rclpy.create_node('b', namespace='/ipf')
+first = a.create_publisher(Header, 'first', 10)
+lone = b.create_publisher(Header, 'lone', 10)
+done = []
+b.create_subscription(Header, 'first', lambda m: done.append(m.frame_id), 10)
+outside = rclpy.Context(); rclpy.init(context=outside)
+c = rclpy.create_node('c', namespace='/ipf', context=outside)
+far = []
+c.create_subscription(Header, 'lone', lambda m: far.append(m.frame_id), 10)
+bus = intra_process.IntraProcessBus([a, b])
+single_process.watch_write_failures(a, period=0.05)
+deadline = time.monotonic() + 10
+while lone.get_subscription_count() < 1 and time.monotonic() < deadline:
+    time.sleep(0.05)
+from rclpy.experimental import EventsExecutor
+far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
+first.publish(Header(frame_id='0'))            # a chain is queued: the next writes are held
+lone.publish(String(data='not a Header'))      # raises only when it is written
+lone.publish(Header(frame_id='after'))
+assert len(intra_process._DEFERRED) == 2
+assert intra_process.write_failures_since(0) == (0, '')
+end = time.monotonic() + 0.5
+spin_nodes([a, b], should_stop=lambda: time.monotonic() > end, bus=bus)
+assert done == ['0'] and intra_process._DEFERRED == []
+count, warning = intra_process.write_failures_since(0)
+assert count == 1 and '/ipf/lone' in warning, (count, warning)
+assert intra_process.write_failures_since(1) == (1, '')
+end = time.monotonic() + 5
+while not far and time.monotonic() < end:
+    far_ex.spin_once(timeout_sec=0.05)
+assert far == ['after'], far
+bus.close()
+print('OK')
+'''
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=ros_env, timeout=60)
+    assert out.returncode == 0 and 'OK' in out.stdout, out.stdout + out.stderr[-3000:]
+    assert '1 held DDS write(s) failed (1 so far), the last: /ipf/lone' in out.stderr, (
+        out.stderr[-3000:])
+
+
 def test_the_spin_thread_runs_with_a_tight_timer_slack(ros_env):
     """The executor's zero-timeout look waits out the thread's timer slack (50 µs by
     default): spin_nodes sets 1 ns on the thread that spins."""

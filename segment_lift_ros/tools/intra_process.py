@@ -89,6 +89,18 @@ def _publish(self: Publisher, msg) -> None:
 WRITE_FAILURES: dict = {'count': 0, 'last': ''}    # held writes that raised (e.g. at shutdown)
 
 
+def write_failures_since(seen: int) -> tuple[int, str]:
+    """The held DDS writes that raised so far, and the warning for those after the first
+    ``seen`` (empty when there are none): what the composed process logs as they happen
+    (``tools.single_process``; only the copies for other processes were lost, the process's
+    own nodes had the message already)."""
+    count = WRITE_FAILURES['count']
+    if count <= seen:
+        return count, ''
+    return count, (f'{count - seen} held DDS write(s) failed ({count} so far), the last: '
+                   f'{WRITE_FAILURES["last"]}')
+
+
 def _write_deferred() -> None:
     """The DDS writes held back, in publish order; one that raises is counted in
     ``WRITE_FAILURES`` and the rest are still written."""

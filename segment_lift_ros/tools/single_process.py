@@ -70,6 +70,28 @@ def build_nodes(names: list[str]):
     return nodes
 
 
+# s (steady clock): how often the composed process reports new held DDS write failures
+WRITE_FAILURE_CHECK_PERIOD = 1.0
+
+
+def watch_write_failures(node, period: float = WRITE_FAILURE_CHECK_PERIOD):
+    """A steady-clock timer on ``node`` that logs a warning when held DDS writes of the bus
+    failed since its last look (``intra_process.write_failures_since``), so a lost copy for
+    the recorder or a station shows while the process runs, not only when it stops."""
+    from rclpy.clock import Clock, ClockType
+
+    from . import intra_process
+    seen = [intra_process.WRITE_FAILURES['count']]
+
+    def check() -> None:
+        count, warning = intra_process.write_failures_since(seen[0])
+        if warning:
+            node.get_logger().warning(warning)
+        seen[0] = count
+
+    return node.create_timer(period, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def look_period(nodes) -> float | None:
     """How long in-process deliveries run between two looks at the executor: a real-time
     plant's chains end with their valve command, so they run to their end (None); a lockstep
@@ -116,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
                 nodes, hold_chain_start='displacement_filter' in names)
             routed = ', '.join(f'{t} ({n})' for t, n in sorted(bus.routes.items()))
             nodes[0].get_logger().info(f'intra-process delivery: {routed or "none"}')
+            watch_write_failures(nodes[0])
         pacer = realtime_ready(nodes[0])
         _spin_profiled(nodes, stop, bus, pacer, os.environ.get(PROFILE_ENV, ''))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -123,10 +146,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if bus is not None:
             bus.close()
-            if intra_process.WRITE_FAILURES['count'] and nodes:
-                nodes[0].get_logger().warning(
-                    f'{intra_process.WRITE_FAILURES["count"]} held DDS writes failed, the last: '
-                    f'{intra_process.WRITE_FAILURES["last"]}')
+            _count, warning = intra_process.write_failures_since(0)
+            if warning and nodes:
+                nodes[0].get_logger().warning(f'at shutdown: {warning}')
         for node in nodes:
             close = getattr(node, 'close', None)
             if callable(close):
