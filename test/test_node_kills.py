@@ -143,7 +143,52 @@ def test_a_killed_loop_node_faults_the_lift_or_closes_the_valves(rig, name, phas
     """SIGKILL ``name`` while the lift holds, or 1 s into a 7 mm/s lift: the FAULT with its
     reason within the bound of EXPECTED (the lift manager: no status any more), no motion
     beyond the hold or the commanded path, and, moving, the lift still within the command
-    timeout (or the FAULT) + 150 ms (the spool and the load coasting, 0.05-0.2 mm)."""
+    timeout (or the FAULT) + 150 ms (the spool and the load coasting, 0.05-0.2 mm).
+
+    A case whose FAULT is stamped before the kill (a liveness FAULT of a loop that stalled
+    on its own just before it, the safe answer; a clean-clone run of 2026-12-24: a restarted
+    synchroniser went unheard 2.8 s after its start, its FAULT stamped 134 ms before the
+    kill) says nothing about the kill: it is run once more, and must not be pre-empted
+    twice."""
+    dead, figures = _kill_case(rig, name, phase)
+    if _preempted(figures):
+        print(f'  (the FAULT came {-figures["fault_stamp_ms"]:.0f} ms before the kill: '
+              f'the case runs again)')
+        dead, figures = _kill_case(rig, name, phase)
+        assert not _preempted(figures), f'pre-empted twice by a FAULT before the kill: {figures}'
+
+    assert dead == [name], dead
+    if phase == 'holding':
+        assert figures['motion_mm'] <= MOTION_LIMIT * 1e3, figures
+    else:
+        assert figures['beyond_path_mm'] <= MOTION_LIMIT * 1e3, figures
+        limit_ms = min(COMMAND_TIMEOUT * 1e3, EXPECTED.get(name, ('', 1e9))[1]) + 150.0
+        if name == 'displacement_filter':
+            limit_ms = COMMAND_TIMEOUT * 1e3 + 150.0
+        assert figures['stopped_after_ms'] <= limit_ms, figures
+    if name in EXPECTED:
+        text, bound_ms = EXPECTED[name]
+        assert figures['state'] == 'FAULT', figures
+        assert text in figures['fault'], figures
+        if name == 'displacement_filter':       # a timer fault: stamped with the last one
+            assert figures['fault_seen_ms'] <= bound_ms, figures
+        else:                                   # stamped with the measurement it saw it at
+            assert 0.0 < figures['fault_stamp_ms'] <= bound_ms, figures
+            assert figures['fault_seen_ms'] <= bound_ms + 100.0, figures
+    else:
+        assert figures['statuses_after_kill'] == 0
+
+
+def _preempted(figures: dict) -> bool:
+    """The FAULT is stamped with a measurement older than the kill by more than two periods:
+    no node's kill can have caused it (a dead filter's FAULT carries the last measurement
+    the lift manager had, at most one period before the kill)."""
+    return figures.get('fault_stamp_ms', 0.0) < -2 * PERIOD * 1e3
+
+
+def _kill_case(rig, name: str, phase: str) -> tuple[list[str], dict]:
+    """One kill of ``name`` while ``phase``, the node started again after it: (the dead
+    processes seen after the kill, the case's figures)."""
     hold = rig.enable_holding()
     speed = 0.0
     if phase == 'moving':
@@ -168,7 +213,6 @@ def test_a_killed_loop_node_faults_the_lift_or_closes_the_valves(rig, name, phas
         figures['travel_mm'] = float(np.max(rig.truth_between(t_kill) - y0)) * 1e3
         figures['stopped_after_ms'] = _stop_time_ms(rig, wall_kill)
     if name in EXPECTED:
-        text, bound_ms = EXPECTED[name]
         values = rig.values()
         figures['state'] = values.get('state')
         figures['fault'] = values.get('fault', '')
@@ -182,26 +226,7 @@ def test_a_killed_loop_node_faults_the_lift_or_closes_the_valves(rig, name, phas
     print(f'\nkill {name} while {phase}: ' + ', '.join(
         f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v!r}' for k, v in figures.items()))
     _recover(rig, name)                 # before any assertion: the next case needs the node
-
-    assert dead == [name], dead
-    if phase == 'holding':
-        assert figures['motion_mm'] <= MOTION_LIMIT * 1e3, figures
-    else:
-        assert figures['beyond_path_mm'] <= MOTION_LIMIT * 1e3, figures
-        limit_ms = min(COMMAND_TIMEOUT * 1e3, EXPECTED.get(name, ('', 1e9))[1]) + 150.0
-        if name == 'displacement_filter':
-            limit_ms = COMMAND_TIMEOUT * 1e3 + 150.0
-        assert figures['stopped_after_ms'] <= limit_ms, figures
-    if name in EXPECTED:
-        assert figures['state'] == 'FAULT', figures
-        assert text in figures['fault'], figures
-        if name == 'displacement_filter':       # a timer fault: stamped with the last one
-            assert figures['fault_seen_ms'] <= bound_ms, figures
-        else:                                   # stamped with the measurement it saw it at
-            assert 0.0 < figures['fault_stamp_ms'] <= bound_ms, figures
-            assert figures['fault_seen_ms'] <= bound_ms + 100.0, figures
-    else:
-        assert figures['statuses_after_kill'] == 0
+    return dead, figures
 
 
 def test_a_killed_recorder_leaves_the_loop_alone(rig):
