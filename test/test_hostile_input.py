@@ -326,6 +326,7 @@ MOVE = 0.15                # m up from wherever the lift holds, at the default 7
 # m: a move this close to its goal starts again before the next case: a case's window (0.05 s,
 # a status up to 1 s, the lead's 0.2 s) and the path's deceleration fit in 2 s at 7 mm/s.
 GOAL_MARGIN = 0.007 * 2.0
+LEAD_WINDOW = 0.2          # s after a moving case's t1 that its lead y - r is taken over
 # m: how far a cylinder at 7 mm/s goes on once the valve is told to close: one period until
 # the zero command reaches the plant, and the spool's 15 ms lag (flow ∝ e^{-t/τ}: v·τ), with
 # a period of margin: 0.007 × (0.010 + 0.015 + 0.010). Measured 0.10–0.21 mm of coasting.
@@ -394,6 +395,10 @@ def moving_fuzz(rig, holding_fuzz) -> dict:
     baseline = _lead(rig, moved_at + 0.5, time.monotonic())
     records = []
     for topic, name, fuzz in _moving_cases():
+        if records and (rig.state() != 'MOVING' or _near_goal(rig)):
+            # the last case's lead window (to t1 + 0.2 s) ends before the lift stops: a
+            # stopping reference would show the coasting lift ahead of it
+            rig.spin(max(0.0, records[-1].t1 + LEAD_WINDOW + 0.05 - time.monotonic()))
         if rig.state() == 'MOVING' and _near_goal(rig):
             print(f'the move is near its goal before {topic} {name}: started again')
             _start_move(rig)                   # from where it is: the same lift goes on
@@ -425,7 +430,7 @@ def moving_fuzz(rig, holding_fuzz) -> dict:
         if rig.state() == 'MOVING':
             baseline = max(baseline, _lead(rig, t + 0.2, time.monotonic()))
     for record in records:
-        record.lead_mm = _lead(rig, record.t0, record.t1 + 0.2)
+        record.lead_mm = _lead(rig, record.t0, record.t1 + LEAD_WINDOW)
         print(record.row())
     print(f'{len(records)} cases while moving in {time.monotonic() - started:.1f} s; normal '
           f'lead y - r {baseline:.3f} mm')

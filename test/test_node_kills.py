@@ -40,6 +40,7 @@ PERIOD = 0.01                # s
 COMMAND_TIMEOUT = 0.1        # s, the plant's (valve driver's) default
 MEASUREMENT_TIMEOUT = 0.5    # s, the lift manager's default
 STILL = 0.06e-3              # m: "still" = moving no more than this in the rest of WATCH
+RESTART_SETTLE = 4.0         # s from a restarted node up to a case: peers heard it 0.95-3.8 s late
 
 # What the lift manager must say when a node dies, and by when (ms after the kill): a dead
 # controller or synchroniser, at the measurement stamp it notices it on, liveness 10 periods
@@ -111,6 +112,7 @@ def _recover(rig, name: str) -> None:
     safe answer) and is reset and enabled again, three times at most."""
     restarted = time.monotonic()
     rig.restart(name)
+    up = time.monotonic()                   # the new process has built its node
     # every peer discovers the restarted process anew: in one CI run that took over 15 s for
     # a restarted lift manager (its status came through, its reference and services not)
     rig.spin_until(lambda: _loop_answers(rig), 40.0, 'the loop answering again')
@@ -125,7 +127,9 @@ def _recover(rig, name: str) -> None:
         except AssertionError:          # it faulted before HOLDING showed: reset, enable again
             if attempt == 2:
                 raise
-        rig.spin(1.0)
+        # held 1 s, and until RESTART_SETTLE after the restart: a restarted node's peers
+        # match it late and may lose its messages as they do (docs/design.md §8)
+        rig.spin(max(1.0, up + RESTART_SETTLE - time.monotonic()))
         if rig.state() == 'HOLDING':
             break
         faults.append(rig.values().get('fault', ''))
