@@ -354,8 +354,13 @@ def test_interlocks_fault_on_sync_error_and_on_stale_measurement(loop):
     tripped_at = None
     for k in range(1, 100):
         clock = Clock()
-        clock.clock = contract.ns_to_stamp(last_stamp + k * DT_NS)
+        now_ns = last_stamp + k * DT_NS
+        clock.clock = contract.ns_to_stamp(now_ns)
         loop.clock_pub.publish(clock)
+        # the manager's clock at this step before the next one (a slow delivery would
+        # otherwise let the trip show a step or two late), then its timer's turn
+        loop.wait_for(lambda: loop.manager.get_clock().now().nanoseconds >= now_ns, 1.0,
+                      'the clock step')
         loop.spin_for(0.003)
         if loop.manager.state.value == 'FAULT':
             tripped_at = k * DT_NS * 1e-9
