@@ -369,7 +369,7 @@ def _near_goal(rig) -> bool:
     """The move's path is within ``GOAL_MARGIN`` of its end (the goal on the lift manager's
     status against its latest reference): it would reach its goal, HOLDING, the normal end of
     a move, while a case is under way (CI 2026-12-24: the case then read as a stall)."""
-    references = [r.data for r in rig.reference_all[-1:] if r.data is not None]
+    references = [r.data for r in rig.reference[-1:] if r.data is not None]   # the real ones
     return bool(references) and float(np.max(rig.hold_position() - references[0])) < GOAL_MARGIN
 
 

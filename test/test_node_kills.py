@@ -40,7 +40,8 @@ PERIOD = 0.01                # s
 COMMAND_TIMEOUT = 0.1        # s, the plant's (valve driver's) default
 MEASUREMENT_TIMEOUT = 0.5    # s, the lift manager's default
 STILL = 0.06e-3              # m: "still" = moving no more than this in the rest of WATCH
-RESTART_SETTLE = 4.0         # s from a restarted node up to a case: peers heard it 0.95-3.8 s late
+PREEMPTED_RUNS = 2           # runs more of a kill case a FAULT before the kill pre-empted
+RESTART_SETTLE = 4.0         # s from a restarted node up to a case (design §8: heard 0.95-3.8 s late)
 
 # What the lift manager must say when a node dies, and by when (ms after the kill): a dead
 # controller or synchroniser, at the measurement stamp it notices it on, liveness 10 periods
@@ -152,24 +153,20 @@ def test_a_killed_loop_node_faults_the_lift_or_closes_the_valves(rig, name, phas
     A case whose FAULT is stamped before the kill (a liveness FAULT of a loop that stalled
     on its own just before it, the safe answer; a clean-clone run of 2026-12-24: a restarted
     synchroniser went unheard 2.8 s after its start, its FAULT stamped 134 ms before the
-    kill) says nothing about the kill: it is run once more, and must not be pre-empted
-    twice."""
+    kill; 2 of about 60 kill cases in six runs) says nothing about the kill: it runs again,
+    at most ``PREEMPTED_RUNS`` times, and each run's motion is checked all the same."""
     dead, figures = _kill_case(rig, name, phase)
-    if _preempted(figures):
-        print(f'  (the FAULT came {-figures["fault_stamp_ms"]:.0f} ms before the kill: '
-              f'the case runs again)')
+    for _ in range(PREEMPTED_RUNS):
+        if not _preempted(figures):
+            break
+        print(f'  (the FAULT came {figures["last_measurement_ms"] - figures["fault_stamp_ms"]:.0f}'
+              f' ms before the last measurement before the kill: the case runs again)')
+        _assert_safe(dead, figures, name, phase)     # whatever faulted it, nothing moved
         dead, figures = _kill_case(rig, name, phase)
-        assert not _preempted(figures), f'pre-empted twice by a FAULT before the kill: {figures}'
+    assert not _preempted(figures), (
+        f'pre-empted {PREEMPTED_RUNS + 1} times by a FAULT before the kill: {figures}')
 
-    assert dead == [name], dead
-    if phase == 'holding':
-        assert figures['motion_mm'] <= MOTION_LIMIT * 1e3, figures
-    else:
-        assert figures['beyond_path_mm'] <= MOTION_LIMIT * 1e3, figures
-        limit_ms = min(COMMAND_TIMEOUT * 1e3, EXPECTED.get(name, ('', 1e9))[1]) + 150.0
-        if name == 'displacement_filter':
-            limit_ms = COMMAND_TIMEOUT * 1e3 + 150.0
-        assert figures['stopped_after_ms'] <= limit_ms, figures
+    _assert_safe(dead, figures, name, phase)
     if name in EXPECTED:
         text, bound_ms = EXPECTED[name]
         assert figures['state'] == 'FAULT', figures
@@ -183,11 +180,26 @@ def test_a_killed_loop_node_faults_the_lift_or_closes_the_valves(rig, name, phas
         assert figures['statuses_after_kill'] == 0
 
 
+def _assert_safe(dead: list[str], figures: dict, name: str, phase: str) -> None:
+    """Only the killed node died; no motion beyond the hold or the path; stopped in time."""
+    assert dead == [name], dead
+    if phase == 'holding':
+        assert figures['motion_mm'] <= MOTION_LIMIT * 1e3, figures
+    else:
+        assert figures['beyond_path_mm'] <= MOTION_LIMIT * 1e3, figures
+        limit_ms = min(COMMAND_TIMEOUT * 1e3, EXPECTED.get(name, ('', 1e9))[1]) + 150.0
+        if name == 'displacement_filter':
+            limit_ms = COMMAND_TIMEOUT * 1e3 + 150.0
+        assert figures['stopped_after_ms'] <= limit_ms, figures
+
+
 def _preempted(figures: dict) -> bool:
-    """The FAULT is stamped with a measurement older than the kill by more than two periods:
-    no node's kill can have caused it (a dead filter's FAULT carries the last measurement
-    the lift manager had, at most one period before the kill)."""
-    return figures.get('fault_stamp_ms', 0.0) < -2 * PERIOD * 1e3
+    """The FAULT is stamped more than two periods before the last measurement the probe had
+    before the kill: no node's kill can have caused it (a dead filter's FAULT carries the
+    last measurement the lift manager had, which is that one or a later one)."""
+    if 'fault_stamp_ms' not in figures:
+        return False
+    return figures['fault_stamp_ms'] < figures['last_measurement_ms'] - 2 * PERIOD * 1e3
 
 
 def _kill_case(rig, name: str, phase: str) -> tuple[list[str], dict]:
@@ -224,6 +236,9 @@ def _kill_case(rig, name: str, phase: str) -> tuple[list[str], dict]:
         figures['fault_seen_ms'] = (seen[0] - t_kill) * 1e3 if seen else float('inf')
         if values.get('fault_stamp_ns'):        # the measurement it faulted at
             figures['fault_stamp_ms'] = (int(values['fault_stamp_ns']) - wall_kill) * 1e-6
+            before = [s.stamp_ns for s in rig.truth if s.t <= t_kill]
+            figures['last_measurement_ms'] = ((max(before) - wall_kill) * 1e-6 if before
+                                              else 0.0)
     else:
         statuses = [s for s in rig.status if s.t > t_kill + 0.05]
         figures['statuses_after_kill'] = len(statuses)
