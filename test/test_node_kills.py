@@ -153,7 +153,7 @@ def test_a_killed_loop_node_faults_the_lift_or_closes_the_valves(rig, name, phas
     A case whose FAULT is stamped before the kill (a liveness FAULT of a loop that stalled
     on its own just before it, the safe answer; a clean-clone run of 2026-12-24: a restarted
     synchroniser went unheard 2.8 s after its start, its FAULT stamped 134 ms before the
-    kill; 2 of about 60 kill cases in six runs) says nothing about the kill: it runs again,
+    kill; 2 seen in about 100 kill cases) says nothing about the kill: it runs again,
     at most ``PREEMPTED_RUNS`` times, and each run's motion is checked all the same."""
     dead, figures = _kill_case(rig, name, phase)
     for _ in range(PREEMPTED_RUNS):
