@@ -15,6 +15,7 @@ ship.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -30,6 +31,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 MOTION_LIMIT = 1e-4        # m: "nothing moves" = no cylinder leaves its position by 0.1 mm
 SETTLE = 0.1               # s after a case: then status and filter/status (0.1 s periods)
 EVIDENCE_WAIT = 0.5        # s more for a count on a topic counted per message on a status
+FAULT_WATCH = 0.3          # s of motion watched after a case's FAULT is seen
 COUNTED_ON_STATUS = ('plant/displacement', 'filtered/displacement', 'command')
 # The status whose count a topic's refusal must move (the lift manager also hears the
 # measurement and may count it first: waiting for any change missed the filter's once, CI
@@ -186,11 +188,13 @@ def run_case(rig, topic: str, name: str, fuzz: Fuzz) -> Outcome:
     fault = rig.values().get('fault', '') if rig.state() == 'FAULT' else ''
     outcome = Outcome(topic, name, fuzz.kind, 0.0, rig.state(), fault,
                       _changes(before, _snapshot(rig)), rig.dead())
+    end = math.inf
     if fault:
         first = next(s for s in rig.status if s.t >= t0 and s.data[0]['state'] == 'FAULT')
         outcome.fault_after_ms = (first.t - t0) * 1e3
-        rig.spin(0.3)                     # the valves are closed: watch 0.3 s more
-    y = rig.truth_between(t0)
+        end = first.t + FAULT_WATCH       # the valves are closed: watch 0.3 s more (not
+        rig.spin(max(0.0, end - time.monotonic()))   # the evidence wait's leakage sinking)
+    y = rig.truth_between(t0, end)
     outcome.motion_mm = float(np.max(np.abs(y - y0))) * 1e3
     return outcome
 
