@@ -240,7 +240,9 @@ def _kill_case(rig, name: str, phase: str) -> tuple[list[str], dict]:
             figures['last_measurement_ms'] = ((max(before) - wall_kill) * 1e-6 if before
                                               else 0.0)
     else:
-        statuses = [s for s in rig.status if s.t > t_kill + 0.05]
+        # by stamp (the dead lift manager's clock), not receipt: one sent just before the
+        # kill may be taken late, the probe not spinning while it kills
+        statuses = [s for s in rig.status if s.stamp_ns > wall_kill + 20 * MS]
         figures['statuses_after_kill'] = len(statuses)
     print(f'\nkill {name} while {phase}: ' + ', '.join(
         f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v!r}' for k, v in figures.items()))
@@ -249,17 +251,24 @@ def _kill_case(rig, name: str, phase: str) -> tuple[list[str], dict]:
 
 
 def test_a_killed_recorder_leaves_the_loop_alone(rig):
-    """The recorder is no loop node: killed, the loop keeps its rate and the lift holds."""
+    """The recorder is no loop node: killed, the loop answers every measurement (95 %) and
+    the lift holds."""
     rig.enable_holding()
     y0 = rig.position().copy()
     t_kill, _ = rig.kill('recorder')
     rig.spin(1.5)
-    rate = rig.valve_rate(t_kill + 0.1, time.monotonic())
+    now = time.monotonic()
+    rate = rig.valve_rate(t_kill + 0.1, now)
+    # the loop's answer to each measurement of the window (a plant that missed a period on
+    # a busy machine lowers the rate, not this)
+    measured = {s.stamp_ns for s in rig.truth if t_kill + 0.1 <= s.t <= now}
+    answered = len(measured & {s.stamp_ns for s in rig.valve}) / max(len(measured), 1)
     moved = float(np.max(np.abs(rig.truth_between(t_kill) - y0))) * 1e3
-    print(f'\nkill recorder: valve commands {rate:.1f}/s, motion {moved:.3f} mm, state '
-          f'{rig.state()}')
+    print(f'\nkill recorder: valve commands {rate:.1f}/s, {answered:.1%} of {len(measured)} '
+          f'measurements answered, motion {moved:.3f} mm, state {rig.state()}')
     assert rig.dead() == ['recorder']
-    assert rate >= 95.0 and rig.state() == 'HOLDING' and moved <= MOTION_LIMIT * 1e3
+    assert len(measured) >= 100 and answered >= 0.95, (len(measured), answered)
+    assert rig.state() == 'HOLDING' and moved <= MOTION_LIMIT * 1e3
 
 
 def test_a_malformed_valve_command_does_not_stand_in_for_a_dead_synchroniser(rig):
