@@ -226,45 +226,76 @@ def test_link_watch_marks_a_gap_from_silence_and_its_end():
 
 # --- intra-process delivery ------------------------------------------------------------------
 
+# The child process of the intra-process tests: the bus installed before two nodes a, b of
+# this process are built, a node c in another context (another participant: "another
+# process" to DDS), and the helpers each test needs around them. ``{ns}`` is the namespace.
+_BUS_CHILD_PRELUDE = r'''
+import time, rclpy
+from std_msgs.msg import Header, String
+from rclpy.experimental import EventsExecutor
+from segment_lift_ros.tools import intra_process, single_process
+intra_process.install()
+from segment_lift_ros.nodes._runtime import spin_nodes
+rclpy.init()
+a = rclpy.create_node('a', namespace='{ns}'); b = rclpy.create_node('b', namespace='{ns}')
+outside = rclpy.Context(); rclpy.init(context=outside)
+c = rclpy.create_node('c', namespace='{ns}', context=outside)
+
+
+def wait_matched(*pairs):
+    """Wait (10 s at most) until each (publisher, n) has n matched subscriptions."""
+    deadline = time.monotonic() + 10
+    while (any(p.get_subscription_count() < n for p, n in pairs)
+           and time.monotonic() < deadline):
+        time.sleep(0.05)
+    return tuple(p.get_subscription_count() for p, _ in pairs)
+
+
+def far_executor():
+    """c's executor, made once c's subscriptions exist."""
+    executor = EventsExecutor(context=outside)
+    executor.add_node(c)
+    return executor
+
+
+def spin_far(executor, done, timeout=5.0):
+    """Spin c until ``done()`` or ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while not done() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+'''
+
+
+def _run_bus_child(ros_env, namespace: str, body: str) -> subprocess.CompletedProcess:
+    """Run ``body`` after the bus child's prelude in a fresh Python process."""
+    code = _BUS_CHILD_PRELUDE.replace('{ns}', namespace) + body
+    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          env=ros_env, timeout=60)
+
+
 @pytest.mark.ros
 def test_composed_nodes_hand_messages_over_in_process_and_still_publish_to_other_processes(
         ros_env):
     """Routed subscriptions get the publisher's object, FIFO, with no executor dispatch; a
     subscriber in another context still gets every message over DDS."""
-    code = r'''
-import time, rclpy
-from std_msgs.msg import Header
-from segment_lift_ros.tools import intra_process
-intra_process.install()
-from segment_lift_ros.nodes._runtime import spin_nodes
-rclpy.init()
-a = rclpy.create_node('a', namespace='/ipt'); b = rclpy.create_node('b', namespace='/ipt')
+    out = _run_bus_child(ros_env, '/ipt', r'''
 pub = a.create_publisher(Header, 'chain', 100)
 got, sent = [], []
 b.create_subscription(Header, 'chain', got.append, 100)
-outside = rclpy.Context(); rclpy.init(context=outside)
-c = rclpy.create_node('c', namespace='/ipt', context=outside)
 far = []
 c.create_subscription(Header, 'chain', far.append, 100)
 bus = intra_process.IntraProcessBus([a, b])
 assert bus.routes == {'/ipt/chain': 1}, bus.routes
-deadline = time.monotonic() + 10
-while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
-    time.sleep(0.05)
-from rclpy.experimental import EventsExecutor
-far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
+wait_matched((pub, 2))
+far_ex = far_executor()
 for i in range(50):
     msg = Header(frame_id=str(i)); sent.append(msg); pub.publish(msg)
 spin_nodes([a, b], should_stop=lambda: len(got) >= 50, bus=bus)
-end = time.monotonic() + 5
-while len(far) < 50 and time.monotonic() < end:
-    far_ex.spin_once(timeout_sec=0.05)
+spin_far(far_ex, lambda: len(far) >= 50)
 assert all(g is s for g, s in zip(got, sent)) and len(got) == 50
 assert [m.frame_id for m in far] == [str(i) for i in range(50)], len(far)
 print('OK', bus.delivered)
-'''
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         env=ros_env, timeout=60)
+''')
     assert out.returncode == 0 and 'OK 50' in out.stdout, out.stdout + out.stderr[-3000:]
 
 
@@ -273,14 +304,7 @@ def test_a_chain_in_the_composed_process_writes_to_other_processes_after_it_ends
     ``hold_chain_start``); what is published while the chain is queued or runs reaches the
     next node of the process at once and other processes when the drain ends; what is still
     held when the bus closes goes out then."""
-    code = r'''
-import time, rclpy
-from std_msgs.msg import Header
-from segment_lift_ros.tools import intra_process
-intra_process.install()
-from segment_lift_ros.nodes._runtime import spin_nodes
-rclpy.init()
-a = rclpy.create_node('a', namespace='/ipd'); b = rclpy.create_node('b', namespace='/ipd')
+    out = _run_bus_child(ros_env, '/ipd', r'''
 first = a.create_publisher(Header, 'first', 10)
 second = b.create_publisher(Header, 'second', 10)
 lone = b.create_publisher(Header, 'lone', 10)
@@ -288,21 +312,13 @@ held_when_delivered = []
 b.create_subscription(Header, 'first', lambda m: second.publish(Header(frame_id=m.frame_id)), 10)
 a.create_subscription(Header, 'second',
                       lambda m: held_when_delivered.append(len(intra_process._DEFERRED)), 10)
-outside = rclpy.Context(); rclpy.init(context=outside)
-c = rclpy.create_node('c', namespace='/ipd', context=outside)
 far = []
 c.create_subscription(Header, 'first', lambda m: far.append('first ' + m.frame_id), 10)
 c.create_subscription(Header, 'second', lambda m: far.append('second ' + m.frame_id), 10)
 c.create_subscription(Header, 'lone', lambda m: far.append('lone ' + m.frame_id), 10)
 bus = intra_process.IntraProcessBus([a, b])
-deadline = time.monotonic() + 10
-while (first.get_subscription_count() < 2 or second.get_subscription_count() < 2
-       or lone.get_subscription_count() < 1) and time.monotonic() < deadline:
-    time.sleep(0.05)
-assert (first.get_subscription_count(), second.get_subscription_count(),
-        lone.get_subscription_count()) == (2, 2, 1), 'discovery did not complete'
-from rclpy.experimental import EventsExecutor
-far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
+assert wait_matched((first, 2), (second, 2), (lone, 1)) == (2, 2, 1), 'discovery did not complete'
+far_ex = far_executor()
 first.publish(Header(frame_id='0'))            # starts a chain: written at once
 assert intra_process._DEFERRED == []
 lone.publish(Header(frame_id='0'))             # the chain is queued: held until it is done
@@ -314,22 +330,16 @@ first.publish(Header(frame_id='1'))
 lone.publish(Header(frame_id='1'))             # held: the bus closes before any drain
 bus.close()
 assert intra_process._DEFERRED == [] and intra_process.WRITE_FAILURES['count'] == 0
-end = time.monotonic() + 5
-while len(far) < 5 and time.monotonic() < end:
-    far_ex.spin_once(timeout_sec=0.05)
+spin_far(far_ex, lambda: len(far) >= 5)
 assert sorted(far) == ['first 0', 'first 1', 'lone 0', 'lone 1', 'second 0'], far
 bus = intra_process.IntraProcessBus([a, b], hold_chain_start=True)   # the composed loop's bus
 first.publish(Header(frame_id='2'))            # starts a chain, and its write is held too
 assert len(intra_process._DEFERRED) == 1
 bus.close()
-end = time.monotonic() + 5
-while len(far) < 6 and time.monotonic() < end:
-    far_ex.spin_once(timeout_sec=0.05)
+spin_far(far_ex, lambda: len(far) >= 6)
 assert 'first 2' in far, far
 print('OK')
-'''
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         env=ros_env, timeout=60)
+''')
     assert out.returncode == 0 and 'OK' in out.stdout, out.stdout + out.stderr[-3000:]
 
 
@@ -337,29 +347,17 @@ def test_a_held_write_that_fails_is_counted_and_reported_while_the_process_runs(
     """A held DDS write that raises (here: a message of the wrong type) is counted, the
     writes held beside it still go out, and the composed process's watcher logs it within
     its period instead of only at shutdown."""
-    code = r'''
-import time, rclpy
-from std_msgs.msg import Header, String
-from segment_lift_ros.tools import intra_process, single_process
-intra_process.install()
-from segment_lift_ros.nodes._runtime import spin_nodes
-rclpy.init()
-a = rclpy.create_node('a', namespace='/ipf'); b = rclpy.create_node('b', namespace='/ipf')
+    out = _run_bus_child(ros_env, '/ipf', r'''
 first = a.create_publisher(Header, 'first', 10)
 lone = b.create_publisher(Header, 'lone', 10)
 done = []
 b.create_subscription(Header, 'first', lambda m: done.append(m.frame_id), 10)
-outside = rclpy.Context(); rclpy.init(context=outside)
-c = rclpy.create_node('c', namespace='/ipf', context=outside)
 far = []
 c.create_subscription(Header, 'lone', lambda m: far.append(m.frame_id), 10)
 bus = intra_process.IntraProcessBus([a, b])
 single_process.watch_write_failures(a, period=0.05)
-deadline = time.monotonic() + 10
-while lone.get_subscription_count() < 1 and time.monotonic() < deadline:
-    time.sleep(0.05)
-from rclpy.experimental import EventsExecutor
-far_ex = EventsExecutor(context=outside); far_ex.add_node(c)
+wait_matched((lone, 1))
+far_ex = far_executor()
 first.publish(Header(frame_id='0'))            # a chain is queued: the next writes are held
 lone.publish(String(data='not a Header'))      # raises only when it is written
 lone.publish(Header(frame_id='after'))
@@ -371,15 +369,11 @@ assert done == ['0'] and intra_process._DEFERRED == []
 count, warning = intra_process.write_failures_since(0)
 assert count == 1 and '/ipf/lone' in warning, (count, warning)
 assert intra_process.write_failures_since(1) == (1, '')
-end = time.monotonic() + 5
-while not far and time.monotonic() < end:
-    far_ex.spin_once(timeout_sec=0.05)
+spin_far(far_ex, lambda: bool(far))
 assert far == ['after'], far
 bus.close()
 print('OK')
-'''
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         env=ros_env, timeout=60)
+''')
     assert out.returncode == 0 and 'OK' in out.stdout, out.stdout + out.stderr[-3000:]
     assert '1 held DDS write(s) failed (1 so far), the last: /ipf/lone' in out.stderr, (
         out.stderr[-3000:])
