@@ -355,7 +355,7 @@ b.create_subscription(Header, 'first', lambda m: done.append(m.frame_id), 10)
 far = []
 c.create_subscription(Header, 'lone', lambda m: far.append(m.frame_id), 10)
 bus = intra_process.IntraProcessBus([a, b])
-single_process.watch_write_failures(a, period=0.05)
+single_process.WriteFailureWatch(a, period=0.05)
 wait_matched((lone, 1))
 far_ex = far_executor()
 first.publish(Header(frame_id='0'))            # a chain is queued: the next writes are held

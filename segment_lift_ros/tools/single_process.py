@@ -74,22 +74,25 @@ def build_nodes(names: list[str]):
 WRITE_FAILURE_CHECK_PERIOD = 1.0
 
 
-def watch_write_failures(node, period: float = WRITE_FAILURE_CHECK_PERIOD):
-    """A steady-clock timer on ``node`` that logs a warning when held DDS writes of the bus
-    failed since its last look (``intra_process.write_failures_since``), so a lost copy for
-    the recorder or a station shows while the process runs, not only when it stops."""
-    from rclpy.clock import Clock, ClockType
+class WriteFailureWatch:
+    """Logs a warning on ``node`` when held DDS writes of the bus failed since the last look
+    (``intra_process.write_failures_since``): every ``period`` s on a steady-clock timer, so
+    a lost copy for the recorder or a station shows while the process runs, and once more
+    with :meth:`check` at shutdown for what came after the last look."""
 
-    from . import intra_process
-    seen = [intra_process.WRITE_FAILURES['count']]
+    def __init__(self, node, period: float = WRITE_FAILURE_CHECK_PERIOD) -> None:
+        from rclpy.clock import Clock, ClockType
 
-    def check() -> None:
-        count, warning = intra_process.write_failures_since(seen[0])
+        from . import intra_process
+        self._node, self._since = node, intra_process.write_failures_since
+        self._seen = intra_process.WRITE_FAILURES['count']
+        self.timer = node.create_timer(period, self.check,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def check(self, prefix: str = '') -> None:
+        self._seen, warning = self._since(self._seen)
         if warning:
-            node.get_logger().warning(warning)
-        seen[0] = count
-
-    return node.create_timer(period, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._node.get_logger().warning(prefix + warning)
 
 
 def look_period(nodes) -> float | None:
@@ -129,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         from . import intra_process
         intra_process.install()          # before the nodes keep bound publish methods
     stop = init_with_stop_flag(argv)
-    nodes, bus = [], None
+    nodes, bus, watch = [], None, None
     try:
         nodes = build_nodes(names)
         if intra:
@@ -138,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                 nodes, hold_chain_start='displacement_filter' in names)
             routed = ', '.join(f'{t} ({n})' for t, n in sorted(bus.routes.items()))
             nodes[0].get_logger().info(f'intra-process delivery: {routed or "none"}')
-            watch_write_failures(nodes[0])
+            watch = WriteFailureWatch(nodes[0])
         pacer = realtime_ready(nodes[0])
         _spin_profiled(nodes, stop, bus, pacer, os.environ.get(PROFILE_ENV, ''))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -146,9 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if bus is not None:
             bus.close()
-            _count, warning = intra_process.write_failures_since(0)
-            if warning and nodes:
-                nodes[0].get_logger().warning(f'at shutdown: {warning}')
+            if watch is not None:
+                watch.check('at shutdown: ')      # what failed after the watch's last look
         for node in nodes:
             close = getattr(node, 'close', None)
             if callable(close):
