@@ -137,7 +137,7 @@ def test_colcon_installs_executables_index_marker_and_share_files(colcon_ws):
     share = prefix / 'share' / PACKAGE
     assert (share / 'package.xml').is_file()
     source = colcon_ws / 'src' / PACKAGE       # the copy that was built
-    for pattern in ('config/*.yaml', 'config/scenarios/*.yaml'):
+    for pattern in ('config/*.yaml', 'config/*.xml', 'config/scenarios/*.yaml'):
         shipped = sorted(p.name for p in source.glob(pattern))
         installed = sorted(p.name for p in share.glob(pattern))
         assert installed == shipped, pattern

@@ -78,6 +78,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import dds_transport
+
 GAP_FACTOR = 1.5          # a plant period counts as missed when a stamp gap exceeds this × period
 GRACE = 0.5               # s of wall time to wait for late valve commands after the window
 STEADY_FROM = 1.0         # s of sim time: the /clock ring rate is taken from here to the end
@@ -87,6 +89,7 @@ BATCH_REPEAT = 3
 RT_VARIANTS = ('off', 'priority=80', 'priority=80,gc=freeze', 'priority=80,gc=manual',
                'priority=80,gc=freeze,mlock=1', 'priority=80,gc=freeze,cpus=1',
                'priority=80,gc=freeze,cpu_latency=0')
+DDS = {'transport': dds_transport.LOOPBACK_UDP}   # every suite's --dds-transport (main sets it)
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -263,7 +266,7 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
     scenario = load_scenario(scenario_name)
     config = RunConfig(scenario=scenario, single_process=single_process, record=False,
                        realtime=rt, intra_process=intra_process,
-                       lockstep_handover=intra_process)
+                       lockstep_handover=intra_process, dds=DDS['transport'])
     monitor = ClockMonitor() if clock_monitor else None
     layout = ('separate processes' if not single_process else
               'composed, hand-over' if intra_process else 'composed, in-process DDS')
@@ -544,7 +547,7 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
     config = RunConfig(scenario=load_scenario(scenario_name), mode='realtime', record=record,
                        bag_dir=bag_root / 'bag' if record else None,
                        single_process=single_process, realtime=rt,
-                       intra_process=intra_process,
+                       intra_process=intra_process, dds=DDS['transport'],
                        overrides=_period_overrides(period) if period else {})
     suite = Suite(config)
     period = _period(suite.params)
@@ -1024,7 +1027,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == 'probe':
         return probe_main(argv[1:])
-    from .launcher import LOOP_RT
+    from .launcher import LOOP_RT, add_dds_argument
     parser = argparse.ArgumentParser(prog='segment-lift bench', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--scenario', default='bench_loaded', help='scenario name or YAML path')
@@ -1057,6 +1060,7 @@ def main(argv: list[str] | None = None) -> int:
                         'end_ns)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID for this run (default: the environment\'s)')
+    add_dds_argument(parser)
     args = parser.parse_args(argv)
     if args.duration <= 0:
         parser.error('--duration must be > 0')
@@ -1072,6 +1076,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.domain_id is not None:
         os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    DDS['transport'] = args.dds_transport
     results: dict = {'scenario': args.scenario, 'domain_id': os.environ.get('ROS_DOMAIN_ID', '0'),
                      'cpus': os.cpu_count(), 'loadavg_before': list(os.getloadavg()),
                      'rt': _rt_label(rt)}
@@ -1093,6 +1098,10 @@ def main(argv: list[str] | None = None) -> int:
         if any('error' in entry for entry in results['reference'].values()
                if isinstance(entry, dict)):
             status = 1
+    # After the reference (its ring keeps the environment's transports, comparable with the
+    # figures of earlier days): the probes and orchestrators of this process as the suite.
+    dds_transport.apply(os.environ, args.dds_transport)
+    results['dds'] = dds_transport.describe(os.environ)
     if 'batch' in parts:
         attempt(results, 'batch', lambda: measure_batch(args.scenario), {'scenario': args.scenario})
     if 'lockstep' in parts:
@@ -1142,6 +1151,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2, default=str))
     print(format_report(results))
+    print(results['dds'])
     print(f'load average before {results["loadavg_before"][0]:.2f}, after '
           f'{results["loadavg_after"][0]:.2f} ({results["cpus"]} CPUs)')
     if args.json:

@@ -3,7 +3,7 @@
     segment-lift demo [--scenario bench_loaded] [--single-process] [--no-record] [--seed N]
     segment-lift up   [--scenario bench_loaded] [--mode lockstep|realtime] [--composed]
                       [--host all|cabinet|station] [--rt SPEC|off] [--identifier]
-                      [--script-pace]
+                      [--script-pace] [--dds-transport loopback-udp|environment]
 
 ``demo`` starts the suite in lockstep with the scenario's configuration, records the run
 to ``bags/<date>_<scenario>/`` (recorder node), lets the example orchestrator command the
@@ -32,6 +32,11 @@ and in lockstep the plant stops pacing itself on the dead recorder first), a loo
 that exits is reported with its log tail while everything else keeps running (the lift
 manager faults on the missing loop output and holds); the suite stops on Ctrl-C.
 
+DDS: under ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` every process started here (and this
+one) talks Fast DDS over UDP on 127.0.0.1 only, without the shared-memory transport whose
+port health check can block a writer for 333 ms (``tools.dds_transport``;
+``--dds-transport environment`` keeps the environment's transports).
+
 Each node is started exactly as a user would with ``ros2 run``:
 ``<exe> --ros-args -r __ns:=/lift [-r __node:=smc_left] --params-file <run params>
 [-p use_sim_time:=true]``, with ``python -m segment_lift_ros.nodes.<exe>`` standing in for
@@ -54,6 +59,7 @@ from typing import Callable
 import yaml
 
 from .. import contract, names
+from . import dds_transport
 from .scenario import Scenario, load_scenario, node_params, run_params
 
 # (node name, module, extra ros args)
@@ -120,6 +126,7 @@ class RunConfig:
     lockstep_handover: bool = True     # ... in lockstep too
     loop_timing: bool | None = None    # the loop_timing monitor (default: in real time)
     restarts: int = 3                  # up: restarts of a station process
+    dds: str = dds_transport.LOOPBACK_UDP   # the children's DDS transport (tools.dds_transport)
 
     @property
     def loop_rt(self) -> str:
@@ -208,7 +215,7 @@ class Suite:
 
     def _spawn(self, name: str, argv: list[str], rt: str = '',
                env_extra: dict[str, str] | None = None) -> None:
-        env = dict(os.environ, PYTHONUNBUFFERED='1')
+        env = dds_transport.apply(dict(os.environ, PYTHONUNBUFFERED='1'), self.config.dds)
         for key, value in (env_extra or {}).items():
             env.setdefault(key, value)
         env.pop('SEGMENT_LIFT_RT', None)
@@ -467,7 +474,18 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                         help='real-time set-up of the loop processes (SEGMENT_LIFT_RT, e.g. '
                         f"'{LOOP_RT}', 'priority=80,cpus=1,mlock=1'; 'off'); default "
                         f"'{LOOP_RT}' in real time, off in lockstep")
+    add_dds_argument(parser)
     return parser
+
+
+def add_dds_argument(parser: argparse.ArgumentParser) -> None:
+    """``--dds-transport`` (``tools.dds_transport``) of a tool that starts the suite."""
+    parser.add_argument('--dds-transport', default=dds_transport.LOOPBACK_UDP,
+                        choices=dds_transport.CHOICES,
+                        help='under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: loopback-udp = '
+                        'Fast DDS over UDP on 127.0.0.1 only (no shared memory: its port '
+                        'health check can block a writer 333 ms), environment = as configured '
+                        '(default %(default)s)')
 
 
 def _config(args, mode: str) -> RunConfig:
@@ -483,7 +501,7 @@ def _config(args, mode: str) -> RunConfig:
                      bag_dir=args.bag, seed=args.seed, overrides=overrides,
                      with_identifier=args.identifier, host=host, realtime=realtime,
                      intra_process=not args.no_intra_process,
-                     restarts=getattr(args, 'restarts', 3))
+                     restarts=getattr(args, 'restarts', 3), dds=args.dds_transport)
 
 
 def run(config: RunConfig, ready_timeout: float = 40.0):
@@ -529,6 +547,7 @@ def _orchestrator_priority(config: RunConfig) -> Callable[[], None]:
 def demo_main(argv: list[str]) -> int:
     args = _parser('segment-lift demo').parse_args(argv)
     config = _config(args, 'lockstep')
+    dds_transport.apply(os.environ, config.dds)     # the orchestrator here, like the nodes
     started = time.monotonic()
     suite, orchestrator = run(config)
     wall = time.monotonic() - started
@@ -564,6 +583,7 @@ def up_main(argv: list[str]) -> int:
     config = _config(args, args.mode)
     if config.host == 'station' and config.mode == 'lockstep':
         parser.error('--host station runs beside a cabinet on the wall clock: use --mode realtime')
+    dds_transport.apply(os.environ, config.dds)     # this process's orchestrator side too
     suite = Suite(config, script_paced=args.script_pace)
     stop = {'flag': False}
 
@@ -578,7 +598,7 @@ def up_main(argv: list[str]) -> int:
         suite.wait_for_nodes()
         parts = ', '.join(f'{n} {proc.pid}' for n, proc in suite.processes)
         print(f'suite up in {config.namespace} ({config.mode}, host {config.host}: {parts}); '
-              f'logs in {suite.log_dir}'
+              f'logs in {suite.log_dir}; {dds_transport.describe(os.environ)}'
               + (f'; recording to {config.bag_dir}' if config.record else '')
               + (f'; loop real-time set-up {config.started_rt}'
                  if config.loop_rt and config.has_loop else '') + '; Ctrl-C stops', flush=True)

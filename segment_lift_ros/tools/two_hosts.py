@@ -23,6 +23,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from . import dds_transport
+
 HOSTS = ('cabinet', 'station')
 
 
@@ -93,7 +95,7 @@ class TwoHosts:
 
     def env(self, host: str, base: dict | None = None) -> dict[str, str]:
         """Environment of a process on ``host``: DDS limited to the link."""
-        env = dict(os.environ if base is None else base)
+        env = dds_transport.drop_loopback(dict(os.environ if base is None else base))
         env.update(ROS_DOMAIN_ID=str(self.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
                    ROS_STATIC_PEERS=self.peer(host), PYTHONUNBUFFERED='1')
         env.pop('ROS_LOCALHOST_ONLY', None)

@@ -1,0 +1,52 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS profile of a one-host suite: UDP on the loopback interface only, no shared memory.
+
+  Why: with Fast DDS's shared-memory transport a process that opens another participant's
+  port runs a health check of that port's listeners, and when they have not answered since
+  the last check it sleeps a third of healthy_check_timeout_ms (333 ms by default) while
+  holding a lock the process's writers need (eProsima/Fast-DDS#6535). Here that blocked a
+  100 Hz publish() for 324-337 ms, 2-4 times in six joins of a reader, about 3 s after a
+  participant appeared (docs/design.md §8; segment-lift bench-dds-joins). With a bare node
+  started every 4 s beside a real-time lift, the separate-process loop missed 161 commands
+  and FAULTed; the composed plant lost 95 periods (a 330 ms gap). Over this profile: none.
+
+  What it gives: discovery by unicast to 127.0.0.1 (the initial peers, no multicast), data by
+  UDP on 127.0.0.1: the reach of ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. rmw_fastrtps sets
+  its own transports under LOCALHOST (shared memory included, whatever this file says), so it
+  is used with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, where rmw keeps the profile's
+  (tools/dds_transport.py). Interoperates with LOCALHOST and SUBNET participants on this host.
+-->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>segment_lift_loopback_udp</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+        <!-- the initial peer 127.0.0.1 names no port: participant ids 0..31 are tried (Fast
+             DDS's default is 4: a suite has 7-12 processes, and two participants above id 3
+             would never hear each other) -->
+        <maxInitialPeersRange>32</maxInitialPeersRange>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="segment_lift_loopback_udp" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <metatrafficUnicastLocatorList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </metatrafficUnicastLocatorList>
+          <initialPeersList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </initialPeersList>
+        </builtin>
+        <userTransports>
+          <transport_id>segment_lift_loopback_udp</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
