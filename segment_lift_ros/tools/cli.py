@@ -37,6 +37,8 @@ COMMANDS = {
               'lockstep speed and real-time latency of the suite'),
     'bench-batch': ('segment_lift_ros.tools.bench_batch', 'main',
                     'speed of the batch loop (sim s per wall and CPU s, us per step, profile)'),
+    'bench-dds-joins': ('segment_lift_ros.tools.bench_dds_joins', 'main',
+                        'does a joining participant stall a 100 Hz publisher (per transport)'),
 }
 
 
