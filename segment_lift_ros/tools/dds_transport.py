@@ -15,8 +15,9 @@ timer lost 95 periods (one 330 ms gap). Over loopback UDP the same runs missed n
 :func:`child_env` gives what a launched process needs instead: the shipped profile
 ``config/fastdds_loopback_udp.xml`` (UDP on 127.0.0.1 only, discovery by unicast to
 127.0.0.1 for participant ids 0-31, no multicast: the reach of LOCALHOST) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, under which rmw keeps the profile's transports. It applies only to a LOCALHOST environment
-without a profile of its own: a SUBNET run (two hosts) or a user's profile is left as it is.
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, under which rmw keeps the profile's transports.
+It applies only to a LOCALHOST environment without a profile of its own: a SUBNET run (two
+hosts) or a user's profile is left as it is.
 Processes so configured talk to LOCALHOST and SUBNET participants of the same host (tested).
 """
 from __future__ import annotations
