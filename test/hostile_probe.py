@@ -61,19 +61,26 @@ TEST_PARAMETERS = {
 @contextlib.contextmanager
 def isolated_ros_domain(udp_only: bool = False):
     """Module-scoped equivalent of conftest's ``ros_env``: a fresh ROS_DOMAIN_ID, localhost
-    discovery, the checkout importable by node processes. ``udp_only``: Fast DDS without
-    its shared-memory transport, for a suite whose nodes are killed and started again:
-    after a SIGKILL the shared-memory transport can leave the survivors deaf to the new
-    process (here: a restarted filter heard by one controller and not the other, the lift
-    faulting after every enable; eProsima/Fast-DDS#5469, #2811)."""
+    discovery, the checkout importable by node processes. A suite the rig starts gets the
+    launcher's loopback-UDP transport (``tools.dds_transport``: no shared memory) either way;
+    ``udp_only`` gives it to this process (the probe) too, for a suite whose nodes are killed
+    and started again: after a SIGKILL the shared-memory transport can leave the survivors
+    deaf to the new process (here: a restarted filter heard by one controller and not the
+    other, the lift faulting after every enable; eProsima/Fast-DDS#5469, #2811).
+    ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, used here before, does nothing under LOCALHOST:
+    rmw_fastrtps sets the transports itself (measured: the port segments stay mapped)."""
     from conftest import fresh_domain_id
+    from segment_lift_ros.tools import dds_transport
     saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
                                             'PYTHONPATH', 'PYTHONUNBUFFERED',
-                                            'FASTDDS_BUILTIN_TRANSPORTS')}
-    if udp_only:
-        os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+                                            'ROS_LOCALHOST_ONLY',
+                                            *dds_transport.PROFILE_VARIABLES)}
+    for name in dds_transport.PROFILE_VARIABLES:
+        os.environ.pop(name, None)
     os.environ['ROS_DOMAIN_ID'] = str(fresh_domain_id())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if udp_only:
+        dds_transport.apply(os.environ)
     os.environ['PYTHONPATH'] = os.pathsep.join([str(REPO), saved['PYTHONPATH'] or ''])
     os.environ['PYTHONUNBUFFERED'] = '1'
     try:

@@ -138,3 +138,31 @@ def test_profile_processes_use_no_shared_memory_and_all_hear_each_other(ros_env)
         assert result['heard'] == everyone, result
     assert all(not r['shm'] for r in results[:7]), [r['shm'] for r in results[:7]]
     assert results[7]['shm'], 'the LOCALHOST member maps no shared memory: the check is blind'
+
+
+# --- the lift beside a participant that comes and goes ------------------------------------
+
+@pytest.mark.slow
+def test_an_operator_tool_coming_and_going_does_not_stall_the_real_time_plant(ros_env):
+    """The composed suite holding in real time while a bare rclpy node of the shell's own
+    (LOCALHOST) configuration starts every 3 s. Over shared memory the plant's timer lost a
+    330 ms gap (95 periods) in such a window, and the separate-process lift FAULTed; over the
+    launcher's loopback UDP the plant keeps its period (a gap under 100 ms: ten periods,
+    above the VM's own 20-80 ms stalls) and the lift stays HOLDING."""
+    from segment_lift_ros.tools import benchmark
+    saved = dict(benchmark.JOINERS), dict(benchmark.DDS)
+    benchmark.JOINERS.update(every_s=3.0, env=dict(ros_env))
+    benchmark.DDS['transport'] = dds_transport.LOOPBACK_UDP
+    try:
+        result = benchmark.measure_realtime('bench_loaded', 12.0, None, True, None,
+                                            record=False)
+    finally:
+        benchmark.JOINERS.update(saved[0])
+        benchmark.DDS.update(saved[1])
+    assert 'error' not in result, result.get('error')
+    assert result['joiners'] >= 3, result['joiners']
+    states = [s['state'] for s in result['states']]
+    assert 'FAULT' not in states and states[-1] == 'HOLDING', result['states']
+    timing = result['loop_timing']
+    assert timing['worst_gap_ms'] < 100.0, timing
+    assert timing['missed_periods'] <= 5, timing

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -39,6 +40,7 @@ SETTLE_S = 6.0            # before the first join: the readers' own start-up sta
 SLOW_PUBLISH_MS = 50.0
 LATE_MS = 20.0
 GAP_MS = 15.0
+_STOP = {'flag': False}      # joiner_loop: set on SIGINT
 
 
 def _child(role: str, run: str, seconds: float) -> int:
@@ -100,6 +102,59 @@ def _collect(proc: subprocess.Popen) -> list[tuple[int, int]]:
     return [tuple(row) for row in result['rows']]
 
 
+def _joiner_loop(every_s: float, life_s: float, seconds: float) -> int:
+    """Child ``joiner_loop``: a ``joiner`` process (a new participant: a tool's own process)
+    every ``every_s`` s, each living ``life_s`` s, for ``seconds`` s or until SIGINT or the
+    parent is gone. Prints the number of joiners started."""
+    started, end = 0, time.monotonic() + seconds
+    parent, run = os.getppid(), f'joiners_{os.getpid()}'
+    while time.monotonic() < end and os.getppid() == parent and not _STOP['flag']:
+        began = time.monotonic()
+        proc = _spawn('joiner', run, life_s, dict(os.environ))
+        started += 1
+        while time.monotonic() - began < every_s and not _STOP['flag']:
+            time.sleep(0.05)
+        if proc.poll() is None and _STOP['flag']:
+            proc.kill()
+        proc.communicate()
+    print(json.dumps({'role': 'joiner_loop', 'rows': [], 'started': started}), flush=True)
+    return 0
+
+
+class Joiners:
+    """A bare participant started every ``every_s`` s, each living ``life_s`` s, until
+    :meth:`stop`: an operator's tool coming and going beside a running suite (``segment-lift
+    bench --joiners``). One child process (``joiner_loop``) starts them, so the measuring
+    process never forks while it measures. ``env``: the tool's environment (the
+    shell's, not the suite's)."""
+
+    def __init__(self, env: dict[str, str], every_s: float, life_s: float | None = None) -> None:
+        self.env, self.every_s = dict(env), float(every_s)
+        self.life_s = float(life_s) if life_s is not None else max(0.5, 0.75 * self.every_s)
+        self._proc: subprocess.Popen | None = None
+
+    def start(self, seconds: float = 3600.0) -> 'Joiners':
+        self._proc = subprocess.Popen(
+            [sys.executable, '-m', __name__, '--child', 'joiner_loop', '--run', '-',
+             '--seconds', str(seconds), '--every', str(self.every_s),
+             '--life', str(self.life_s)], env=self.env, text=True,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        return self
+
+    def stop(self) -> int:
+        """Stop the joiners; returns how many participants were created."""
+        if self._proc is None:
+            return 0
+        self._proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = self._proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            out, _ = self._proc.communicate()
+        result = last_json_line(out or '')
+        return int(result['started']) if result else 0
+
+
 def publisher_figures(rows: list[tuple[int, int]]) -> dict:
     """Longest publish() (ms), publishes over SLOW_PUBLISH_MS, ticks lost (gaps > GAP_MS)."""
     if not rows:
@@ -159,7 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--child', help=argparse.SUPPRESS)
     parser.add_argument('--run', help=argparse.SUPPRESS)
     parser.add_argument('--seconds', type=float, default=0.0, help=argparse.SUPPRESS)
+    parser.add_argument('--every', type=float, default=4.0, help=argparse.SUPPRESS)
+    parser.add_argument('--life', type=float, default=3.0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.child == 'joiner_loop':
+        signal.signal(signal.SIGINT, lambda *_: _STOP.update(flag=True))
+        return _joiner_loop(args.every, args.life, args.seconds)
     if args.child:
         return _child(args.child, args.run, args.seconds)
     if args.domain_id is not None:

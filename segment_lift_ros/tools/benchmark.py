@@ -4,7 +4,15 @@
                        [--parts reference,batch,lockstep,realtime,two-hosts,rates]
                        [--rates 100,125,150,200,250,300,400]
                        [--rates-duration 10] [--rt-variants] [--json FILE] [--domain-id N]
+                       [--dds-transport loopback-udp|environment] [--joiners S]
     segment-lift bench probe [--goals 0.05,...] [--duration S] [--json FILE]   (the probe alone)
+
+DDS (``tools.dds_transport``): under LOCALHOST the suite, this process's probes and
+orchestrators run over loopback UDP (the launcher's default; ``--dds-transport environment``:
+rmw's shared memory and UDP); the reference ring keeps the environment's transports, so its
+figures compare with earlier days'. ``--joiners S``: in each real-time window a bare rclpy
+node of the environment's own configuration starts every S s (an operator's tool coming and
+going; ``bench_dds_joins.Joiners``).
 
 Machine reference (``reference``, ``tools.ring_reference``): a ring of 5 rclpy nodes passing
 one message around, as 5 processes and in one process: the machine's speed for rclpy, so
@@ -90,6 +98,9 @@ RT_VARIANTS = ('off', 'priority=80', 'priority=80,gc=freeze', 'priority=80,gc=ma
                'priority=80,gc=freeze,mlock=1', 'priority=80,gc=freeze,cpus=1',
                'priority=80,gc=freeze,cpu_latency=0')
 DDS = {'transport': dds_transport.LOOPBACK_UDP}   # every suite's --dds-transport (main sets it)
+# --joiners: a bare node started every ``every_s`` s in each real-time window, with the
+# environment the bench was started in (an operator's shell), not the suite's transport
+JOINERS: dict = {'every_s': 0.0, 'env': None}
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -568,6 +579,12 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
                                            for n, p in pids.items()})
         if phase == 'start':
             marks['witness'] = _start_witness(duration, witness_path)
+            if JOINERS['every_s'] > 0:
+                from .bench_dds_joins import Joiners
+                marks['joiners'] = Joiners(JOINERS['env'] or dict(os.environ),
+                                           JOINERS['every_s']).start()
+        if phase == 'end' and 'joiners' in marks:
+            result['joiners'] = marks.pop('joiners').stop()
     try:
         suite.start()
         suite.wait_for_nodes(40.0)
@@ -592,6 +609,8 @@ def measure_realtime(scenario_name: str, duration: float, goal: float | None = 0
     except Exception as err:  # noqa: BLE001 - report it with the logs below
         result['error'] = f'{err}\n{suite.log_tail(8)}'
     finally:
+        if 'joiners' in marks:
+            result['joiners'] = marks.pop('joiners').stop()
         if executor is not None and probe is not None:
             executor.remove_node(probe)
             executor.shutdown()
@@ -923,6 +942,9 @@ def _format_realtime(title: str, rt: dict) -> list[str]:
         for s in rt['states']:
             if s['state'] in ('FAULT', 'ESTOP'):
                 lines.append(f'    {s["state"]}: {s["message"]}')
+        if rt.get('joiners'):
+            lines.append(f'  joiners                 {rt["joiners"]} bare nodes started during '
+                         'the window (--joiners)')
         pos = rt.get('final_position_m')
         if pos and rt.get('goal_m') is not None:
             lines.append(f'  final position          left {pos[0]:.4f} m, right '
@@ -1061,6 +1083,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID for this run (default: the environment\'s)')
     add_dds_argument(parser)
+    parser.add_argument('--joiners', type=float, default=0.0, metavar='S',
+                        help='real time: start a bare rclpy node (the environment\'s '
+                        'transport: an operator\'s tool) every S s during each window')
     args = parser.parse_args(argv)
     if args.duration <= 0:
         parser.error('--duration must be > 0')
@@ -1077,6 +1102,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     DDS['transport'] = args.dds_transport
+    JOINERS.update(every_s=max(0.0, args.joiners), env=dict(os.environ))
     results: dict = {'scenario': args.scenario, 'domain_id': os.environ.get('ROS_DOMAIN_ID', '0'),
                      'cpus': os.cpu_count(), 'loadavg_before': list(os.getloadavg()),
                      'rt': _rt_label(rt)}
