@@ -6,10 +6,11 @@
   port runs a health check of that port's listeners, and when they have not answered since
   the last check it sleeps a third of healthy_check_timeout_ms (333 ms by default) while
   holding a lock the process's writers need (eProsima/Fast-DDS#6535). Here that blocked a
-  100 Hz publish() for 324-337 ms, 2-4 times in six joins of a reader, about 3 s after a
+  100 Hz publish() for 324-337 ms, 1-4 times in six joins of a reader, about 3 s after a
   participant appeared (docs/design.md §8; segment-lift bench-dds-joins). With a bare node
   started every 4 s beside a real-time lift, the separate-process loop missed 161 commands
-  and FAULTed; the composed plant lost 95 periods (a 330 ms gap). Over this profile: none.
+  and FAULTed; the composed plant lost 31-95 periods (320-330 ms gaps). Over this profile no
+  gap exceeded 20 ms.
 
   What it gives: discovery by unicast to 127.0.0.1 (the initial peers, no multicast), data by
   UDP on 127.0.0.1: the reach of ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. rmw_fastrtps sets

@@ -15,8 +15,9 @@ longest ``publish()``, how many took over 50 ms, the publisher's ticks lost (tim
 15 ms), and per reader the samples that arrived over 20 ms late and the stamp gaps.
 
 Found with it (docs/design.md §8): under LOCALHOST, ``publish()`` blocked for 324-337 ms
-2-4 times in six joins (Fast DDS's shared-memory port health check sleeping 333 ms under a
-lock, eProsima/Fast-DDS#6535); over loopback UDP the longest was 5.4-5.5 ms in 12 joins.
+1-4 times in six joins, in each of 7 runs (Fast DDS's shared-memory port health check
+sleeping 333 ms under a lock, eProsima/Fast-DDS#6535); over loopback UDP the longest was
+5.4-5.7 ms (3 runs).
 A figure, not a test: the stall depends on timing.
 """
 from __future__ import annotations
@@ -95,7 +96,11 @@ def _spawn(role: str, run: str, seconds: float, env: dict[str, str]) -> subproce
 
 
 def _collect(proc: subprocess.Popen) -> list[tuple[int, int]]:
-    out, err = proc.communicate(timeout=60)
+    try:
+        out, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
     result = last_json_line(out)
     if result is None:
         raise RuntimeError(f'bench child failed: {last_error_line(err)}')
@@ -105,7 +110,12 @@ def _collect(proc: subprocess.Popen) -> list[tuple[int, int]]:
 def _joiner_loop(every_s: float, life_s: float, seconds: float) -> int:
     """Child ``joiner_loop``: a ``joiner`` process (a new participant: a tool's own process)
     every ``every_s`` s, each living ``life_s`` s, for ``seconds`` s or until SIGINT or the
-    parent is gone. Prints the number of joiners started."""
+    parent is gone. It and its joiners run at the ordinary priority, whatever the parent's
+    (an operator's tool is no real-time process). Prints the number of joiners started."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
     started, end = 0, time.monotonic() + seconds
     parent, run = os.getppid(), f'joiners_{os.getpid()}'
     while time.monotonic() < end and os.getppid() == parent and not _STOP['flag']:
@@ -115,8 +125,12 @@ def _joiner_loop(every_s: float, life_s: float, seconds: float) -> int:
         while time.monotonic() - began < every_s and not _STOP['flag']:
             time.sleep(0.05)
         if proc.poll() is None and _STOP['flag']:
+            proc.send_signal(signal.SIGINT)     # a clean exit leaves no stale shared memory
+        try:
+            proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
             proc.kill()
-        proc.communicate()
+            proc.communicate()
     print(json.dumps({'role': 'joiner_loop', 'rows': [], 'started': started}), flush=True)
     return 0
 
@@ -224,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         return _child(args.child, args.run, args.seconds)
     if args.domain_id is not None:
         os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # as segment-lift bench
     for transport in [t.strip() for t in args.transport.split(',') if t.strip()]:
         figures = measure(transport, args.joins, args.join_life, args.join_gap)
         if args.json:
