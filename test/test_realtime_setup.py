@@ -1,6 +1,7 @@
 """Real-time set-up, loop timing counts, the station's link watch and intra-process delivery."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -82,6 +83,43 @@ def test_a_node_started_with_rt_runs_its_ros_and_dds_threads_fifo_and_freezes_it
     finally:
         proc.terminate()
         assert proc.wait(20.0) == 0, log.read_text()[-2000:]
+
+
+ORDINARY_CHILDREN = """
+import json, os, subprocess, sys, threading
+from segment_lift_ros.nodes._realtime import ordinary_children
+os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(3))
+ask = [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))']
+def child():
+    return int(subprocess.run(ask, capture_output=True, text=True).stdout)
+inherited = child()
+with ordinary_children():
+    inside = child()
+    during = os.sched_getscheduler(0)
+after = os.sched_getscheduler(0)
+seen = []
+thread = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))
+thread.start(); thread.join()
+print(json.dumps([inherited, inside, during, after, seen[0], os.sched_getparam(0).sched_priority,
+                  child()]))
+"""
+
+
+def test_a_process_started_in_ordinary_children_begins_at_the_ordinary_priority():
+    """A FIFO thread's child inherits FIFO (its whole Python start-up at that priority);
+    inside ``ordinary_children`` it starts at SCHED_OTHER, and the thread is FIFO again after
+    (its new threads and children inherit FIFO as before)."""
+    if not _fifo_permitted():
+        pytest.skip('SCHED_FIFO not permitted here (no CAP_SYS_NICE / RT budget)')
+    out = subprocess.run([sys.executable, '-c', ORDINARY_CHILDREN], capture_output=True,
+                         text=True, env=dict(os.environ,
+                                             PYTHONPATH=str(Path(__file__).parent.parent)))
+    assert out.returncode == 0, out.stderr
+    inherited, inside, during, after, thread, priority, again = json.loads(out.stdout)
+    fifo, flag = os.SCHED_FIFO, os.SCHED_RESET_ON_FORK
+    assert (inherited, inside, again) == (fifo, os.SCHED_OTHER, fifo)
+    assert during == fifo | flag
+    assert (after, thread, priority) == (fifo, fifo, 3)
 
 
 def test_refused_rt_options_are_reported_and_the_process_runs_on():

@@ -33,6 +33,7 @@ This module has no rclpy import.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import gc
@@ -163,6 +164,36 @@ def apply_undoable(options: RealtimeOptions):
         except OSError:
             pass
     return restore
+
+
+_RESET_ON_FORK = getattr(os, 'SCHED_RESET_ON_FORK', 0)
+
+
+@contextlib.contextmanager
+def ordinary_children():
+    """Processes started by the calling thread inside the block begin at the ordinary
+    (SCHED_OTHER) priority, whatever this thread's.
+
+    A child inherits its parent thread's policy, and a Python child spends its first
+    100-200 ms importing (on the 2-core VMs here): forked from a FIFO thread, that start-up
+    runs at FIFO and keeps every thread of the parent's priority or lower off one CPU until
+    it is done (measured: a probe at FIFO 40 starting the stall witness received nothing for
+    87 ms). With ``SCHED_RESET_ON_FORK`` set on this thread for the block the kernel starts
+    the child at SCHED_OTHER; a child that wants real time sets it itself
+    (``SEGMENT_LIFT_RT``). The flag is per thread and also applies to threads this thread
+    creates, hence only around the start of a process (``subprocess.Popen``)."""
+    policy = os.sched_getscheduler(0)
+    base = policy & ~_RESET_ON_FORK
+    if not _RESET_ON_FORK or policy & _RESET_ON_FORK or base not in (os.SCHED_FIFO,
+                                                                       os.SCHED_RR):
+        yield
+        return
+    param = os.sched_getparam(0)
+    os.sched_setscheduler(0, base | _RESET_ON_FORK, param)
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, base, param)
 
 
 # Timer slack of every spin thread (``_runtime.spin_nodes``) unless ``timerslack`` is given:

@@ -59,6 +59,7 @@ from typing import Callable
 import yaml
 
 from .. import contract, names
+from ..nodes._realtime import ordinary_children
 from . import dds_transport
 from .scenario import Scenario, load_scenario, node_params, run_params
 
@@ -227,8 +228,9 @@ class Suite:
         restarts = self.restarts.get(name, 0)
         log = open(self.log_dir / (f'{name}.log' if not restarts else f'{name}.{restarts}.log'),
                    'w')
-        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                start_new_session=True)
+        with ordinary_children():     # the node sets its own real time (SEGMENT_LIFT_RT)
+            proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                    start_new_session=True)
         self.processes = [(n, p) for n, p in self.processes if n != name] + [(name, proc)]
 
     @property

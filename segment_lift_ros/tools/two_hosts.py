@@ -23,6 +23,7 @@ import subprocess
 import time
 from pathlib import Path
 
+from ..nodes._realtime import ordinary_children
 from . import dds_transport
 
 HOSTS = ('cabinet', 'station')
@@ -112,8 +113,10 @@ class TwoHosts:
               **kwargs) -> subprocess.Popen:
         """Start ``argv`` on ``host`` (own session, output to ``log``)."""
         out = open(log, 'w')
-        proc = subprocess.Popen(self.command(host, argv), stdout=out, stderr=subprocess.STDOUT,
-                                env=self.env(host, env), start_new_session=True, **kwargs)
+        with ordinary_children():     # a node sets its own real time (SEGMENT_LIFT_RT)
+            proc = subprocess.Popen(self.command(host, argv), stdout=out,
+                                    stderr=subprocess.STDOUT, env=self.env(host, env),
+                                    start_new_session=True, **kwargs)
         self.processes.append(proc)
         return proc
 
