@@ -135,6 +135,37 @@ def test_refused_rt_options_are_reported_and_the_process_runs_on():
     assert 'refused' in out.stdout and '"cpus": [0]' in out.stdout, out.stdout
 
 
+GC_ORDER = """
+import gc, json
+from segment_lift_ros.nodes import _realtime as r
+stats = r.GcStats(); gc.callbacks.append(stats.callback)
+out = {}
+for mode in ('auto', 'freeze'):
+    options = r.RealtimeOptions(gc=mode)
+    stats.reset(); gc.disable()      # only the explicit collections are counted
+    r.collect_before_build(options)
+    before = stats.collections[2]
+    nodes = [{'node': i, 'params': [float(i)] * 8} for i in range(20000)]   # "the build"
+    stats.reset()
+    text = r.after_startup(options)
+    out[mode] = [before, stats.collections[2], gc.get_freeze_count(), text]
+print(json.dumps(out))
+"""
+
+
+def test_the_full_collection_runs_before_the_nodes_are_built_and_none_after():
+    """gc ``freeze``: the start-up collection happens before the build (a built node is
+    matched by other processes and must spin at once); after the build only the freeze."""
+    out = subprocess.run([sys.executable, '-c', GC_ORDER], capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent)))
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result['auto'][:3] == [0, 0, 0] and result['auto'][3] == 'gc automatic'
+    before, after, frozen, text = result['freeze']
+    assert (before, after) == (1, 0)
+    assert frozen > 20000 and 'gc frozen' in text
+
+
 def test_manual_gc_collects_only_when_due_and_idle():
     pacer = _realtime.GcPacer(_realtime.RealtimeOptions(gc='manual', gc_period=0.3))
     stats = _realtime.GcStats()

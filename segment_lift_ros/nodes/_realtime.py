@@ -19,10 +19,11 @@ What a real-time Linux program does to bound its worst case, for an rclpy proces
   period runs its next step on a cold CPU (the VM's host reclaims an idle vCPU, caches go
   cold): on the 2-core VMs here the composed loop's step took 1.3-1.4 ms after an 8 ms sleep
   and well under 1 ms when busy. Polling costs a few % of a core per process.
-* ``gc``: ``auto`` leaves Python's collector alone; ``freeze`` collects once after start-up
-  and freezes the start-up heap (``gc.freeze``), so later collections scan only objects made
-  since; ``manual`` also disables automatic collection and collects explicitly, at most every
-  ``gc_period`` s, when the spin loop is idle (off the hot path; see :class:`GcPacer`).
+* ``gc``: ``auto`` leaves Python's collector alone; ``freeze`` collects once before the
+  nodes are built and freezes the start-up heap once they are (``gc.freeze``), so later
+  collections scan only objects made since; ``manual`` also disables automatic collection
+  and collects explicitly, at most every ``gc_period`` s, when the spin loop is idle (off
+  the hot path; see :class:`GcPacer`).
 
 Options come from the environment variable ``SEGMENT_LIFT_RT`` (the launcher sets it per
 process), e.g. ``SEGMENT_LIFT_RT=priority=80,gc=freeze`` or ``priority=80,cpus=1,mlock=1``;
@@ -287,12 +288,21 @@ def watch_gc() -> GcStats:
     return GC_STATS
 
 
+def collect_before_build(options: RealtimeOptions) -> None:
+    """With gc ``freeze`` or ``manual``: the full collection of the imported heap, before the
+    nodes are built. Done after the build it kept a node that other processes already
+    matched off its spin loop for 60-100 ms (2-core VM, every loop node), and the first
+    messages it then answered were that old (the plant refused the valve command)."""
+    if options.gc != 'auto':
+        gc.collect()
+
+
 def after_startup(options: RealtimeOptions) -> str:
-    """Apply the gc mode once the nodes are built (the start-up heap is then frozen)."""
+    """Apply the gc mode once the nodes are built (the start-up heap is then frozen; its
+    full collection ran before the build, :func:`collect_before_build`)."""
     poll = f'spin loop polls every {options.poll_us} µs; ' if options.poll_us else ''
     if options.gc == 'auto':
         return poll + 'gc automatic'
-    gc.collect()
     gc.freeze()
     frozen = gc.get_freeze_count()
     if options.gc == 'manual':

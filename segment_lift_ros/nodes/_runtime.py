@@ -245,6 +245,7 @@ def init_with_stop_flag(args: Sequence[str] | None) -> threading.Event:
     stop = threading.Event()
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
+    _realtime.collect_before_build(options)     # no node exists yet to be kept waiting
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     return stop
