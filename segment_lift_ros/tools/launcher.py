@@ -77,7 +77,7 @@ LOOP_NODES = (
 STATION_NODES = ('recorder', 'identifier', 'link_watch')
 RESTARTABLE = STATION_NODES          # what `up` restarts; a loop process is only reported
 LOOP_RT = 'priority=80,gc=freeze'    # real-time set-up of every loop process (real time)
-STATION_RT = 'priority=40'           # recorder, identifier, link watch: FIFO below the loop
+STATION_RT = 'priority=40,gc=freeze'  # recorder, identifier, link watch: FIFO below the loop
 PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder has died
 # In real time the composed process hands messages over in-process; its DDS writes only
 # serve other processes (recorder, orchestrator, another host), so they are sent from Fast
