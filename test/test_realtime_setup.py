@@ -24,17 +24,18 @@ PERIOD_NS = 10 * MS
 
 def test_rt_spec_parses_each_option_and_round_trips():
     options = _realtime.parse('priority=80, cpus=0-1, mlock=1, timerslack=1000, gc=manual,'
-                              'gc_period=2, cpu_latency=0, poll=200')
+                              'gc_period=2, cpu_latency=0, poll=200, lead=300')
     assert options == _realtime.RealtimeOptions(priority=80, cpus=(0, 1), mlock=True,
                                                 timerslack_ns=1000, gc='manual', gc_period=2.0,
-                                                cpu_latency_us=0, poll_us=200)
+                                                cpu_latency_us=0, poll_us=200, lead_us=300)
     assert _realtime.parse(options.spec()) == options
     for text in ('', 'off', 'none', None):
         assert not _realtime.parse(text).active
 
 
 @pytest.mark.parametrize('text', ['priority=100', 'gc=sometimes', 'colour=red', 'priority',
-                                  'cpu_latency=-1', 'poll=-5', 'poll=fast'])
+                                  'cpu_latency=-1', 'poll=-5', 'poll=fast', 'lead=-1',
+                                  'lead=1000000'])
 def test_rt_spec_refuses_bad_options(text):
     with pytest.raises(ValueError):
         _realtime.parse(text)
@@ -512,12 +513,63 @@ def test_the_poll_option_caps_the_spin_loops_wait(ros_env, monkeypatch):
     assert polled >= max(30, 3 * blocking), (polled, blocking)   # 0.5 s / 2 ms = 250
 
 
+class _Slots:
+    """A DeadlineStep every 10 ms; records how late each step ran and whether its own
+    timer was taken over."""
+
+    def __init__(self) -> None:
+        self.next_ns = time.monotonic_ns() + PERIOD_NS
+        self.late_ns: list[int] = []
+        self.taken_over = False
+
+    def next_deadline_ns(self) -> int:
+        return self.next_ns
+
+    def take_over(self) -> None:
+        self.taken_over = True
+
+    def run_deadline(self) -> None:
+        self.late_ns.append(time.monotonic_ns() - self.next_ns)
+        self.next_ns += PERIOD_NS
+
+
+def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, monkeypatch):
+    """lead=300: the loop (no poll: it would otherwise wait 50 ms a round) wakes before each
+    10 ms deadline and runs the node's step within a few hundred µs of it; without a lead
+    the step is the node's own business (never run by the loop)."""
+    import rclpy
+
+    from segment_lift_ros.nodes import _runtime
+
+    def run(options) -> _Slots:
+        monkeypatch.setitem(_runtime.REALTIME, 'options', options)
+        node.spin_deadline = slots = _Slots()
+        end = time.monotonic() + 0.5
+        _runtime.spin_nodes([node], should_stop=lambda: time.monotonic() >= end)
+        return slots
+
+    rclpy.init()
+    try:
+        node = rclpy.create_node('deadline_probe')
+        led = run(_realtime.RealtimeOptions(lead_us=300))
+        plain = run(_realtime.RealtimeOptions())
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert led.taken_over and not plain.taken_over and plain.late_ns == []
+    assert 45 <= len(led.late_ns) <= 51, len(led.late_ns)        # 0.5 s / 10 ms
+    late = np.array(led.late_ns)
+    assert (late >= 0).all() and np.median(late) < 200_000, late   # never early
+
+
 def test_real_time_loop_processes_poll_unless_told_otherwise():
     from segment_lift_ros.tools.launcher import (COMPOSED_POLL, LOOP_RT, SEPARATE_POLL,
                                                  with_poll)
     assert with_poll(LOOP_RT, True) == f'{LOOP_RT},{COMPOSED_POLL}'
     assert with_poll(LOOP_RT, False) == f'{LOOP_RT},{SEPARATE_POLL}'
     assert _realtime.parse(with_poll(LOOP_RT, True)).poll_us == 200
+    assert _realtime.parse(with_poll(LOOP_RT, True)).lead_us == 300
+    assert _realtime.parse(with_poll(LOOP_RT, False)).lead_us == 0
     assert _realtime.parse(with_poll(LOOP_RT, False)).poll_us == 1000
     assert with_poll('priority=80,poll=0', True) == 'priority=80,poll=0'     # its own poll
     assert with_poll('', False) == '' and with_poll('0', True) == '0'        # off stays off

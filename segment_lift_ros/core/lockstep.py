@@ -321,6 +321,13 @@ class RealtimePacer:
     def start(self) -> None:
         self.t0_ns = self.clock()
 
+    def next_slot_ns(self) -> int:
+        """The time (ns, ``clock``) of the first slot not integrated yet: when the next
+        :meth:`tick` has a step to do."""
+        if self.t0_ns is None:
+            self.start()
+        return self.t0_ns + (self.slot + 1) * self.period_ns
+
     def tick(self) -> Tick:
         now = self.clock()
         if self.t0_ns is None:

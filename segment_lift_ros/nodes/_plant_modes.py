@@ -128,8 +128,20 @@ class RealtimeMode:
                                                 contract.LATCHED_QOS)
         self._status_period, self._status_timer = values['status_period'], None
         self.pacer.start()                  # t_0 of the slots: the timer's start
-        node.create_timer(self.period, self.tick, clock=wall)
+        self._timer = node.create_timer(self.period, self.tick, clock=wall)
         self.publish_status()
+
+    # -- the spin loop's deadline (``_runtime.spin_nodes`` with the real-time ``lead``) -----
+    def next_deadline_ns(self) -> int:
+        """The next slot (ns, monotonic: the pacer's clock)."""
+        return self.pacer.next_slot_ns()
+
+    def take_over(self) -> None:
+        """The spin loop runs :meth:`tick` at each slot from now on: the timer stops."""
+        self._timer.cancel()
+
+    def run_deadline(self) -> None:
+        self.tick()
 
     @staticmethod
     def command_time() -> float:

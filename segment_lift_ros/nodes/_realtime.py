@@ -19,6 +19,11 @@ What a real-time Linux program does to bound its worst case, for an rclpy proces
   period runs its next step on a cold CPU (the VM's host reclaims an idle vCPU, caches go
   cold): on the 2-core VMs here the composed loop's step took 1.3-1.4 ms after an 8 ms sleep
   and well under 1 ms when busy. Polling costs a few % of a core per process.
+* ``lead``: µs before a node's next deadline (the real-time plant's slot,
+  ``_runtime.spin_nodes``) at which the spin loop stops waiting, busy-waits, and runs that
+  node's step itself at the deadline, instead of the node's timer: the step then starts
+  within a few µs of its slot, not after the executor's wake-up (175 µs median on the
+  2-core VM here, up to 1 ms). Costs ``lead`` µs of a core per period.
 * ``gc``: ``auto`` leaves Python's collector alone; ``freeze`` collects once before the
   nodes are built and freezes the start-up heap once they are (``gc.freeze``), so later
   collections scan only objects made since; ``manual`` also disables automatic collection
@@ -57,6 +62,7 @@ class RealtimeOptions:
     timerslack_ns: int = 0                # 0 = untouched
     cpu_latency_us: int = -1              # /dev/cpu_dma_latency request; -1 = none
     poll_us: int = 0                      # longest wait of the spin loop; 0 = none
+    lead_us: int = 0                      # busy-wait before a node's deadline; 0 = its timer
     gc: str = 'auto'
     gc_period: float = 1.0                # manual: explicit collection at most this often, s
 
@@ -79,6 +85,8 @@ class RealtimeOptions:
             parts.append(f'cpu_latency={self.cpu_latency_us}')
         if self.poll_us:
             parts.append(f'poll={self.poll_us}')
+        if self.lead_us:
+            parts.append(f'lead={self.lead_us}')
         if self.gc != 'auto':
             parts.append(f'gc={self.gc}')
         if self.gc == 'manual' and self.gc_period != 1.0:
@@ -128,6 +136,10 @@ def parse(text: str | None) -> RealtimeOptions:
             values['poll_us'] = int(value)
             if values['poll_us'] < 0:
                 raise ValueError(f'{ENV}: poll must be >= 0 µs, got {value}')
+        elif key == 'lead':
+            values['lead_us'] = int(value)
+            if not 0 <= values['lead_us'] < 1_000_000:
+                raise ValueError(f'{ENV}: lead must be 0..999999 µs, got {value}')
         elif key == 'gc':
             if value not in GC_MODES:
                 raise ValueError(f'{ENV}: gc must be one of {GC_MODES}, got {value!r}')
@@ -301,6 +313,8 @@ def after_startup(options: RealtimeOptions) -> str:
     """Apply the gc mode once the nodes are built (the start-up heap is then frozen; its
     full collection ran before the build, :func:`collect_before_build`)."""
     poll = f'spin loop polls every {options.poll_us} µs; ' if options.poll_us else ''
+    if options.lead_us:
+        poll += f'a deadline is busy-waited from {options.lead_us} µs before; '
     if options.gc == 'auto':
         return poll + 'gc automatic'
     gc.freeze()

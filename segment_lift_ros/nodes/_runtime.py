@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Protocol, Sequence
 
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -174,6 +174,22 @@ def make_executor():
 BUS_LOOK_PERIOD = 1e-3
 
 
+GC_DEADLINE_ROOM_NS = 2_000_000    # an explicit collection (gc manual) not closer to a deadline
+
+
+class DeadlineStep(Protocol):
+    """A node's step that :func:`spin_nodes` may run at its deadline (``spin_deadline``)."""
+
+    def next_deadline_ns(self) -> int:
+        """When the next step is due (ns, ``time.monotonic_ns``)."""
+
+    def take_over(self) -> None:
+        """The spin loop runs the steps from now on: stop the node's own timer."""
+
+    def run_deadline(self) -> None:
+        """The step that is due."""
+
+
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
                period: float = 0.05, bus=None, gc_pacer: _realtime.GcPacer | None = None,
                look_period: float | None = BUS_LOOK_PERIOD) -> None:
@@ -189,12 +205,22 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     without an event (``_realtime``, gc mode ``manual``). The calling thread's timer slack
     becomes ``_realtime.SPIN_TIMER_SLACK_NS`` unless the real-time set-up gives one; its
     ``poll`` caps every wait.
+
+    With the real-time ``lead`` a node's ``spin_deadline`` (a :class:`DeadlineStep`, the
+    real-time plant's slots) is run by this loop: it stops waiting ``lead`` µs before the
+    deadline, busy-waits to it and runs the step (the node's own timer is stopped), after
+    the chain in flight; events that come during the busy wait are taken after the step.
     """
     options = REALTIME['options']
     if not options.timerslack_ns:
         _realtime.set_timer_slack(_realtime.SPIN_TIMER_SLACK_NS)   # before the executor's threads
     if options.poll_us:
         period = min(period, options.poll_us * 1e-6)               # keep the CPU warm
+    lead_ns = options.lead_us * 1000
+    deadlines = [step for step in (getattr(node, 'spin_deadline', None) for node in nodes)
+                 if step is not None] if lead_ns else []
+    for step in deadlines:
+        step.take_over()
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
@@ -206,13 +232,24 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
                 if bus.pending:
                     executor.spin_once(timeout_sec=0.0)
                 continue
+            timeout, due = period, None
+            if deadlines:
+                step = min(deadlines, key=lambda s: s.next_deadline_ns())
+                due = step.next_deadline_ns()
+                if due - time.monotonic_ns() <= lead_ns:
+                    while time.monotonic_ns() < due:
+                        pass
+                    step.run_deadline()
+                    continue
+                timeout = min(period, (due - time.monotonic_ns() - lead_ns) * 1e-9)
             if gc_pacer is None:
-                executor.spin_once(timeout_sec=period)
+                executor.spin_once(timeout_sec=max(timeout, 0.0))
                 continue
-            timeout = gc_pacer.timeout(period)
+            timeout = max(gc_pacer.timeout(timeout), 0.0)
             started = time.monotonic()
             executor.spin_once(timeout_sec=timeout)
-            if time.monotonic() - started >= 0.9 * timeout and not (bus and bus.pending):
+            if time.monotonic() - started >= 0.9 * timeout and not (bus and bus.pending) \
+                    and (due is None or due - time.monotonic_ns() > GC_DEADLINE_ROOM_NS):
                 gc_pacer.idle()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

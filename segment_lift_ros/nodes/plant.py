@@ -51,6 +51,8 @@ class PlantNode(Node):
         mode_class = LockstepMode if self.mode == 'lockstep' else RealtimeMode
         self.timing = mode_class(self, values, Clock(clock_type=ClockType.STEADY_TIME))
         self.pacer = self.timing.pacer
+        # real time: the spin loop may run the step at its slot (``_runtime.spin_nodes``)
+        self.spin_deadline = self.timing if self.mode == 'realtime' else None
         self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s)')
 
     # -- live parameters (ROS has already refused read-only ones and scalars out of range) ---

@@ -835,11 +835,11 @@ def format_table(results: dict) -> list[str]:
     lines = ['summary (real time: measurement -> valve command at the plant, ms; probe = '
              'the same seen one hop further; hop = plant -> probe; floor = the machine\'s '
              'worst wake-up of a FIFO thread over the same window)',
-             f'  {"mode":<10}{"layout":<40}{"hosts":>5}  {"real-time set-up":<36}{"x RT":>6}'
+             f'  {"mode":<10}{"layout":<40}{"hosts":>5}  {"real-time set-up":<46}{"x RT":>6}'
              f'{"median":>8}{"p99":>7}{"max":>7}{"missing":>8}{"missed":>7}{"late":>5}'
              f'   {"probe p99":>9}{"hop p50":>8}{"hop p99":>8}{"floor":>7}']
     for r in rows:
-        head = f'  {r["mode"]:<10}{r["layout"][:39]:<40}{r["hosts"]:>5}  {r["rt"][:35]:<36}'
+        head = f'  {r["mode"]:<10}{r["layout"][:39]:<40}{r["hosts"]:>5}  {r["rt"][:45]:<46}'
         if r.get('error'):
             lines.append(head + f'  {str(r["error"]).splitlines()[0][:70]}')
             continue

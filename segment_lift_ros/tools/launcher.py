@@ -91,8 +91,18 @@ COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
 # median 1.8 -> 1.4 ms, p99 2.6 -> 2.2 ms, for a few % of a core; separate processes with a
 # 1 ms poll, 2 runs against 2, median 4.1 -> 3.5 ms, p99 6.3 -> 5.2 ms, for no more CPU (a
 # 200 µs poll there took 38 % of a core more: six processes wake). ``--rt`` with its own
-# ``poll`` (``poll=0``: none) overrides.
-COMPOSED_POLL = 'poll=200'
+# ``poll`` (``poll=0``: none) overrides. The composed process also busy-waits the last
+# 300 µs before the plant's slot and runs the step itself (``lead``): the timer's wake-up
+# took 175 µs median, p99 about 300 µs. Measured 2026-12-24 (20 s windows, recorder on):
+# holding, 2 runs against 2, slot -> valve command median 1.39-1.42 -> 1.20-1.22 ms, p99
+# 1.93-1.96 -> 1.57-1.60 ms; moving (bench, bench_loaded), p99 1.97-2.28 -> 1.83-1.85 ms,
+# for 5-8 % of a core; 2-minute windows, one each: median 1.88 -> 1.48, p99 2.40 -> 2.10,
+# max 4.8 -> 3.4 ms. Checked on heavy_full_stroke (not used to choose), 4 runs against 4:
+# median 1.57-1.79 -> 1.15-1.38, p99 1.92-2.39 -> 1.65-1.89 ms; max 2.8-4.1 against
+# 3.1-13.9 ms (one step 13 ms late in one run, the machine's witness then below 1 ms: not
+# explained). The separate plant with it, 2 runs against 2: p99 5.44-6.08 against
+# 5.79-6.21 ms, within the layout's noise, so that layout keeps its timer.
+COMPOSED_POLL = 'poll=200,lead=300'
 SEPARATE_POLL = 'poll=1000'
 
 
