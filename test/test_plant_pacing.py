@@ -56,6 +56,21 @@ def test_a_late_tick_keeps_the_grid_and_is_counted_a_tick_past_the_next_slot_mis
     assert pacer.summary()['missed_periods'] == '1' and pacer.summary()['late_steps'] == '1'
 
 
+def test_the_next_slot_is_the_first_one_not_integrated_and_a_tick_there_steps_once():
+    """What the spin loop's lead waits for: a tick exactly at ``next_slot_ns`` integrates
+    one period with lateness 0; after a late tick skipped a slot it is the slot after."""
+    clock = FakeClock()
+    pacer = RealtimePacer(T_NS, clock)
+    pacer.start()
+    t0 = clock.t
+    assert pacer.next_slot_ns() == t0 + T_NS
+    clock.t = pacer.next_slot_ns()
+    tick = pacer.tick()
+    assert (tick.steps, tick.lateness_ns, pacer.next_slot_ns()) == (1, 0, t0 + 2 * T_NS)
+    clock.t = t0 + 3 * T_NS + 500_000                 # slot 2's tick came in slot 3
+    assert pacer.tick().steps == 2 and pacer.next_slot_ns() == t0 + 4 * T_NS
+
+
 def test_lockstep_pacer_steps_only_on_the_command_of_the_current_step_and_its_authority():
     pacer = LockstepPacer(0.01, paced=True, pace_lag=2)
     assert not pacer.may_start(True)                 # the pace observer has not spoken
