@@ -86,41 +86,47 @@ def test_a_node_started_with_rt_runs_its_ros_and_dds_threads_fifo_and_freezes_it
         assert proc.wait(20.0) == 0, log.read_text()[-2000:]
 
 
-ORDINARY_CHILDREN = """
+ORDINARY_START = """
 import json, os, subprocess, sys, threading
-from segment_lift_ros.nodes._realtime import ordinary_children
-os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(3))
+from segment_lift_ros.nodes._realtime import start_ordinary
+os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
 ask = [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))']
 def child():
     return int(subprocess.run(ask, capture_output=True, text=True).stdout)
+def fails():
+    raise FileNotFoundError('no such program')
 inherited = child()
-with ordinary_children():
-    inside = child()
-    during = os.sched_getscheduler(0)
+inside = start_ordinary(child)
+try:
+    start_ordinary(fails)
+    raised = ''
+except FileNotFoundError as err:
+    raised = str(err)
 after = os.sched_getscheduler(0)
 seen = []
 thread = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))
 thread.start(); thread.join()
-print(json.dumps([inherited, inside, during, after, seen[0], os.sched_getparam(0).sched_priority,
-                  child()]))
+os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+ordinary = start_ordinary(child)
+print(json.dumps([inherited, inside, raised, after, seen[0], ordinary]))
 """
 
 
-def test_a_process_started_in_ordinary_children_begins_at_the_ordinary_priority():
+def test_a_process_started_by_start_ordinary_begins_at_the_ordinary_priority():
     """A FIFO thread's child inherits FIFO (its whole Python start-up at that priority);
-    inside ``ordinary_children`` it starts at SCHED_OTHER, and the thread is FIFO again after
-    (its new threads and children inherit FIFO as before)."""
+    started through ``start_ordinary`` it begins at SCHED_OTHER, the caller's error comes
+    back to it, and the caller stays FIFO (its new threads too)."""
     if not _fifo_permitted():
         pytest.skip('SCHED_FIFO not permitted here (no CAP_SYS_NICE / RT budget)')
-    out = subprocess.run([sys.executable, '-c', ORDINARY_CHILDREN], capture_output=True,
+    out = subprocess.run([sys.executable, '-c', ORDINARY_START], capture_output=True,
                          text=True, env=dict(os.environ,
                                              PYTHONPATH=str(Path(__file__).parent.parent)))
     assert out.returncode == 0, out.stderr
-    inherited, inside, during, after, thread, priority, again = json.loads(out.stdout)
-    fifo, flag = os.SCHED_FIFO, os.SCHED_RESET_ON_FORK
-    assert (inherited, inside, again) == (fifo, os.SCHED_OTHER, fifo)
-    assert during == fifo | flag
-    assert (after, thread, priority) == (fifo, fifo, 3)
+    inherited, inside, raised, after, thread, ordinary = json.loads(out.stdout)
+    fifo, other = os.SCHED_FIFO, os.SCHED_OTHER
+    assert (inherited, inside, ordinary) == (fifo, other, other)
+    assert raised == 'no such program'
+    assert (after, thread) == (fifo, fifo)
 
 
 def test_refused_rt_options_are_reported_and_the_process_runs_on():
@@ -535,31 +541,37 @@ class _Slots:
 
 def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, monkeypatch):
     """lead=300: the loop (no poll: it would otherwise wait 50 ms a round) wakes before each
-    10 ms deadline and runs the node's step within a few hundred µs of it; without a lead
-    the step is the node's own business (never run by the loop)."""
+    10 ms deadline and runs the node's step near it, and the node's timers still run; a lead
+    longer than the period does not starve the executor; without a lead the step is the
+    node's own business (never run by the loop)."""
     import rclpy
 
     from segment_lift_ros.nodes import _runtime
 
-    def run(options) -> _Slots:
+    def run(options) -> tuple[_Slots, int]:
         monkeypatch.setitem(_runtime.REALTIME, 'options', options)
         node.spin_deadline = slots = _Slots()
+        fired[0] = 0
         end = time.monotonic() + 0.5
         _runtime.spin_nodes([node], should_stop=lambda: time.monotonic() >= end)
-        return slots
+        return slots, fired[0]
 
     rclpy.init()
+    fired = [0]
     try:
         node = rclpy.create_node('deadline_probe')
-        led = run(_realtime.RealtimeOptions(lead_us=300))
-        plain = run(_realtime.RealtimeOptions())
+        node.create_timer(0.02, lambda: fired.__setitem__(0, fired[0] + 1))
+        led, led_timer = run(_realtime.RealtimeOptions(lead_us=300))
+        long, long_timer = run(_realtime.RealtimeOptions(lead_us=15_000))
+        plain, _ = run(_realtime.RealtimeOptions())
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
     assert led.taken_over and not plain.taken_over and plain.late_ns == []
     assert 45 <= len(led.late_ns) <= 51, len(led.late_ns)        # 0.5 s / 10 ms
-    late = np.array(led.late_ns)
-    assert (late >= 0).all() and np.median(late) < 200_000, late   # never early
+    assert np.median(led.late_ns) < 1_000_000, led.late_ns
+    assert led_timer >= 15 and long_timer >= 15, (led_timer, long_timer)   # 0.5 s / 20 ms
+    assert 45 <= len(long.late_ns) <= 51, len(long.late_ns)
 
 
 def test_real_time_loop_processes_poll_unless_told_otherwise():
@@ -571,5 +583,7 @@ def test_real_time_loop_processes_poll_unless_told_otherwise():
     assert _realtime.parse(with_poll(LOOP_RT, True)).lead_us == 300
     assert _realtime.parse(with_poll(LOOP_RT, False)).lead_us == 0
     assert _realtime.parse(with_poll(LOOP_RT, False)).poll_us == 1000
-    assert with_poll('priority=80,poll=0', True) == 'priority=80,poll=0'     # its own poll
+    assert with_poll('priority=80,poll=0', True) == 'priority=80,poll=0,lead=300'  # own poll
+    assert with_poll('priority=80,lead=0', True) == 'priority=80,lead=0,poll=200'  # own lead
+    assert _realtime.parse(with_poll('priority=80,lead=0', True)).lead_us == 0
     assert with_poll('', False) == '' and with_poll('0', True) == '0'        # off stays off

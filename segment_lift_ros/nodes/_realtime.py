@@ -39,14 +39,15 @@ This module has no rclpy import.
 """
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import ctypes.util
 import gc
 import os
 import struct
+import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable, TypeVar
 
 ENV = 'SEGMENT_LIFT_RT'
 GC_MODES = ('auto', 'freeze', 'manual')
@@ -180,33 +181,40 @@ def apply_undoable(options: RealtimeOptions):
 
 
 _RESET_ON_FORK = getattr(os, 'SCHED_RESET_ON_FORK', 0)
+T = TypeVar('T')
 
 
-@contextlib.contextmanager
-def ordinary_children():
-    """Processes started by the calling thread inside the block begin at the ordinary
-    (SCHED_OTHER) priority, whatever this thread's.
+def start_ordinary(start: Callable[[], T]) -> T:
+    """``start()`` (a ``subprocess.Popen``) run so that the process it starts begins at the
+    ordinary (SCHED_OTHER) priority, whatever the calling thread's; returns its result.
 
     A child inherits its parent thread's policy, and a Python child spends its first
     100-200 ms importing (on the 2-core VMs here): forked from a FIFO thread, that start-up
     runs at FIFO and keeps every thread of the parent's priority or lower off one CPU until
     it is done (measured: a probe at FIFO 40 starting the stall witness received nothing for
-    87 ms). With ``SCHED_RESET_ON_FORK`` set on this thread for the block the kernel starts
-    the child at SCHED_OTHER; a child that wants real time sets it itself
-    (``SEGMENT_LIFT_RT``). The flag is per thread and also applies to threads this thread
-    creates, hence only around the start of a process (``subprocess.Popen``)."""
-    policy = os.sched_getscheduler(0)
-    base = policy & ~_RESET_ON_FORK
-    if not _RESET_ON_FORK or policy & _RESET_ON_FORK or base not in (os.SCHED_FIFO,
-                                                                       os.SCHED_RR):
-        yield
-        return
-    param = os.sched_getparam(0)
-    os.sched_setscheduler(0, base | _RESET_ON_FORK, param)
-    try:
-        yield
-    finally:
-        os.sched_setscheduler(0, base, param)
+    87 ms). From a real-time thread, ``start`` therefore runs on a short-lived thread that
+    first lowers itself to SCHED_OTHER (always permitted, unlike clearing
+    ``SCHED_RESET_ON_FORK`` without CAP_SYS_NICE); the calling thread's own scheduling is
+    never touched. A child that wants real time sets it itself (``SEGMENT_LIFT_RT``)."""
+    if os.sched_getscheduler(0) & ~_RESET_ON_FORK not in (os.SCHED_FIFO, os.SCHED_RR):
+        return start()
+    outcome: dict = {}
+
+    def run() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass                        # started at the caller's priority, as before
+        try:
+            outcome['value'] = start()
+        except BaseException as err:  # noqa: BLE001 - raised again in the caller
+            outcome['error'] = err
+    thread = threading.Thread(target=run, name='start_ordinary')
+    thread.start()
+    thread.join()
+    if 'error' in outcome:
+        raise outcome['error']
+    return outcome['value']
 
 
 # Timer slack of every spin thread (``_runtime.spin_nodes``) unless ``timerslack`` is given:
@@ -317,6 +325,7 @@ def after_startup(options: RealtimeOptions) -> str:
         poll += f'a deadline is busy-waited from {options.lead_us} µs before; '
     if options.gc == 'auto':
         return poll + 'gc automatic'
+    gc.collect(1)           # the build's young garbage (cheap: the old heap is not scanned)
     gc.freeze()
     frozen = gc.get_freeze_count()
     if options.gc == 'manual':

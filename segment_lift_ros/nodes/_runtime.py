@@ -174,7 +174,9 @@ def make_executor():
 BUS_LOOK_PERIOD = 1e-3
 
 
-GC_DEADLINE_ROOM_NS = 2_000_000    # an explicit collection (gc manual) not closer to a deadline
+# An explicit collection (gc manual) not closer than this to a deadline: a collection of the
+# frozen heap's newcomers took 0.1 ms here (bench, gc pause), so 1 ms leaves room at 400 Hz.
+GC_DEADLINE_ROOM_NS = 1_000_000
 
 
 class DeadlineStep(Protocol):
@@ -187,7 +189,7 @@ class DeadlineStep(Protocol):
         """The spin loop runs the steps from now on: stop the node's own timer."""
 
     def run_deadline(self) -> None:
-        """The step that is due."""
+        """The step that is due; afterwards :meth:`next_deadline_ns` is later than now."""
 
 
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
@@ -208,8 +210,10 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
 
     With the real-time ``lead`` a node's ``spin_deadline`` (a :class:`DeadlineStep`, the
     real-time plant's slots) is run by this loop: it stops waiting ``lead`` µs before the
-    deadline, busy-waits to it and runs the step (the node's own timer is stopped), after
-    the chain in flight; events that come during the busy wait are taken after the step.
+    deadline, busy-waits to it and runs the step (the node's own timer is stopped, for
+    good), after the chain in flight; events that come during the busy wait are taken after
+    the step, and the executor is looked at at least once between two steps, so a step
+    that runs late (or a lead longer than the period) never starves it.
     """
     options = REALTIME['options']
     if not options.timerslack_ns:
@@ -221,6 +225,7 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
                  if step is not None] if lead_ns else []
     for step in deadlines:
         step.take_over()
+    looked = True                   # the executor was looked at since the last deadline step
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
@@ -237,11 +242,17 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
                 step = min(deadlines, key=lambda s: s.next_deadline_ns())
                 due = step.next_deadline_ns()
                 if due - time.monotonic_ns() <= lead_ns:
+                    if not looked:          # one look between two steps, however late
+                        executor.spin_once(timeout_sec=0.0)
+                        looked = True
+                        continue
                     while time.monotonic_ns() < due:
                         pass
                     step.run_deadline()
+                    looked = False
                     continue
                 timeout = min(period, (due - time.monotonic_ns() - lead_ns) * 1e-9)
+            looked = True
             if gc_pacer is None:
                 executor.spin_once(timeout_sec=max(timeout, 0.0))
                 continue

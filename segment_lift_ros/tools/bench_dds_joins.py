@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from ..nodes._realtime import ordinary_children
+from ..nodes._realtime import start_ordinary
 from . import dds_transport
 from .ring_reference import last_error_line, last_json_line
 
@@ -149,12 +149,12 @@ class Joiners:
         self._proc: subprocess.Popen | None = None
 
     def start(self, seconds: float = 3600.0) -> 'Joiners':
-        with ordinary_children():     # not even its imports at the measuring thread's FIFO
-            self._proc = subprocess.Popen(
+        self._proc = start_ordinary(      # not even its imports at the measurer's FIFO
+            lambda: subprocess.Popen(
                 [sys.executable, '-m', __name__, '--child', 'joiner_loop', '--run', '-',
                  '--seconds', str(seconds), '--every', str(self.every_s),
                  '--life', str(self.life_s)], env=self.env, text=True,
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE))
         return self
 
     def stop(self) -> int:

@@ -232,11 +232,11 @@ def _period_overrides(period: float) -> dict:
 
 def _start_witness(duration: float, path: Path) -> subprocess.Popen:
     """The machine's wake-up floor over the same window (``tools.stall_witness``)."""
-    from ..nodes._realtime import ordinary_children
-    with ordinary_children():     # its imports must not run at the probe's FIFO priority
-        return subprocess.Popen([sys.executable, '-m', 'segment_lift_ros.tools.stall_witness',
-                                 '--duration', f'{duration:g}', '--json', str(path)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from ..nodes._realtime import start_ordinary
+    return start_ordinary(lambda: subprocess.Popen(   # its imports not at the probe's FIFO
+        [sys.executable, '-m', 'segment_lift_ros.tools.stall_witness',
+         '--duration', f'{duration:g}', '--json', str(path)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
 
 
 def _finish_witness(proc: subprocess.Popen | None, path: Path) -> dict | None:

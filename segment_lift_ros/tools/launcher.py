@@ -59,7 +59,7 @@ from typing import Callable
 import yaml
 
 from .. import contract, names
-from ..nodes._realtime import ordinary_children
+from ..nodes._realtime import start_ordinary
 from . import dds_transport
 from .scenario import Scenario, load_scenario, node_params, run_params
 
@@ -91,7 +91,7 @@ COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
 # median 1.8 -> 1.4 ms, p99 2.6 -> 2.2 ms, for a few % of a core; separate processes with a
 # 1 ms poll, 2 runs against 2, median 4.1 -> 3.5 ms, p99 6.3 -> 5.2 ms, for no more CPU (a
 # 200 µs poll there took 38 % of a core more: six processes wake). ``--rt`` with its own
-# ``poll`` (``poll=0``: none) overrides. The composed process also busy-waits the last
+# ``poll`` or ``lead`` (``=0``: none) overrides that one. The composed process also busy-waits the last
 # 300 µs before the plant's slot and runs the step itself (``lead``): the timer's wake-up
 # took 175 µs median, p99 about 300 µs. Measured 2026-12-24 (20 s windows, recorder on):
 # holding, 2 runs against 2, slot -> valve command median 1.39-1.42 -> 1.20-1.22 ms, p99
@@ -107,15 +107,18 @@ SEPARATE_POLL = 'poll=1000'
 
 
 def with_poll(spec: str, composed: bool) -> str:
-    """A real-time loop process's set-up: ``spec`` plus the layout's poll unless ``spec`` is
-    off or sets its own ``poll``."""
+    """A real-time loop process's set-up: ``spec`` plus each of the layout's ``poll`` and
+    ``lead`` that ``spec`` does not set itself (none when ``spec`` is off)."""
     from ..nodes import _realtime
     try:
-        if not _realtime.parse(spec).active or 'poll=' in spec:
-            return spec                 # off ('', 'off', '0'), or its own poll
+        if not _realtime.parse(spec).active:
+            return spec                 # off ('', 'off', '0')
     except ValueError:
         return spec                     # the process reports the bad spec
-    return f'{spec},{COMPOSED_POLL if composed else SEPARATE_POLL}'
+    given = {item.partition('=')[0].strip() for item in spec.split(',')}
+    extra = [item for item in (COMPOSED_POLL if composed else SEPARATE_POLL).split(',')
+             if item.partition('=')[0] not in given]
+    return ','.join([spec, *extra])
 
 
 @dataclass
@@ -238,9 +241,9 @@ class Suite:
         restarts = self.restarts.get(name, 0)
         log = open(self.log_dir / (f'{name}.log' if not restarts else f'{name}.{restarts}.log'),
                    'w')
-        with ordinary_children():     # the node sets its own real time (SEGMENT_LIFT_RT)
-            proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                    start_new_session=True)
+        proc = start_ordinary(            # the node sets its own real time (SEGMENT_LIFT_RT)
+            lambda: subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                     start_new_session=True))
         self.processes = [(n, p) for n, p in self.processes if n != name] + [(name, proc)]
 
     @property

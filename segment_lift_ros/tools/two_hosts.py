@@ -23,7 +23,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from ..nodes._realtime import ordinary_children
+from ..nodes._realtime import start_ordinary
 from . import dds_transport
 
 HOSTS = ('cabinet', 'station')
@@ -113,10 +113,10 @@ class TwoHosts:
               **kwargs) -> subprocess.Popen:
         """Start ``argv`` on ``host`` (own session, output to ``log``)."""
         out = open(log, 'w')
-        with ordinary_children():     # a node sets its own real time (SEGMENT_LIFT_RT)
-            proc = subprocess.Popen(self.command(host, argv), stdout=out,
-                                    stderr=subprocess.STDOUT, env=self.env(host, env),
-                                    start_new_session=True, **kwargs)
+        proc = start_ordinary(            # a node sets its own real time (SEGMENT_LIFT_RT)
+            lambda: subprocess.Popen(self.command(host, argv), stdout=out,
+                                     stderr=subprocess.STDOUT, env=self.env(host, env),
+                                     start_new_session=True, **kwargs))
         self.processes.append(proc)
         return proc
 
