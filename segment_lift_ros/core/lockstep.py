@@ -35,7 +35,7 @@ import numpy as np
 from ..names import (ORCHESTRATOR_PROGRESS, PLANT_DISPLACEMENT, RECORDER_PROGRESS, REFERENCE,
                      SRV_PLANT_START)
 from ..parameters import Param
-from .hydraulics import Disturbances, DualCylinderPlant, PlantParams, parameter_rows
+from .hydraulics import Disturbances, DualCylinderPlant, PlantParams, PlantState, parameter_rows
 from .sensor import DisplacementSensor, SensorParams
 from .stages.actuator import ActuatorGuard
 
@@ -139,15 +139,17 @@ class SimulatedLift:
     def integrate(self, current: np.ndarray, period: float, steps: int = 1) -> None:
         """``steps`` periods (s) with the valve ``current`` (A) held."""
         for _ in range(steps):
-            self.plant.step(current, period)
+            self.plant.advance(current, period)      # no snapshot: the step reads its own
 
-    def read(self, stamp_ns: int) -> np.ndarray:
-        """The sensor reading (m) at ``stamp_ns``."""
-        return self.sensor.read(stamp_ns * 1e-9, self.plant.state.position)
+    def read(self, stamp_ns: int, state: PlantState | None = None) -> np.ndarray:
+        """The sensor reading (m) at ``stamp_ns`` of ``state`` (default: the plant's now)."""
+        state = self.plant.state if state is None else state
+        return self.sensor.read(stamp_ns * 1e-9, state.position)
 
-    def pressures(self) -> list[float]:
-        """Cap and rod pressure of each cylinder (Pa), ``names.PRESSURE_JOINTS`` order."""
-        state = self.plant.state
+    def pressures(self, state: PlantState | None = None) -> list[float]:
+        """Cap and rod pressure of each cylinder (Pa), ``names.PRESSURE_JOINTS`` order, of
+        ``state`` (default: the plant's now)."""
+        state = self.plant.state if state is None else state
         return [state.p_cap[0], state.p_rod[0], state.p_cap[1], state.p_rod[1]]
 
 

@@ -68,15 +68,18 @@ class PlantNode(Node):
     # -- publishing ------------------------------------------------------------------------
     def publish_step(self, stamp: int) -> None:
         """Read the sensor at ``stamp`` (ns) and publish the step's messages."""
-        self._reading = (stamp, self.lift.read(stamp))
-        self.publish_cached()
+        state = self.plant.state                 # one snapshot serves the step's messages
+        self._reading = (stamp, self.lift.read(stamp, state))
+        self.publish_cached(state)
 
-    def publish_cached(self) -> None:
-        """The last step's messages again, in the order of the timing mode."""
+    def publish_cached(self, state=None) -> None:
+        """The last step's messages again, in the order of the timing mode (``state``: the
+        plant's snapshot of this step, if the caller has one)."""
         stamp = self._reading[0]
+        state = self.plant.state if state is None else state
         self.guard.sent(stamp, time.monotonic())
-        self.timing.publish(stamp, *contract.plant_messages(*self._reading, self.plant.state,
-                                                            self.lift.pressures()))
+        self.timing.publish(stamp, *contract.plant_messages(*self._reading, state,
+                                                            self.lift.pressures(state)))
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
