@@ -323,17 +323,20 @@ class RealtimePacer:
     def start(self) -> None:
         self.t0_ns = self.clock()
 
+    def _anchor(self, now: int) -> int:
+        """t_0 (ns); without :meth:`start`, ``now`` is taken as the first slot."""
+        if self.t0_ns is None:
+            self.t0_ns = now - self.period_ns
+        return self.t0_ns
+
     def next_slot_ns(self) -> int:
         """The time (ns, ``clock``) of the first slot not integrated yet: when the next
         :meth:`tick` has a step to do."""
-        if self.t0_ns is None:
-            self.start()
-        return self.t0_ns + (self.slot + 1) * self.period_ns
+        return self._anchor(self.clock()) + (self.slot + 1) * self.period_ns
 
     def tick(self) -> Tick:
         now = self.clock()
-        if self.t0_ns is None:
-            self.t0_ns = now - self.period_ns
+        self._anchor(now)
         slot = (now - self.t0_ns) // self.period_ns
         slot_ns = self.t0_ns + slot * self.period_ns
         lateness = now - slot_ns

@@ -311,7 +311,7 @@ def watch_gc() -> GcStats:
 def collect_before_build(options: RealtimeOptions) -> None:
     """With gc ``freeze`` or ``manual``: the full collection of the imported heap, before the
     nodes are built. Done after the build it kept a node that other processes already
-    matched off its spin loop for 60-100 ms (2-core VM, every loop node), and the first
+    matched off its spin loop for 28-93 ms (2-core VM, gen-2 in each loop node), and the first
     messages it then answered were that old (the plant refused the valve command)."""
     if options.gc != 'auto':
         gc.collect()

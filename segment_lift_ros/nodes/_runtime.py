@@ -174,8 +174,9 @@ def make_executor():
 BUS_LOOK_PERIOD = 1e-3
 
 
-# An explicit collection (gc manual) not closer than this to a deadline: a collection of the
-# frozen heap's newcomers took 0.1 ms here (bench, gc pause), so 1 ms leaves room at 400 Hz.
+# An explicit collection (gc manual) not closer than this to a deadline. Not measured for gc
+# manual: the only collection pause the bench saw after a freeze was 0.12 ms (gen 0), and
+# 1 ms still leaves idle waits that qualify at 400 Hz (2.5 ms period, chain about 1 ms).
 GC_DEADLINE_ROOM_NS = 1_000_000
 
 
@@ -239,8 +240,8 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
                 continue
             timeout, due = period, None
             if deadlines:
-                step = min(deadlines, key=lambda s: s.next_deadline_ns())
-                due = step.next_deadline_ns()
+                due, step = min(((s.next_deadline_ns(), s) for s in deadlines),
+                                key=lambda pair: pair[0])
                 if due - time.monotonic_ns() <= lead_ns:
                     if not looked:          # one look between two steps, however late
                         executor.spin_once(timeout_sec=0.0)

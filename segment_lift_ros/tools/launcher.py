@@ -91,8 +91,9 @@ COMPOSED_ENV = {'RMW_FASTRTPS_PUBLICATION_MODE': 'ASYNCHRONOUS'}
 # median 1.8 -> 1.4 ms, p99 2.6 -> 2.2 ms, for a few % of a core; separate processes with a
 # 1 ms poll, 2 runs against 2, median 4.1 -> 3.5 ms, p99 6.3 -> 5.2 ms, for no more CPU (a
 # 200 µs poll there took 38 % of a core more: six processes wake). ``--rt`` with its own
-# ``poll`` or ``lead`` (``=0``: none) overrides that one. The composed process also busy-waits the last
-# 300 µs before the plant's slot and runs the step itself (``lead``): the timer's wake-up
+# ``poll`` or ``lead`` (``=0``: none) overrides that one. The composed process also
+# busy-waits the last 300 µs before the plant's slot and runs the step itself (``lead``,
+# chosen on bench_loaded): the timer's wake-up
 # took 175 µs median, p99 about 300 µs. Measured 2026-12-24 (20 s windows, recorder on):
 # holding, 2 runs against 2, slot -> valve command median 1.39-1.42 -> 1.20-1.22 ms, p99
 # 1.93-1.96 -> 1.57-1.60 ms; moving (bench, bench_loaded), p99 1.97-2.28 -> 1.83-1.85 ms,
