@@ -86,7 +86,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import dds_transport
+from . import cpu_reference, dds_transport
 
 GAP_FACTOR = 1.5          # a plant period counts as missed when a stamp gap exceeds this × period
 GRACE = 0.5               # s of wall time to wait for late valve commands after the window
@@ -806,7 +806,7 @@ def summary_rows(results: dict) -> list[dict]:
         rows.append({'mode': 'lockstep', 'layout': entry.get('layout', ''), 'hosts': 1,
                      'rt': entry.get('rt', ''), 'x_rt': entry.get('ring_sim_per_wall',
                                                               entry.get('sim_per_wall')),
-                     'error': entry.get('error')})
+                     'cpu_ref': entry.get('cpu_ref'), 'error': entry.get('error')})
     realtime = list((results.get('realtime') or {}).values())
     realtime += list((results.get('rt_variants') or {}).values())
     if results.get('two_hosts'):
@@ -824,6 +824,7 @@ def summary_rows(results: dict) -> list[dict]:
                      'probe': entry.get('latency') or {},
                      'hop': entry.get('hop_plant_to_probe') or {},
                      'floor': (entry.get('machine') or {}).get('max_ms'),
+                     'cpu_ref': entry.get('cpu_ref'),
                      'error': entry.get('error') or entry.get('skipped')})
     return rows
 
@@ -834,17 +835,20 @@ def format_table(results: dict) -> list[str]:
         return []
     lines = ['summary (real time: measurement -> valve command at the plant, ms; probe = '
              'the same seen one hop further; hop = plant -> probe; floor = the machine\'s '
-             'worst wake-up of a FIFO thread over the same window)',
+             'worst wake-up of a FIFO thread over the same window; cpu ref = µs of a fixed '
+             'piece of Python just before/after the row (tools.cpu_reference: lower is a '
+             'faster machine))',
              f'  {"mode":<10}{"layout":<40}{"hosts":>5}  {"real-time set-up":<46}{"x RT":>6}'
              f'{"median":>8}{"p99":>7}{"max":>7}{"missing":>8}{"missed":>7}{"late":>5}'
-             f'   {"probe p99":>9}{"hop p50":>8}{"hop p99":>8}{"floor":>7}']
+             f'   {"probe p99":>9}{"hop p50":>8}{"hop p99":>8}{"floor":>7}{"cpu ref":>12}']
     for r in rows:
         head = f'  {r["mode"]:<10}{r["layout"][:39]:<40}{r["hosts"]:>5}  {r["rt"][:45]:<46}'
         if r.get('error'):
             lines.append(head + f'  {str(r["error"]).splitlines()[0][:70]}')
             continue
+        ref = f'{cpu_reference.describe(r.get("cpu_ref")):>12}'
         if r['mode'] == 'lockstep':
-            lines.append(head + _num(r['x_rt'], 1, 6))
+            lines.append(head + _num(r['x_rt'], 1, 6) + f'{"":>77}' + ref)
             continue
         lines.append(head + f'{"":>6}' + _num(r['median_ms'], 2, 8) + _num(r['p99_ms'], 2, 7)
                      + _num(r['max_ms'], 1, 7)
@@ -853,7 +857,7 @@ def format_table(results: dict) -> list[str]:
                      + f'{r["late"] if r["late"] is not None else "-":>5}'
                      + '   ' + _num(r['probe'].get('p99_ms'), 2, 9)
                      + _num(r['hop'].get('median_ms'), 2, 8) + _num(r['hop'].get('p99_ms'), 2, 8)
-                     + _num(r['floor'], 1, 7))
+                     + _num(r['floor'], 1, 7) + ref)
     return lines
 
 
@@ -1007,7 +1011,8 @@ def _format_batch(entry: dict) -> list[str]:
     return [f'batch (no ROS, one process), {entry["scenario"]}: {entry["sim_per_wall"]:.0f} sim s '
             f'per wall s (best of {entry.get("repeat", BATCH_REPEAT)}; median '
             f'{entry["median_sim_per_wall"]:.0f}), {entry["us_per_step"]:.0f} µs per step; '
-            f'{entry["sim_per_cpu"]:.0f} sim s per CPU s']
+            f'{entry["sim_per_cpu"]:.0f} sim s per CPU s; cpu ref '
+            f'{cpu_reference.describe(entry.get("cpu_ref"))} µs']
 
 
 def format_report(results: dict) -> str:
@@ -1113,7 +1118,7 @@ def main(argv: list[str] | None = None) -> int:
     def attempt(store: dict, key: str, run, fallback: dict) -> None:
         nonlocal status
         try:
-            store[key] = run()
+            store[key] = cpu_reference.bracket(run)
         except Exception as err:  # noqa: BLE001 - report and go on with the next part
             store[key] = {**fallback, 'error': str(err)}
             status = 1
@@ -1123,8 +1128,8 @@ def main(argv: list[str] | None = None) -> int:
     if 'reference' in parts:
         from .ring_reference import measure_both
         attempt(results, 'reference', measure_both, {})
-        if any('error' in entry for entry in results['reference'].values()
-               if isinstance(entry, dict)):
+        if any('error' in entry for key, entry in results['reference'].items()
+               if isinstance(entry, dict) and key != 'cpu_ref'):
             status = 1
     # After the reference (its ring keeps the environment's transports, comparable with the
     # figures of earlier days): the probes and orchestrators of this process as the suite.

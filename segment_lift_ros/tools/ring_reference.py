@@ -216,7 +216,9 @@ def format_lines(reference: dict) -> list[str]:
              'targets were set on):']
     if 'error' in reference:                  # the part itself failed
         return lines + [f'  FAILED: {str(reference["error"]).splitlines()[0]}']
-    for entry in reference.values():
+    for key, entry in reference.items():
+        if key == 'cpu_ref':                  # tools.cpu_reference, beside a benchmark
+            continue
         if not isinstance(entry, dict) or 'error' in entry:
             error = entry.get('error') if isinstance(entry, dict) else entry
             layout = entry.get('layout', '') if isinstance(entry, dict) else ''
