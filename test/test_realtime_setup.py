@@ -526,7 +526,7 @@ class _Slots:
     def __init__(self) -> None:
         self.next_ns = time.monotonic_ns() + PERIOD_NS
         self.late_ns: list[int] = []
-        self.taken_over = False
+        self.taken_over = self.handed_back = False
 
     def next_deadline_ns(self) -> int:
         return self.next_ns
@@ -537,6 +537,9 @@ class _Slots:
     def run_deadline(self) -> None:
         self.late_ns.append(time.monotonic_ns() - self.next_ns)
         self.next_ns += PERIOD_NS
+
+    def hand_back(self) -> None:
+        self.handed_back = True
 
 
 def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, monkeypatch):
@@ -568,6 +571,7 @@ def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, mo
     finally:
         rclpy.try_shutdown()
     assert led.taken_over and not plain.taken_over and plain.late_ns == []
+    assert led.handed_back and long.handed_back and not plain.handed_back
     assert 45 <= len(led.late_ns) <= 51, len(led.late_ns)        # 0.5 s / 10 ms
     assert np.median(led.late_ns) < 1_000_000, led.late_ns
     assert led_timer >= 15 and long_timer >= 15, (led_timer, long_timer)   # 0.5 s / 20 ms
@@ -587,3 +591,52 @@ def test_real_time_loop_processes_poll_unless_told_otherwise():
     assert with_poll('priority=80,lead=0', True) == 'priority=80,lead=0,poll=200'  # own lead
     assert _realtime.parse(with_poll('priority=80,lead=0', True)).lead_us == 0
     assert with_poll('', False) == '' and with_poll('0', True) == '0'        # off stays off
+
+
+def test_a_real_time_plant_spun_again_without_lead_keeps_stepping_on_its_slots(ros_env,
+                                                                                monkeypatch):
+    """The spin loop runs the plant's slots with a lead, then hands them back: spun again
+    without one, the plant's own timer steps it on the same slot grid (before, the timer
+    stayed cancelled and the plant never stepped again)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from segment_lift_ros import contract
+    from segment_lift_ros.nodes import _runtime
+    from segment_lift_ros.nodes.plant import PlantNode
+
+    def spin(options, seconds: float) -> list[int]:
+        monkeypatch.setitem(_runtime.REALTIME, 'options', options)
+        got.clear()
+        end = time.monotonic() + seconds
+        _runtime.spin_nodes([plant, probe], should_stop=lambda: time.monotonic() >= end,
+                            period=0.002)
+        return [contract.stamp_to_ns(m.header.stamp) for m in got]
+
+    rclpy.init()
+    got: list = []
+    try:
+        plant = PlantNode(namespace='/lift_hand_back_test', parameter_overrides=[
+            Parameter('mode', value='realtime'), Parameter('require_authority', value=False)])
+        probe = rclpy.create_node('hand_back_probe', namespace='/lift_hand_back_test')
+        probe.create_subscription(JointState, contract.PLANT_DISPLACEMENT, got.append,
+                                  contract.LOOP_QOS)
+        led = spin(_realtime.RealtimeOptions(lead_us=300), 0.6)
+        late_before = plant.timing.pacer.late_steps
+        own = spin(_realtime.RealtimeOptions(), 0.6)
+        late_after = plant.timing.pacer.late_steps
+        period = plant.timing.pacer.period_ns
+        probe.destroy_node()
+        plant.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert len(led) >= 40, len(led)                    # 0.6 s at 10 ms, discovery aside
+    assert len(own) >= 45, len(own)                    # the timer stepped it again
+    stamps = np.array(own, dtype=np.int64)
+    assert np.all(np.diff(stamps) > 0)
+    # one slot grid (a stamp is its slot plus the wall clock's offset, read anew each step)
+    steps = np.diff(stamps)
+    assert np.all(np.abs(steps - np.round(steps / period) * period) < 200_000), steps
+    # the re-armed timer's ticks fall on the slots: not every one late
+    assert late_after - late_before <= len(own) // 4, (late_before, late_after, len(own))

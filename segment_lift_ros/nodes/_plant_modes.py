@@ -143,6 +143,17 @@ class RealtimeMode:
     def run_deadline(self) -> None:
         self.tick()
 
+    def hand_back(self) -> None:
+        """The timer runs the slots again: re-armed at the next slot (waited for here, at most
+        one period) and that slot's step run at once, so no slot is skipped and the timer's
+        ticks fall on the slot grid again (a timer re-armed between two slots would run every
+        later step late by the same offset)."""
+        remaining_ns = self.pacer.next_slot_ns() - time.monotonic_ns()
+        if remaining_ns > 0:
+            time.sleep(remaining_ns * 1e-9)
+        self._timer.reset()
+        self.tick()
+
     @staticmethod
     def command_time() -> float:
         """The wall time (s, monotonic) a command is held from, for the command timeout."""

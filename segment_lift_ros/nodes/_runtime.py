@@ -192,6 +192,9 @@ class DeadlineStep(Protocol):
     def run_deadline(self) -> None:
         """The step that is due; afterwards :meth:`next_deadline_ns` is later than now."""
 
+    def hand_back(self) -> None:
+        """The spin loop stops running the steps: the node's own timer runs them again."""
+
 
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
                period: float = 0.05, bus=None, gc_pacer: _realtime.GcPacer | None = None,
@@ -211,8 +214,9 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
 
     With the real-time ``lead`` a node's ``spin_deadline`` (a :class:`DeadlineStep`, the
     real-time plant's slots) is run by this loop: it stops waiting ``lead`` µs before the
-    deadline, busy-waits to it and runs the step (the node's own timer is stopped, for
-    good), after the chain in flight; events that come during the busy wait are taken after
+    deadline, busy-waits to it and runs the step (the node's own timer is stopped
+    meanwhile and gets the steps back when the loop ends with the context still running),
+    after the chain in flight; events that come during the busy wait are taken after
     the step, and the executor is looked at at least once between two steps, so a step
     that runs late (or a lead longer than the period) never starves it.
     """
@@ -266,6 +270,9 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if rclpy.ok():          # the nodes may be spun again: their own timers take over
+            for step in deadlines:
+                step.hand_back()
         for node in nodes:
             executor.remove_node(node)
         executor.shutdown()
