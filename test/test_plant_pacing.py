@@ -71,6 +71,24 @@ def test_the_next_slot_is_the_first_one_not_integrated_and_a_tick_there_steps_on
     assert pacer.tick().steps == 2 and pacer.next_slot_ns() == t0 + 4 * T_NS
 
 
+def test_the_upcoming_slot_is_the_first_after_now_even_when_slots_were_missed():
+    """Where a re-armed timer must start (the plant's hand-back): the first slot after now,
+    not the first one not integrated, which lies in the past once ticks were missed."""
+    clock = FakeClock()
+    pacer = RealtimePacer(T_NS, clock)
+    pacer.start()
+    t0 = clock.t
+    clock.t = t0 + T_NS + 100_000
+    pacer.tick()                                      # slot 1 integrated
+    clock.t = t0 + 3 * T_NS + 3_000_000               # slots 2 and 3 went by without a tick
+    assert pacer.next_slot_ns() == t0 + 2 * T_NS       # in the past
+    assert pacer.upcoming_slot_ns() == t0 + 4 * T_NS   # the grid's next slot
+    clock.t = t0 + 4 * T_NS
+    assert pacer.upcoming_slot_ns() == t0 + 5 * T_NS   # exactly on a slot: the one after
+    tick = pacer.tick()
+    assert (tick.steps, tick.lateness_ns) == (3, 0) and pacer.missed_periods == 2
+
+
 def test_lockstep_pacer_steps_only_on_the_command_of_the_current_step_and_its_authority():
     pacer = LockstepPacer(0.01, paced=True, pace_lag=2)
     assert not pacer.may_start(True)                 # the pace observer has not spoken

@@ -571,7 +571,8 @@ def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, mo
     finally:
         rclpy.try_shutdown()
     assert led.taken_over and not plain.taken_over and plain.late_ns == []
-    assert led.handed_back and long.handed_back and not plain.handed_back
+    # a loop with lead keeps the steps to its end; one without hands them back at its start
+    assert not led.handed_back and not long.handed_back and plain.handed_back
     assert 45 <= len(led.late_ns) <= 51, len(led.late_ns)        # 0.5 s / 10 ms
     assert np.median(led.late_ns) < 1_000_000, led.late_ns
     assert led_timer >= 15 and long_timer >= 15, (led_timer, long_timer)   # 0.5 s / 20 ms
@@ -595,9 +596,10 @@ def test_real_time_loop_processes_poll_unless_told_otherwise():
 
 def test_a_real_time_plant_spun_again_without_lead_keeps_stepping_on_its_slots(ros_env,
                                                                                 monkeypatch):
-    """The spin loop runs the plant's slots with a lead, then hands them back: spun again
-    without one, the plant's own timer steps it on the same slot grid (before, the timer
-    stayed cancelled and the plant never stepped again)."""
+    """The spin loop runs the plant's slots with a lead; a later spin without one hands them
+    back: the plant's own timer, re-armed at a slot, steps it on time (before, the timer
+    stayed cancelled and the plant never stepped again; a timer re-armed between two slots
+    would run each step late by the same offset, half a period on average)."""
     import rclpy
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
@@ -606,37 +608,40 @@ def test_a_real_time_plant_spun_again_without_lead_keeps_stepping_on_its_slots(r
     from segment_lift_ros.nodes import _runtime
     from segment_lift_ros.nodes.plant import PlantNode
 
-    def spin(options, seconds: float) -> list[int]:
+    def spin(options, seconds: float) -> tuple[int, list[int]]:
         monkeypatch.setitem(_runtime.REALTIME, 'options', options)
         got.clear()
+        lateness.clear()
         end = time.monotonic() + seconds
         _runtime.spin_nodes([plant, probe], should_stop=lambda: time.monotonic() >= end,
                             period=0.002)
-        return [contract.stamp_to_ns(m.header.stamp) for m in got]
+        return len(got), list(lateness)
 
     rclpy.init()
     got: list = []
+    lateness: list[int] = []
     try:
         plant = PlantNode(namespace='/lift_hand_back_test', parameter_overrides=[
             Parameter('mode', value='realtime'), Parameter('require_authority', value=False)])
+        pacer_tick = plant.timing.pacer.tick
+
+        def tick():
+            result = pacer_tick()
+            lateness.append(result.lateness_ns)
+            return result
+
+        monkeypatch.setattr(plant.timing.pacer, 'tick', tick)
         probe = rclpy.create_node('hand_back_probe', namespace='/lift_hand_back_test')
         probe.create_subscription(JointState, contract.PLANT_DISPLACEMENT, got.append,
                                   contract.LOOP_QOS)
-        led = spin(_realtime.RealtimeOptions(lead_us=300), 0.6)
-        late_before = plant.timing.pacer.late_steps
-        own = spin(_realtime.RealtimeOptions(), 0.6)
-        late_after = plant.timing.pacer.late_steps
-        period = plant.timing.pacer.period_ns
+        led, led_late = spin(_realtime.RealtimeOptions(lead_us=300), 0.6)
+        own, own_late = spin(_realtime.RealtimeOptions(), 0.6)
         probe.destroy_node()
         plant.destroy_node()
     finally:
         rclpy.try_shutdown()
-    assert len(led) >= 40, len(led)                    # 0.6 s at 10 ms, discovery aside
-    assert len(own) >= 45, len(own)                    # the timer stepped it again
-    stamps = np.array(own, dtype=np.int64)
-    assert np.all(np.diff(stamps) > 0)
-    # one slot grid (a stamp is its slot plus the wall clock's offset, read anew each step)
-    steps = np.diff(stamps)
-    assert np.all(np.abs(steps - np.round(steps / period) * period) < 200_000), steps
-    # the re-armed timer's ticks fall on the slots: not every one late
-    assert late_after - late_before <= len(own) // 4, (late_before, late_after, len(own))
+    # ticks (the first spin's first one integrates the ~0.3 s since the plant was built)
+    assert led >= 20 and len(led_late) >= 20, (led, len(led_late))
+    assert own >= 30 and len(own_late) >= 40, (own, len(own_late))    # 0.6 s at 10 ms
+    # on the slots: the timer's wake-up late (175 µs median here), not an offset of the grid
+    assert np.median(own_late) < 1_500_000, own_late

@@ -334,6 +334,14 @@ class RealtimePacer:
         :meth:`tick` has a step to do."""
         return self._anchor(self.clock()) + (self.slot + 1) * self.period_ns
 
+    def upcoming_slot_ns(self) -> int:
+        """The time (ns, ``clock``) of the first slot after now, integrated or not: where a
+        timer that ran none of the slots since the last tick must be re-armed to tick on
+        the grid (:meth:`next_slot_ns` is in the past when slots were missed)."""
+        now = self.clock()
+        t0 = self._anchor(now)
+        return t0 + ((now - t0) // self.period_ns + 1) * self.period_ns
+
     def tick(self) -> Tick:
         now = self.clock()
         self._anchor(now)

@@ -22,6 +22,7 @@ from ._diagnostics import status_array
 # Lockstep start watchdog period (s, steady clock): checks the start condition and re-sends
 # the last step's messages when the loop has not answered in time.
 WATCHDOG_PERIOD = 0.05
+HAND_BACK_SPIN_NS = 300_000   # the last part of a hand-back's wait, busy (a sleep wakes late)
 
 
 class LockstepMode:
@@ -144,13 +145,21 @@ class RealtimeMode:
         self.tick()
 
     def hand_back(self) -> None:
-        """The timer runs the slots again: re-armed at the next slot (waited for here, at most
-        one period) and that slot's step run at once, so no slot is skipped and the timer's
-        ticks fall on the slot grid again (a timer re-armed between two slots would run every
-        later step late by the same offset)."""
-        remaining_ns = self.pacer.next_slot_ns() - time.monotonic_ns()
-        if remaining_ns > 0:
-            time.sleep(remaining_ns * 1e-9)
+        """The timer runs the slots again (after :meth:`take_over`; nothing otherwise):
+        re-armed at the next slot to come, waited for here (at most one period, the last
+        ``HAND_BACK_SPIN_NS`` busy, as the lead does) and that slot's step run at once, so
+        the slots since the last loop's tick are integrated (counted as missed periods) and
+        the timer's ticks fall on the slot grid again, behind it by the re-arm's own delay
+        (µs). A timer re-armed between two slots would run every later step late by the
+        same offset."""
+        if not self._timer.is_canceled():
+            return
+        due = self.pacer.upcoming_slot_ns()    # the slots missed meanwhile: one tick's steps
+        sleep_ns = due - time.monotonic_ns() - HAND_BACK_SPIN_NS
+        if sleep_ns > 0:
+            time.sleep(sleep_ns * 1e-9)
+        while time.monotonic_ns() < due:
+            pass
         self._timer.reset()
         self.tick()
 

@@ -193,7 +193,8 @@ class DeadlineStep(Protocol):
         """The step that is due; afterwards :meth:`next_deadline_ns` is later than now."""
 
     def hand_back(self) -> None:
-        """The spin loop stops running the steps: the node's own timer runs them again."""
+        """A spin loop without lead starts: the node's own timer runs the steps again if an
+        earlier loop took them over (nothing otherwise)."""
 
 
 def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: False,
@@ -214,11 +215,11 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
 
     With the real-time ``lead`` a node's ``spin_deadline`` (a :class:`DeadlineStep`, the
     real-time plant's slots) is run by this loop: it stops waiting ``lead`` µs before the
-    deadline, busy-waits to it and runs the step (the node's own timer is stopped
-    meanwhile and gets the steps back when the loop ends with the context still running),
-    after the chain in flight; events that come during the busy wait are taken after
-    the step, and the executor is looked at at least once between two steps, so a step
-    that runs late (or a lead longer than the period) never starves it.
+    deadline, busy-waits to it and runs the step (the node's own timer is stopped; a
+    later spin without lead hands the steps back to it), after the chain in flight; events
+    that come during the busy wait are taken after the step, and the executor is looked at
+    at least once between two steps, so a step that runs late (or a lead longer than the
+    period) never starves it.
     """
     options = REALTIME['options']
     if not options.timerslack_ns:
@@ -226,10 +227,14 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     if options.poll_us:
         period = min(period, options.poll_us * 1e-6)               # keep the CPU warm
     lead_ns = options.lead_us * 1000
-    deadlines = [step for step in (getattr(node, 'spin_deadline', None) for node in nodes)
-                 if step is not None] if lead_ns else []
-    for step in deadlines:
-        step.take_over()
+    steps = [step for step in (getattr(node, 'spin_deadline', None) for node in nodes)
+             if step is not None]
+    deadlines = steps if lead_ns else []
+    for step in steps:
+        if lead_ns:
+            step.take_over()
+        else:
+            step.hand_back()        # taken over by an earlier spin: the node's timer again
     looked = True                   # the executor was looked at since the last deadline step
     executor = make_executor()
     for node in nodes:
@@ -270,9 +275,6 @@ def spin_nodes(nodes: Sequence[Node], should_stop: Callable[[], bool] = lambda: 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if rclpy.ok():          # the nodes may be spun again: their own timers take over
-            for step in deadlines:
-                step.hand_back()
         for node in nodes:
             executor.remove_node(node)
         executor.shutdown()
