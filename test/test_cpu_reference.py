@@ -12,8 +12,8 @@ def test_the_reference_times_its_chunks_and_grows_with_the_work(monkeypatch):
     assert 0 < base['best_us'] <= base['median_us']
     monkeypatch.setattr(cpu_reference, 'CHUNK_ITERATIONS', 8 * cpu_reference.CHUNK_ITERATIONS)
     heavier = cpu_reference.measure(chunks=15)
-    # 8x the work: the best chunk takes several times longer (the VM's speed phases move
-    # it by up to about 1.7x, so the bound is loose), so the figure is the work's, not noise
+    # 8x the work: the best chunk takes several times longer (the VM's speed phases moved
+    # such a figure by up to 2.3x, so the bound is loose): the figure is the work's
     assert heavier['best_us'] > 3.0 * base['best_us'], (base, heavier)
 
 
@@ -25,15 +25,21 @@ def test_a_reference_of_no_chunks_is_refused():
         cpu_reference.main(['--chunks', '0'])
 
 
-def test_a_bracketed_part_carries_the_reference_before_and_after_it():
-    calls = []
+def test_a_bracketed_part_carries_the_reference_before_and_after_it(monkeypatch):
+    order = []
+    measure = cpu_reference.measure
+
+    def logged(chunks: int = cpu_reference.DEFAULT_CHUNKS) -> dict:
+        order.append('reference')
+        return measure(chunks)
 
     def part():
-        calls.append(cpu_reference.measure(chunks=1))    # the part runs between the two
+        order.append('part')
         return {'layout': 'x'}
 
+    monkeypatch.setattr(cpu_reference, 'measure', logged)
     entry = cpu_reference.bracket(part)
-    assert len(calls) == 1 and entry['layout'] == 'x'
+    assert order == ['reference', 'part', 'reference'] and entry['layout'] == 'x'
     assert set(entry['cpu_ref']) == {'before', 'after'}
     assert entry['cpu_ref']['before']['chunks'] == cpu_reference.DEFAULT_CHUNKS
     assert cpu_reference.bracket(lambda: [1, 2]) == [1, 2]        # not a dict: unchanged
@@ -58,5 +64,6 @@ def test_the_report_prints_the_reference_beside_each_row():
     lines = benchmark.format_report(results).splitlines()
     row = next(line for line in lines if line.startswith('  lockstep  separate'))
     assert row.rstrip().endswith('512/988'), row
-    assert any('6000 cycles/s' in line for line in lines)       # the ring skips the reference
+    assert any('6000 cycles/s' in line for line in lines)
+    assert any(line.startswith('  cpu ref') and '512/988' in line for line in lines)
     assert any('sim s per CPU s; cpu ref 512/988 µs' in line for line in lines)

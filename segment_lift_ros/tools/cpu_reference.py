@@ -68,7 +68,7 @@ def bracket(run):
 
 
 def describe(ref: dict | None) -> str:
-    """``'41/40'``: the median chunk µs before / after a measurement ('-' without one)."""
+    """``'512/988'``: the median chunk µs before / after a measurement ('-' without one)."""
     if not ref or 'before' not in ref or 'after' not in ref:
         return '-'
     return f'{ref["before"]["median_us"]:.0f}/{ref["after"]["median_us"]:.0f}'

@@ -218,6 +218,8 @@ def format_lines(reference: dict) -> list[str]:
         return lines + [f'  FAILED: {str(reference["error"]).splitlines()[0]}']
     for key, entry in reference.items():
         if key == 'cpu_ref':                  # tools.cpu_reference, beside a benchmark
+            from .cpu_reference import describe
+            lines.append(f'  cpu ref        {describe(entry)} µs before/after the rings')
             continue
         if not isinstance(entry, dict) or 'error' in entry:
             error = entry.get('error') if isinstance(entry, dict) else entry
