@@ -60,6 +60,10 @@ def test_the_report_prints_the_reference_beside_each_row():
         'lockstep': {'separate': {'layout': 'separate processes', 'rt': 'off',
                                   'sim_per_wall': 2.5, 'wall_s': 12.8, 'steps_per_s': 250,
                                   'sim_s': 32.0, 'period_s': 0.01, 'cpu_ref': ref}},
+        'rates': [{'rate_hz': 100.0, 'period_s': 0.01, 'cpu_ref': ref,
+                   'loop_timing': {'latency': {'p50_ms': 1.3, 'p99_ms': 1.8, 'max_ms': 2.0},
+                                   'measurements': 1000, 'missing_commands': 0,
+                                   'missed_periods': 0, 'late_steps': 0}}],
     }
     lines = benchmark.format_report(results).splitlines()
     row = next(line for line in lines if line.startswith('  lockstep  separate'))
@@ -67,3 +71,5 @@ def test_the_report_prints_the_reference_beside_each_row():
     assert any('6000 cycles/s' in line for line in lines)
     assert any(line.startswith('  cpu ref') and '512/988' in line for line in lines)
     assert any('sim s per CPU s; cpu ref 512/988 µs' in line for line in lines)
+    assert any(line.strip().startswith('100 Hz') and line.endswith('cpu ref 512/988 µs')
+               for line in lines)

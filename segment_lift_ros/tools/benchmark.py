@@ -634,8 +634,9 @@ def measure_rates(scenario_name: str, rates: list[float], duration: float,
     """The composed loop holding at each rate (Hz): timing at the plant per rate."""
     out = []
     for rate in rates:
-        entry = measure_realtime(scenario_name, duration, goal=None, single_process=True,
-                                 record=True, rt=rt, period=1.0 / rate)
+        entry = cpu_reference.bracket(
+            lambda: measure_realtime(scenario_name, duration, goal=None, single_process=True,
+                                     record=True, rt=rt, period=1.0 / rate))
         entry['rate_hz'] = rate
         out.append(entry)
     return out
@@ -1044,7 +1045,8 @@ def format_report(results: dict) -> str:
             lines.append(head + f'median {_num(t.get("p50_ms"))} ms  p99 '
                          f'{_num(t.get("p99_ms"))} ms  max {_num(t.get("max_ms"), 1)} ms  '
                          f'missing {timing.get("missing_commands")}  missed '
-                         f'{timing.get("missed_periods")}  late {timing.get("late_steps")}')
+                         f'{timing.get("missed_periods")}  late {timing.get("late_steps")}  '
+                         f'cpu ref {cpu_reference.describe(e.get("cpu_ref"))} µs')
         best = highest_sustained_rate(rates)
         lines.append(f'  highest rate with p99 below a quarter period (missing commands < 1 %), '
                      f'every lower rate too: {best:.0f} Hz' if best
