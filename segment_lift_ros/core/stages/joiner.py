@@ -65,10 +65,14 @@ class StampJoiner:
             return                                  # overtaken by a later step meanwhile
         output = self.compute(stamp, slot)
         self._done[stamp] = output
-        for old in [s for s in self._done if s < stamp][:-self.depth or None]:
-            del self._done[old]
-        for old in [s for s in self._pending if s < stamp]:
-            del self._pending[old]
+        # The cache holds this stamp and the ``depth`` before it. Stamps enter it in rising
+        # order (the gate accepts no stamp behind the last one), so the oldest is first.
+        done = self._done
+        while len(done) > self.depth + 1:
+            del done[next(iter(done))]
+        if self._pending:
+            for old in [s for s in self._pending if s < stamp]:
+                del self._pending[old]
         if output is not None:
             self.publish(output)
 
