@@ -108,8 +108,12 @@ def test_every_malformed_command_is_refused_reported_and_moves_nothing(ros_env, 
     from segment_lift_ros.tools.launcher import RunConfig, Suite
     from segment_lift_ros.tools.scenario import load_scenario
 
+    # Unpaced, the composed loop runs the 600 s hold in 20-30 s of wall time on a fast
+    # machine; a test process slowed by its 2,000-4,000 messages a second (a clean-clone run
+    # once took 25 s for four refusals) then saw the plant end mid-test. So the plant never
+    # ends here: the test stops it.
     suite = Suite(RunConfig(scenario=load_scenario('hold'), single_process=True, record=False,
-                            overrides={'plant': {'start_paused': False}}))
+                            overrides={'plant': {'start_paused': False, 'end_time': 1e6}}))
     node = rclpy.create_node('bad_orchestrator', namespace='/lift')
     statuses, positions, references = [], [], []
     node.create_subscription(DiagnosticArray, contract.STATUS,
