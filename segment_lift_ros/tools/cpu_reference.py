@@ -6,7 +6,10 @@ step and, a minute later, at 95 µs (its CPU time moved alike, so it was not wai
 virtual CPU itself ran slower), and such phases come and go within one benchmark. The rclpy
 ring (``ring_reference``) is measured once at the start, so it cannot say which of two
 figures of the same run was taken on the slower machine; this reference, taken just before
-and just after each measurement, can.
+and just after each measurement, shows the machine each figure started and ended on. The
+phases change within seconds and on both CPUs alike, so a pair that differs says the part
+straddled a change, and a pair that agrees does not prove the speed throughout (measured:
+docs/design.md §8).
 
 The work: ``CHUNK_ITERATIONS`` rounds of float arithmetic, attribute reads and writes, a
 list index and a dict lookup (the kind of bookkeeping a control step does in Python), timed
