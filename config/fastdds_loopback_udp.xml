@@ -36,6 +36,14 @@
     <participant profile_name="segment_lift_loopback_udp" is_default_profile="true">
       <rtps>
         <builtin>
+          <!-- a participant that missed another's announcements hears it at that one's next
+               periodic announcement: with Fast DDS's 3 s, 2 of 16 composed lockstep starts
+               waited 3.19 s (every other start 0.1-0.9 s); with 1 s, 2 of 16 starts
+               waited 1.12-1.15 s (2026-12-25). The cost: 32 small datagrams a second per
+               participant on the loopback. -->
+          <discovery_config>
+            <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+          </discovery_config>
           <metatrafficUnicastLocatorList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </metatrafficUnicastLocatorList>
