@@ -36,12 +36,22 @@
     <participant profile_name="segment_lift_loopback_udp" is_default_profile="true">
       <rtps>
         <builtin>
-          <!-- a participant that missed another's announcements hears it at that one's next
-               periodic announcement: with Fast DDS's 3 s, 2 of 16 composed lockstep starts
-               waited 3.19 s (every other start 0.1-0.9 s); with 1 s, 2 of 16 starts
-               waited 1.12-1.15 s (2026-12-25). The cost: 32 small datagrams a second per
-               participant on the loopback. -->
+          <!-- A participant hears one that was there before it at that one's next announcement
+               (its first ones were sent before the newcomer listened): every 3 s after Fast
+               DDS's 5 initial ones at 100 ms by default. Measured 2026-12-25 (plant's first
+               step after every node was visible, lockstep): by default 2 of 16 composed starts
+               took 3.19 s, the separate ones 3.0-3.1 s in a bench; announcing every 1 s, 2 of
+               16 composed starts took 1.12-1.15 s and 4 of 5 separate ones 1.05-1.14 s; with
+               30 initial announcements too (3 s of them, while the launcher starts the
+               processes one after another) 5 of 5 separate starts took 0.17-0.31 s, and 4 of
+               8 composed ones still 1.04-1.18 s (the launcher's own participant, up long
+               before, is heard at its next announcement). The cost: 32 small datagrams per
+               announcement on the loopback. -->
           <discovery_config>
+            <initialAnnouncements>
+              <count>30</count>
+              <period><nanosec>100000000</nanosec></period>
+            </initialAnnouncements>
             <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
           </discovery_config>
           <metatrafficUnicastLocatorList>
