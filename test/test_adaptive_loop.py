@@ -2,10 +2,14 @@
 loaded lift still meets the paper's requirement (issue: identification)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from segment_lift_ros.core.smc import NominalModel, adapt_velocity_gain
+
+HOLD_EXTRA = 20.0      # s: the loop test's scenario ends this much later (a longer last hold)
 
 
 def test_gain_adaptation_keeps_the_nominal_poles_and_takes_the_identified_gain():
@@ -26,9 +30,18 @@ def test_adaptive_controllers_switch_to_identified_models_and_meet_the_bounds(ro
     from segment_lift_ros.tools.launcher import RunConfig, run
     from segment_lift_ros.tools.scenario import load_scenario
 
+    # The identifier is not in the lockstep loop: beside a fast loop it lags it by seconds
+    # of sim time: its first model reached the bag at 33-36 s, after the excitation (1-20 s), so the
+    # controllers' guard accepted one only at 39-46 s; in 2 of 7 clean-clone runs one side
+    # had none by the scenario's end at 46 s. The hold after the move lasts 20 s more.
+    scenario = load_scenario('adaptive_loaded')
+    scenario = dataclasses.replace(
+        scenario, duration=scenario.duration + HOLD_EXTRA,
+        script=[dict(step, at=step['at'] + HOLD_EXTRA) if step['action'] == 'end' else step
+                for step in scenario.script])
     bag = tmp_path / 'adaptive'
-    suite, orchestrator = run(RunConfig(scenario=load_scenario('adaptive_loaded'),
-                                        single_process=True, bag_dir=bag, seed=2))
+    suite, orchestrator = run(RunConfig(scenario=scenario, single_process=True, bag_dir=bag,
+                                        seed=2))
     assert not orchestrator.refusals
     switched, models = {'left': [], 'right': []}, {'left': 0, 'right': 0}
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
