@@ -542,6 +542,14 @@ class _Slots:
         self.handed_back = True
 
 
+def _spin_for(monkeypatch, nodes, options, seconds: float, **kwargs) -> None:
+    """``_runtime.spin_nodes(nodes)`` for ``seconds`` under the real-time ``options``."""
+    from segment_lift_ros.nodes import _runtime
+    monkeypatch.setitem(_runtime.REALTIME, 'options', options)
+    end = time.monotonic() + seconds
+    _runtime.spin_nodes(nodes, should_stop=lambda: time.monotonic() >= end, **kwargs)
+
+
 def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, monkeypatch):
     """lead=300: the loop (no poll: it would otherwise wait 50 ms a round) wakes before each
     10 ms deadline and runs the node's step near it, and the node's timers still run; a lead
@@ -549,14 +557,10 @@ def test_with_a_lead_the_spin_loop_runs_a_nodes_step_at_its_deadline(ros_env, mo
     node's own business (never run by the loop)."""
     import rclpy
 
-    from segment_lift_ros.nodes import _runtime
-
     def run(options) -> tuple[_Slots, int]:
-        monkeypatch.setitem(_runtime.REALTIME, 'options', options)
         node.spin_deadline = slots = _Slots()
         fired[0] = 0
-        end = time.monotonic() + 0.5
-        _runtime.spin_nodes([node], should_stop=lambda: time.monotonic() >= end)
+        _spin_for(monkeypatch, [node], options, 0.5)
         return slots, fired[0]
 
     rclpy.init()
@@ -599,22 +603,18 @@ def test_a_real_time_plant_spun_again_without_lead_keeps_stepping_on_its_slots(r
     """The spin loop runs the plant's slots with a lead; a later spin without one hands them
     back: the plant's own timer, re-armed at a slot, steps it on time (before, the timer
     stayed cancelled and the plant never stepped again; a timer re-armed between two slots
-    would run each step late by the same offset, half a period on average)."""
+    runs each step late by the same offset: 2.5-3 ms in the runs that caught it)."""
     import rclpy
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
     from segment_lift_ros import contract
-    from segment_lift_ros.nodes import _runtime
     from segment_lift_ros.nodes.plant import PlantNode
 
     def spin(options, seconds: float) -> tuple[int, list[int]]:
-        monkeypatch.setitem(_runtime.REALTIME, 'options', options)
         got.clear()
         lateness.clear()
-        end = time.monotonic() + seconds
-        _runtime.spin_nodes([plant, probe], should_stop=lambda: time.monotonic() >= end,
-                            period=0.002)
+        _spin_for(monkeypatch, [plant, probe], options, seconds, period=0.002)
         return len(got), list(lateness)
 
     rclpy.init()
