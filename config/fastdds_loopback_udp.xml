@@ -45,8 +45,10 @@
                30 initial announcements too (3 s of them, while the launcher starts the
                processes one after another) 5 of 5 separate starts took 0.17-0.31 s, and 4 of
                8 composed ones still 1.04-1.18 s (the launcher's own participant, up long
-               before, is heard at its next announcement). The cost: 32 small datagrams per
-               announcement on the loopback. -->
+               before, is heard at its next announcement); chosen on short_lift, checked on
+               bench_loaded: separate 0.18-0.35 s (5 of 5), composed 0.16-0.30 s (3 of 5) and
+               1.13-1.16 s (2 of 5). The cost, not measured: a small
+               datagram to each of the 32 initial-peer ports per announcement. -->
           <discovery_config>
             <initialAnnouncements>
               <count>30</count>
