@@ -18,7 +18,8 @@ constructor, so a mistyped value still raises there.
 
 Values must already be of the field's type: ``int`` seconds and nanoseconds, ``str`` names,
 sequences of numbers for float64 sequences (``array.array('d', ...)`` converts them, as the
-setter does; a non-number raises TypeError).
+setter does; a non-number raises TypeError; an ``array.array('d')`` is kept as it is, as the
+setter keeps it).
 """
 from __future__ import annotations
 
@@ -51,6 +52,8 @@ def _doubles(values: Sequence[float] | None, optional: bool = True) -> array.arr
         if not optional:
             raise TypeError('a required float64 sequence is None')
         return array.array('d')
+    if type(values) is array.array and values.typecode == 'd':
+        return values                   # kept as it is, as the generated setter keeps it
     tolist = getattr(values, 'tolist', None)          # a numpy array: its floats at once
     return array.array('d', tolist() if tolist is not None else values)
 

@@ -127,8 +127,13 @@ def configure_live(configure: Callable[[dict], None], values: dict) -> SetParame
 def bounded_subscription(node: Node, msg_type, topic: str, callback: Callable, qos,
                          max_bytes: int, problems: 'ProblemLog'):
     """A subscription that refuses a message larger than ``max_bytes`` (serialized) before
-    deserializing it, and one that does not deserialize, counting both in ``problems``."""
+    deserializing it, and one that does not deserialize, counting both in ``problems``.
+    A loop message type is read by ``fast_decode`` (the deserializer decides what that does
+    not read)."""
     from rclpy.serialization import deserialize_message
+
+    from .. import fast_decode
+    fast = fast_decode.decoder_for(msg_type)
 
     def on_raw(data: bytes) -> None:
         if len(data) > max_bytes:
@@ -136,7 +141,9 @@ def bounded_subscription(node: Node, msg_type, topic: str, callback: Callable, q
                             f'(at most {max_bytes})')
             return
         try:
-            msg = deserialize_message(data, msg_type)
+            msg = fast(data) if fast is not None else None
+            if msg is None:
+                msg = deserialize_message(data, msg_type)
         except Exception as err:  # noqa: BLE001 - a node never crashes on a message
             problems.report('undecodable', f'{topic}: undecodable message: {err}')
             return
