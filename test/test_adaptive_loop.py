@@ -2,14 +2,10 @@
 loaded lift still meets the paper's requirement (issue: identification)."""
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from segment_lift_ros.core.smc import NominalModel, adapt_velocity_gain
-
-HOLD_EXTRA = 20.0      # s: the loop test's scenario ends this much later (a longer last hold)
 
 
 def test_gain_adaptation_keeps_the_nominal_poles_and_takes_the_identified_gain():
@@ -28,35 +24,35 @@ def test_adaptive_controllers_switch_to_identified_models_and_meet_the_bounds(ro
 
     from segment_lift_ros.tools.analyze import analyze_bags
     from segment_lift_ros.tools.launcher import RunConfig, run
-    from segment_lift_ros.tools.scenario import load_scenario
+    from segment_lift_ros.tools.scenario import load_scenario, node_params
 
-    # The identifier is not in the lockstep loop: beside a fast loop it lags it by seconds
-    # of sim time: its first model reached the bag at 33-36 s, after the excitation (1-20 s), so the
-    # controllers' guard accepted one only at 39-46 s; in 2 of 7 clean-clone runs one side
-    # had none by the scenario's end at 46 s. The hold after the move lasts 20 s more.
-    scenario = load_scenario('adaptive_loaded')
-    scenario = dataclasses.replace(
-        scenario, duration=scenario.duration + HOLD_EXTRA,
-        script=[dict(step, at=step['at'] + HOLD_EXTRA) if step['action'] == 'end' else step
-                for step in scenario.script])
+    # The plant paces itself on the identifier too (identification/progress): without it a
+    # fast lockstep loop left the identifier seconds of sim time behind (its first model at
+    # 31-36 s, the controllers switching at 35-46 s or, in 2 of 7 runs, never by the end at 46
+    # s); paced, the first model comes 5-6 s into the move (26.2-27.2 s, 4 runs).
     bag = tmp_path / 'adaptive'
-    suite, orchestrator = run(RunConfig(scenario=scenario, single_process=True, bag_dir=bag,
-                                        seed=2))
+    suite, orchestrator = run(RunConfig(scenario=load_scenario('adaptive_loaded'),
+                                        single_process=True, bag_dir=bag, seed=2))
+    plant = node_params(suite.params, 'plant')
+    assert plant['extra_pace_topics'] == ['identification/progress']
     assert not orchestrator.refusals
     switched, models = {'left': [], 'right': []}, {'left': 0, 'right': 0}
+    switched_at: dict[str, float] = {}          # sim time (s) of each side's first switch
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for connection, _, raw in reader.messages():
+        for connection, log_time, raw in reader.messages():
             if connection.topic == '/rosout':
                 log = reader.deserialize(raw, connection.msgtype)
                 for side in switched:
                     if log.name == f'lift.smc_{side}' and 'switched to identified' in log.msg:
                         switched[side].append(float(log.msg.split('velocity gain ')[1].split()[0]))
+                        switched_at.setdefault(side, log_time * 1e-9)
             for side in models:
                 if connection.topic == f'/lift/{side}/model':
                     models[side] += 1
     for side in ('left', 'right'):
         assert models[side] > 0, f'the identifier never published a {side} model'
         assert switched[side], f'smc_{side} never switched to an identified model'
+        assert switched_at[side] < 30.0, f'smc_{side} switched only at {switched_at[side]} s'
         # identified K_v (effective current) within 30 % of the physical one: Q/A/(1-dz)
         assert switched[side][-1] == pytest.approx(8.8, rel=0.3)
     motion = analyze_bags([str(bag)])[0]['motions'][-1]

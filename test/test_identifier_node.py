@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from segment_lift_ros import contract  # noqa: E402
+from segment_lift_ros import contract, names  # noqa: E402
 from segment_lift_ros.nodes import _runtime  # noqa: E402
 from segment_lift_ros.nodes.identifier import IdentifierNode  # noqa: E402
 
@@ -172,3 +172,24 @@ def test_dead_zone_is_removed_so_b1_is_per_effective_ampere(suite):
     model = contract.read_model(suite['models']['left'][-1])
     # Identified on the raw ±10 mA command, b1 would come out 0.6x (6 of 10 mA act).
     assert model[3] == pytest.approx(B_LEFT, rel=0.05)
+
+
+def test_progress_announces_ready_then_echoes_each_well_formed_measurement(suite):
+    """``identification/progress``: what a lockstep plant paces on (latched 'ready' first, then
+    the stamp of every measurement taken in; a malformed one is not echoed)."""
+    from std_msgs.msg import Header
+    progress: list = []
+    suite['probe'].create_subscription(Header, names.IDENTIFIER_PROGRESS, progress.append,
+                                       contract.LATCHED_QOS)
+    assert suite['spin_until'](lambda: len(progress) == 1)      # the latched first message
+    assert progress[0].frame_id == names.PROGRESS_READY
+    assert contract.stamp_to_ns(progress[0].stamp) == 0
+    bad = contract.make_joint_state(DT_NS, position=[0.1, 0.2])
+    bad.name = ['left_cylinder', 'middle_cylinder']
+    suite['pubs']['y'].publish(bad)
+    u, y = plant_data(5, seed=5)
+    feed(suite, u, y, start=3)
+    assert suite['spin_until'](lambda: len(progress) == 6)
+    assert [contract.stamp_to_ns(m.stamp) for m in progress[1:]] == [
+        k * DT_NS for k in range(3, 8)]
+    assert suite['node'].counts['invalid_messages'] == 1

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from segment_lift_ros.core.hydraulics import DualCylinderPlant
-from segment_lift_ros.core.lockstep import LockstepPacer, RealtimePacer
+from segment_lift_ros.core.lockstep import LockstepPacer, RealtimePacer, pace_topics
 
 T_NS = 10_000_000      # 10 ms
 
@@ -111,6 +111,31 @@ def test_lockstep_pacer_steps_only_on_the_command_of_the_current_step_and_its_au
     assert released == [True, False] and pacer.held   # step 3 waits: the observer is at 0
     assert not pacer.resend_due(1e9)                 # a held step is never resent
     assert pacer.acknowledge(T_NS) and not pacer.held
+
+
+def test_lockstep_pacer_waits_for_the_slowest_of_its_pace_observers():
+    assert pace_topics({'pace_topic': 'recorder/progress',
+                        'extra_pace_topics': ['', 'identification/progress',
+                                              'recorder/progress']}) == [
+        'recorder/progress', 'identification/progress']
+    assert pace_topics({'pace_topic': '', 'extra_pace_topics': ['']}) == []
+    pacer = LockstepPacer(0.01, observers=2, pace_lag=1)
+    assert pacer.paced and pacer.acknowledged == -1
+    assert not pacer.acknowledge(0, 0) and not pacer.may_start(True)   # the second is silent
+    assert not pacer.acknowledge(0, 1) and pacer.may_start(True)
+    lift = np.array([0.02, 0.02])
+    released = []
+    for k in (0, 1):
+        pacer.command(k * T_NS, lift)
+        assert pacer.advance(lambda stamp: True) is not None
+        released.append(pacer.stepped())
+    assert released == [True, False] and pacer.held    # step 2 waits for step 1's echo
+    assert not pacer.acknowledge(5 * T_NS, 0)          # one observer far ahead: not enough
+    assert pacer.held and pacer.acknowledged == 0
+    assert pacer.acknowledge(T_NS, 1) and not pacer.held
+    assert pacer.acknowledged == T_NS                  # the slowest one counts
+    assert not LockstepPacer(0.01, observers=0).paced
+    assert LockstepPacer(0.01, paced=True).paced       # one observer, as before
 
 
 def test_lockstep_pacer_stops_at_end_time_and_resends_a_late_step():
@@ -225,3 +250,39 @@ def test_realtime_plant_on_its_own_timer_keeps_the_grid_through_a_stall_and_coun
     skipped = int(np.sum(np.round(slots) - 1))
     assert skipped >= 2                                # the stall: at least 3 slots in one tick
     assert skipped == missed[-1] - missed[0]           # what the plant counted meanwhile
+
+
+@pytest.mark.ros
+def test_lockstep_plant_subscribes_every_pace_observer_and_a_restarted_one_joins_at_the_present(
+        ros_env):
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Header
+
+    from segment_lift_ros import fast_messages, names
+    from segment_lift_ros.nodes.plant import PlantNode
+    rclpy.init()
+    try:
+        node = PlantNode(namespace='/lift_plant_observers_test', parameter_overrides=[
+            Parameter('pace_topic', value=names.RECORDER_PROGRESS), Parameter('pace_lag', value=1),
+            Parameter('extra_pace_topics', value=[names.IDENTIFIER_PROGRESS])])
+        try:
+            topics = {s.topic_name for s in node.subscriptions}
+            assert {'/lift_plant_observers_test/recorder/progress',
+                    '/lift_plant_observers_test/identification/progress'} <= topics
+            timing, pacer = node.timing, node.timing.pacer
+            assert pacer.paced and len(pacer._acks) == 2
+            for observer in (0, 1):
+                timing._on_progress(observer, Header(frame_id=names.PROGRESS_READY))
+            assert pacer.acknowledged == 0 and pacer.may_start(True)
+            sent: list = []
+            node.publish_step = sent.append
+            pacer.step_index, pacer.held = 50, True        # step 50 waits for step 49's echo
+            timing._on_progress(0, fast_messages.header(49 * T_NS))
+            assert pacer.held and sent == []                # the identifier is still at 0
+            timing._on_progress(1, Header(frame_id=names.PROGRESS_READY))  # it restarted
+            assert not pacer.held and sent == [50 * T_NS]
+            assert pacer.acknowledged == 49 * T_NS
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

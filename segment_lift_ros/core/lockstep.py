@@ -3,11 +3,11 @@ simulated machine it steps.
 
 :class:`LockstepPacer` is the plant's side of docs/contract.md §6.1: step 0 waits for its
 start conditions; step k (stamp t_k = k·T, integer ns) is integrated to k+1 only on the
-valve command stamped t_k and once its motion authority is known; a pace observer may lag
-``pace_lag`` steps; a script runner (the orchestrator) grants a lease L and step k goes out
-only while t_(k-1) < L, so the plant holds after the step its next action is due after; a
-measurement whose command is ``resend_timeout`` late is resent; with ``end_time`` > 0
-stepping stops there.
+valve command stamped t_k and once its motion authority is known; each pace observer (the
+recorder, the identifier) may lag ``pace_lag`` steps; a script runner (the orchestrator)
+grants a lease L and step k goes out only while t_(k-1) < L, so the plant holds after the
+step its next action is due after; a measurement whose command is ``resend_timeout`` late is
+resent; with ``end_time`` > 0 stepping stops there.
 
 :class:`RealtimePacer` is the plant's clock in real time (§6.2): slot k lies at
 t_0 + k·T on the steady clock of the plant's timer (t_0 the timer's start). A tick at time t
@@ -32,8 +32,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..names import (ORCHESTRATOR_PROGRESS, PLANT_DISPLACEMENT, RECORDER_PROGRESS, REFERENCE,
-                     SRV_PLANT_START)
+from ..names import (IDENTIFIER_PROGRESS, ORCHESTRATOR_PROGRESS, PLANT_DISPLACEMENT,
+                     RECORDER_PROGRESS, REFERENCE, SRV_PLANT_START)
 from ..parameters import Param
 from .hydraulics import Disturbances, DualCylinderPlant, PlantParams, PlantState, parameter_rows
 from .sensor import DisplacementSensor, SensorParams
@@ -50,7 +50,10 @@ PACING_PARAMETERS = (
     Param('pace_topic', '', 'lockstep: std_msgs/Header stamps of an observer (e.g. '
           f'{RECORDER_PROGRESS}); step k waits for its acknowledgement of step '
           "k - pace_lag, step 0 for its first message ('' = off)", read_only=True),
-    Param('pace_lag', 20, 'lockstep: steps the pace_topic observer may lag', '-', 1, 10000),
+    Param('extra_pace_topics', [''], 'lockstep: more pace observers (e.g. '
+          f'{IDENTIFIER_PROGRESS}), each waited for as pace_topic is; step k waits for the '
+          "slowest ('' entries are ignored)", read_only=True),
+    Param('pace_lag', 20, 'lockstep: steps a pace observer may lag', '-', 1, 10000),
     Param('script_pace_topic', '', 'lockstep: std_msgs/Header lease of a script runner (e.g. '
           f'{ORCHESTRATOR_PROGRESS}): stamp = the sim time of its next action; step k goes out '
           'only while t_(k-1) < stamp (the plant holds after the step the action is due '
@@ -81,6 +84,13 @@ LATE_FRACTION = 0.25
 
 
 MODES = ('lockstep', 'realtime')
+
+
+def pace_topics(values: dict) -> list[str]:
+    """The pace observers' topics of the plant's parameter ``values``: ``pace_topic`` and
+    then ``extra_pace_topics`` (empty names dropped, each topic once)."""
+    topics = [values.get('pace_topic', '')] + list(values.get('extra_pace_topics', None) or [])
+    return list(dict.fromkeys(t for t in topics if t))
 
 
 def plant_mode(values: dict) -> str:
@@ -165,16 +175,18 @@ class LockstepPacer:
 
     def __init__(self, period: float, *, start_paused: bool = False, paced: bool = False,
                  pace_lag: int = 20, script_paced: bool = False, resend_timeout: float = 0.3,
-                 end_time: float = 0.0) -> None:
+                 end_time: float = 0.0, observers: int | None = None) -> None:
         self.period, self.period_ns = period, int(round(period * 1e9))    # s, ns
-        self.paced, self.pace_lag = paced, pace_lag
+        # pace observers: ``observers`` of them, else one when ``paced``
+        count = int(paced) if observers is None else int(observers)
+        self.paced, self.pace_lag = count > 0, pace_lag
+        self._acks = [-1] * count         # newest stamp (ns) of each observer; -1 = none yet
         self.script_paced = script_paced
         self.lease = -1                   # newest script runner lease (ns); -1 = none yet
         self.resend_timeout, self.end_time = resend_timeout, end_time
         self.step_index = 0
         self.started = self.finished = self.held = False
         self.released = not start_paused
-        self.acknowledged = -1            # newest observer stamp (ns); -1 = none yet
         self.last_send = 0.0              # wall time (s) the step's measurement went out
         self._pending: tuple[int, np.ndarray] | None = None
 
@@ -188,13 +200,18 @@ class LockstepPacer:
     def from_values(cls, values: dict) -> 'LockstepPacer':
         """From the plant's parameter values (:data:`PACING_PARAMETERS`)."""
         return cls(values['period'], start_paused=values['start_paused'],
-                   paced=bool(values['pace_topic']), pace_lag=values['pace_lag'],
+                   observers=len(pace_topics(values)), pace_lag=values['pace_lag'],
                    script_paced=bool(values['script_pace_topic']),
                    resend_timeout=values['resend_timeout'], end_time=values['end_time'])
 
     @property
     def stamp_ns(self) -> int:
         return self.step_index * self.period_ns
+
+    @property
+    def acknowledged(self) -> int:
+        """The slowest pace observer's newest stamp (ns); -1 while one has sent none."""
+        return min(self._acks) if self._acks else -1
 
     @staticmethod
     def matched(measurement_subscribers: int, truth_subscribers: int, command_publishers: int,
@@ -260,9 +277,10 @@ class LockstepPacer:
         self.held = self._paced_out()
         return not self.held
 
-    def acknowledge(self, stamp_ns: int) -> bool:
-        """A pace observer stamp; True if it releases a held step (publish it now)."""
-        self.acknowledged = max(self.acknowledged, stamp_ns)
+    def acknowledge(self, stamp_ns: int, observer: int = 0) -> bool:
+        """A stamp of pace observer ``observer`` (0, 1, ...: the order of
+        :func:`pace_topics`); True if it releases a held step (publish it now)."""
+        self._acks[observer] = max(self._acks[observer], stamp_ns)
         return self._release()
 
     def grant(self, lease_ns: int) -> bool:

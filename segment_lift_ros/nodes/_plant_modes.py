@@ -9,6 +9,7 @@ reference subscriptions and live parameters.
 from __future__ import annotations
 
 import time
+from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -16,7 +17,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from .. import contract, fast_messages, names
-from ..core.lockstep import LockstepPacer, RealtimePacer
+from ..core.lockstep import LockstepPacer, RealtimePacer, pace_topics
 from ._diagnostics import status_array
 
 # Lockstep start watchdog period (s, steady clock): checks the start condition and re-sends
@@ -28,7 +29,8 @@ HAND_BACK_SPIN_NS = 300_000   # the last part of a hand-back's wait, busy (a sle
 class LockstepMode:
     """Lockstep: the plant owns ``/clock`` and steps on the valve command of each step.
 
-    Wiring: ``/clock`` publisher, the optional pace observer (``pace_topic``, latched) and
+    Wiring: ``/clock`` publisher, the optional pace observers (``pace_topic`` and
+    ``extra_pace_topics``, latched) and
     script runner lease (``script_pace_topic``, latched), the ``plant/start`` service and a
     steady-clock watchdog that starts the run once the loop is matched and re-sends a step
     the loop has not answered.
@@ -43,8 +45,8 @@ class LockstepMode:
         self.start_subscribers = values['start_subscribers']
         self.pub_clock = node.create_publisher(ClockMsg, contract.CLOCK, contract.CLOCK_QOS)
         self._clock_sent = -1              # stamp (ns) whose /clock went out ahead of its step
-        if values['pace_topic']:
-            node.create_subscription(Header, values['pace_topic'], self._on_progress,
+        for observer, topic in enumerate(pace_topics(values)):
+            node.create_subscription(Header, topic, partial(self._on_progress, observer),
                                      contract.LATCHED_QOS)
         if values['script_pace_topic']:
             node.create_subscription(Header, values['script_pace_topic'], self._on_lease,
@@ -105,8 +107,11 @@ class LockstepMode:
               and time.monotonic() - self.pacer.last_send > self.pacer.resend_timeout):
             self._publish_held_clock()       # /clock is best effort for a use_sim_time node
 
-    def _on_progress(self, msg: Header) -> None:
-        if self.pacer.acknowledge(contract.stamp_to_ns(msg.stamp)):
+    def _on_progress(self, observer: int, msg: Header) -> None:
+        stamp = contract.stamp_to_ns(msg.stamp)
+        if msg.frame_id == names.PROGRESS_READY and self.pacer.started:
+            stamp = self.pacer.stamp_ns     # a restarted observer joins at the present step
+        if self.pacer.acknowledge(stamp, observer):
             self.node.publish_step(self.pacer.stamp_ns)
 
     def _on_lease(self, msg: Header) -> None:

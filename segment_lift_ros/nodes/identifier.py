@@ -6,6 +6,8 @@ the measurement it answers) and ``reference`` (the instrument of method ``motion
 pairs them by stamp and steps one estimator per side. Every ``publish_period`` of measurement
 time each side is validated and, only if it passes, ``<side>/model`` = [a1, a2, a3, b1, d] is
 published latched, so a controller that starts late still gets the last good model.
+``identification/progress`` (``progress_topic``) echoes each measurement's stamp, so a
+lockstep plant can wait for the identifier as it waits for the recorder.
 ``identification/status`` reports per side the estimator's figures, valid flag and reason.
 Estimator settings are fixed at start; dead zones, flow gains and publishing rules apply live.
 """
@@ -15,13 +17,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import JointTrajectory
 
-from segment_lift_ros import contract
+from segment_lift_ros import contract, fast_messages, names
 from segment_lift_ros.core.stages.identifier import (ESTIMATOR_PARAMETERS, LIVE_KEYS, MOTION,
-                                                    PUBLISH_PARAMETERS, live_settings,
-                                                    side_status, stage_from_parameters)
+                                                    PROGRESS_PARAMETERS, PUBLISH_PARAMETERS,
+                                                    live_settings, side_status,
+                                                    stage_from_parameters)
 from segment_lift_ros.nodes import _diagnostics, _runtime
 
 NODE_NAME = 'identifier'
@@ -45,6 +48,11 @@ class IdentifierNode(Node):
             for side in contract.SIDES}
         self._status_pub = self.create_publisher(DiagnosticArray, contract.IDENTIFICATION_STATUS,
                                                  contract.LATCHED_QOS)
+        progress = _runtime.declare_table(self, PROGRESS_PARAMETERS)['progress_topic']
+        self._progress_pub = (self.create_publisher(Header, progress, contract.LATCHED_QOS)
+                              if progress else None)
+        if self._progress_pub is not None:   # a lockstep plant pacing on it may start
+            self._progress_pub.publish(Header(frame_id=names.PROGRESS_READY))
         for topic, callback in ((contract.FILTERED_DISPLACEMENT, self._on_measurement),
                                 (contract.VALVE_COMMAND, self._on_command)):
             _runtime.bounded_subscription(self, JointState, topic, callback, contract.LOOP_QOS,
@@ -110,6 +118,8 @@ class IdentifierNode(Node):
         if sample is not None:
             self.stage.measurement(sample.stamp_ns, sample.position)
             self._after_input()
+            if self._progress_pub is not None:
+                self._progress_pub.publish(fast_messages.header(sample.stamp_ns))
 
     def _after_input(self) -> None:
         for kind, text in self.stage.drain_problems():

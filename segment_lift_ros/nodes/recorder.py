@@ -36,7 +36,7 @@ from segment_lift_ros.bagio.recorder_params import PARAMETERS, open_bag, topics_
 from segment_lift_ros.bagio.recording import (RecordingWriter, adapted_policy, describe_topic,
                                               single_type)
 from segment_lift_ros.contract import LATCHED_QOS, qos_profile
-from segment_lift_ros.names import QosSpec
+from segment_lift_ros.names import PROGRESS_READY, QosSpec
 from segment_lift_ros.nodes._recording_io import drain, log, recording_callback
 from segment_lift_ros.nodes._runtime import ProblemLog, declare_table, run_node
 
@@ -95,7 +95,7 @@ class RecorderNode(Node):
         topic takes its step 0 only then, so the bag starts at the first step of every topic
         (a topic subscribed after the loop started lost its first steps)."""
         if self.topics.announce_now(self._matched_count, self.count_publishers):
-            self._progress_pub.publish(Header(frame_id='ready'))
+            self._progress_pub.publish(Header(frame_id=PROGRESS_READY))
 
     def _subscribe(self, name: str, types: list[str]) -> None:
         type_name = single_type(types)

@@ -198,6 +198,9 @@ class Suite:
         plant.setdefault('start_subscribers', 2 if config.record else 1)
         if config.record and config.mode == 'lockstep':
             plant.setdefault('pace_topic', names.RECORDER_PROGRESS)
+        if config.mode == 'lockstep' and self.runs_identifier:
+            # without it a fast loop left the identifier seconds of sim time behind
+            plant.setdefault('extra_pace_topics', [names.IDENTIFIER_PROGRESS])
         if script_paced and config.mode == 'lockstep':
             plant.setdefault('script_pace_topic', names.ORCHESTRATOR_PROGRESS)
         if config.seed is not None:
@@ -260,11 +263,15 @@ class Suite:
         config, names = self.config, []
         if config.record:
             names.append('recorder')
-        if config.with_identifier or config.scenario.extra.get('identifier'):
+        if self.runs_identifier:
             names.append('identifier')
         if config.host == 'station':
             names.append('link_watch')
         return names
+
+    @property
+    def runs_identifier(self) -> bool:
+        return bool(self.config.with_identifier or self.config.scenario.extra.get('identifier'))
 
     @property
     def station_rt(self) -> str:

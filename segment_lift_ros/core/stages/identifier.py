@@ -35,7 +35,7 @@ from ..identification import (METHODS, ArxStructure, EstimatorConfig, MotionGain
                               simulation_fit)
 from ..model_conversion import (ContinuousModel, ValidityLimits, continuous_to_discrete,
                                 model_is_valid)
-from ...names import MODEL_FIELDS
+from ...names import IDENTIFIER_PROGRESS, MODEL_FIELDS
 from ...names import SIDES as SIDE_NAMES
 from ...parameters import Param
 
@@ -493,6 +493,13 @@ def publish_rules(values: dict) -> PublishRules:
     return PublishRules(min_samples=values['min_samples'], publish_period=values['publish_period'],
                         sample_period=values['sample_period'], fit_window=values['fit_window'],
                         limits=limits)
+
+# The node's pacing output (docs/contract.md §6.1), apart from the identification settings.
+PROGRESS_PARAMETERS = (
+    Param('progress_topic', IDENTIFIER_PROGRESS, 'std_msgs/Header with the stamp of each '
+          'filtered measurement taken in (the first: stamp 0, frame_id ready, at start), '
+          "latched: a lockstep plant may pace itself on it ('' = none)", read_only=True),
+)
 
 PUBLISH_PARAMETERS = (
     Param('min_samples', 500, 'ARX methods (rls, bcrls, improved): learnt samples before a '
