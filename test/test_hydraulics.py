@@ -166,3 +166,44 @@ def test_a_value_outside_its_range_is_refused_with_the_range_and_unit():
         Disturbances.from_dict({'supply_drop': 1.5})
     with pytest.raises(ValueError, match='noise_std'):
         SensorParams.from_dict({'noise_std': -1e-5})
+
+
+def test_loading_the_kernel_ahead_leaves_the_plant_as_it_was():
+    plant = DualCylinderPlant()
+    plant.reset(np.array([0.1, 0.12]))
+    plant.advance(np.array([0.01, 0.012]), 0.01)      # commands in the delay line, time > 0
+    before = plant.state
+    twin = DualCylinderPlant()
+    twin.reset(np.array([0.1, 0.12]))
+    twin.advance(np.array([0.01, 0.012]), 0.01)
+    assert plant.load_kernel() >= 0.0
+    after = plant.state
+    for name in ('t', 'position', 'velocity', 'p_rod', 'p_cap', 'spool', 'valve_flow'):
+        assert np.array_equal(getattr(before, name), getattr(after, name)), name
+    for p in (plant, twin):
+        p.advance(np.array([0.02, 0.0]), 0.01)
+    assert np.array_equal(plant.state.position, twin.state.position)
+    assert np.array_equal(plant.state.p_rod, twin.state.p_rod)
+
+
+def test_load_kernel_loads_the_numba_kernel_before_any_step():
+    """In a fresh process: no kernel before, the kernel loaded after (numba's dispatcher)."""
+    import subprocess
+    import sys
+    code = ('from segment_lift_ros.core import hydraulics as h\n'
+            'k = h.integrate\n'
+            'if not hasattr(k, "signatures"):\n'
+            '    print("no numba"); raise SystemExit(0)\n'
+            'assert not k.signatures, k.signatures\n'
+            'plant = h.DualCylinderPlant()\n'
+            'plant.load_kernel()\n'
+            'assert len(k.signatures) == 1, k.signatures\n'
+            'plant.advance([0.01, 0.0], 0.01)\n'
+            'assert len(k.signatures) == 1, k.signatures   # the same one serves the steps\n'
+            'print("loaded")\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    if done.stdout.strip() == 'no numba':
+        pytest.skip('numba is not installed: the kernel is plain Python')
+    assert done.stdout.strip() == 'loaded'

@@ -38,6 +38,7 @@ The sensor (noise, quantisation, spikes, dropout, slow sampling) lives in ``core
 from __future__ import annotations
 
 import math
+import time
 from collections import namedtuple
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
@@ -702,6 +703,18 @@ class DualCylinderPlant:
         self.t = integrate(self._state, self._cyl, self._glob, current, self.t, float(dt),
                            self.params.dt_sub, float(extra), self._flow, self._delay_line,
                            self._delay_pos)
+
+    def load_kernel(self) -> float:
+        """Load the integration kernel now, on copies of the state (the plant is unchanged):
+        the first call of a numba kernel loads it from numba's on-disk cache, 0.28 s on the
+        2-core machines here (or compiles it), and a plant whose first step paid that lost
+        its first 28 real-time periods and 15-20 % of a short composed lockstep run. Returns
+        the time it took (s)."""
+        started = time.perf_counter()
+        integrate(self._state.copy(), self._cyl.copy(), self._glob.copy(), np.zeros(2),
+                  float(self.t), float(self.params.dt_sub), self.params.dt_sub, 0.0,
+                  np.zeros(2), self._delay_line.copy(), self._delay_pos.copy())
+        return time.perf_counter() - started
 
     def readings(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position m, p_rod Pa, p_cap Pa) of both cylinders: the rows of ``state`` a loop

@@ -116,6 +116,7 @@ class SimulatedLift:
         self.guard = ActuatorGuard(rated=self.plant.params.rated_current,
                                    command_timeout=values['command_timeout'],
                                    require_authority=values['require_authority'])
+        self.kernel_load_s = self.plant.load_kernel()     # before the first step, not in it
 
     def disturbances_with(self, values: dict) -> Disturbances:
         """The disturbances with the flat ``disturbance.*`` ``values`` changed (ValueError for

@@ -53,7 +53,8 @@ class PlantNode(Node):
         self.pacer = self.timing.pacer
         # real time: the spin loop may run the step at its slot (``_runtime.spin_nodes``)
         self.spin_deadline = self.timing if self.mode == 'realtime' else None
-        self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s)')
+        self.get_logger().info(f'plant ready ({self.mode}, period {self.period} s; '
+                               f'integration kernel loaded in {self.lift.kernel_load_s:.3f} s)')
 
     # -- live parameters (ROS has already refused read-only ones and scalars out of range) ---
     def _check_parameters(self, parameters) -> SetParametersResult:
