@@ -83,3 +83,23 @@ def test_the_sustained_rate_is_the_highest_with_every_lower_rate_passing():
     assert benchmark.highest_sustained_rate([_rate(100, 1.0), _rate(150, 1.0, missing=10),
                                              _rate(200, 0.5)]) == 100
     assert benchmark.highest_sustained_rate([_rate(100, 1.0), _rate(150, 1.0, error='x')]) == 100
+
+
+def test_a_clock_monitor_that_fell_behind_is_not_taken_as_the_loop_rate():
+    kept_up = benchmark.monitor_kept_up
+    # two healthy composed FIFO runs (samples, expected, wall, start-up, sim, /clock rate)
+    assert kept_up(3127, 3201, 2.345, 0.382, 32.0, 16.276)
+    assert kept_up(3091, 3201, 1.781, 0.247, 32.0, 20.643)
+    assert kept_up(3000, 3201, 11.86, 0.42, 32.0, 2.89)             # separate, off
+    # the run that read 94.9x against 22.5x overall: 0.93 s of 1.42 s unexplained
+    assert not kept_up(3100, 3201, 1.42, 0.15, 32.0, 94.9)
+    assert not kept_up(1500, 3201, 1.781, 0.247, 32.0, 20.643)      # half the samples lost
+    assert not kept_up(0, 0, 1.0, 0.0, 32.0, 20.0)
+    row = benchmark.summary_rows({'lockstep': {'composed': {
+        'layout': 'composed, hand-over', 'sim_per_wall': 22.5, 'ring_sim_per_wall': 94.9,
+        'ring_trusted': False}}})[0]
+    assert row['x_rt'] == 22.5
+    row = benchmark.summary_rows({'lockstep': {'composed': {
+        'layout': 'composed, hand-over', 'sim_per_wall': 17.97, 'ring_sim_per_wall': 20.6,
+        'ring_trusted': True}}})[0]
+    assert row['x_rt'] == 20.6

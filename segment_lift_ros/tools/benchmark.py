@@ -35,7 +35,8 @@ span (sim s per CPU s: what the machine's other work hardly moves). A best-effor
 ``/clock`` monitor in its own rclpy context also gives the steady ring rate from ``/clock``
 (sim 1 s to the end: without the discovery wait and the first-step resend before it) and
 the start-up (wall time from nodes up to the plant's first step, extrapolated) —
-``--no-clock-monitor`` drops it.
+``--no-clock-monitor`` drops it. The summary takes the /clock rate only from a monitor that
+kept up (:func:`monitor_kept_up`), else the nodes-up figure.
 
 Real time (``realtime``): the suite in ``mode: realtime`` with the recorder (the plant
 integrates one period per slot of its steady timer and stamps each measurement with its slot
@@ -154,6 +155,10 @@ def _late_steps(scenario, orchestrator, slack: float = 1.0) -> list[dict]:
         if at - due > (0.0 if step['action'] == 'move' else slack):
             late.append({'action': step['action'], 'due_s': due, 'sent_s': at})
     return late
+
+
+MONITOR_SHARE = 0.9       # the /clock monitor's rate counts if it heard this share of the steps
+MONITOR_SLACK = 0.1       # ... and its rate and start-up account for the wall time to this share
 
 
 class ClockMonitor:
@@ -313,12 +318,37 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
         # Sim time the plant had reached when run() saw every node (extrapolated back from
         # the monitor's first sample): > 0 means the nodes-up figure misses part of the run.
         sim_at_up = monitor.first[1] * 1e-9 - (monitor.first[0] - suite.nodes_up_at) * rate
-        result.update(clock_samples=monitor.count, first_clock_sim_s=monitor.first[1] * 1e-9,
-                      startup_s=monitor.first[0] - suite.nodes_up_at
-                      - monitor.first[1] * 1e-9 / rate,
+        expected = round((monitor.last[1] - monitor.first[1]) * 1e-9 / period) + 1
+        result.update(clock_samples=monitor.count, clock_samples_expected=expected,
+                      first_clock_sim_s=monitor.first[1] * 1e-9,
+                      startup_s=result_startup(monitor, suite, rate),
                       sim_at_nodes_up_s=max(0.0, sim_at_up),
-                      ring_sim_per_wall=rate, ring_steps_per_s=rate / period)
+                      ring_sim_per_wall=rate, ring_steps_per_s=rate / period,
+                      ring_trusted=monitor_kept_up(
+                          monitor.count, expected, wall, result_startup(monitor, suite, rate),
+                          sim, rate))
     return result
+
+
+def result_startup(monitor: 'ClockMonitor', suite, rate: float) -> float:
+    """Wall s from nodes up to the plant's first step, extrapolated back from the monitor's
+    first sample at ``rate`` (sim s per wall s)."""
+    return monitor.first[0] - suite.nodes_up_at - monitor.first[1] * 1e-9 / rate
+
+
+def monitor_kept_up(samples: int, expected: int, wall: float, startup: float, sim: float,
+                    rate: float, share: float = MONITOR_SHARE) -> bool:
+    """Whether the ``/clock`` monitor's rate describes the run: it heard at least ``share`` of
+    the steps between its first and last sample, and start-up plus ``sim`` s at ``rate``
+    account for the run's ``wall`` s within ``MONITOR_SLACK`` (of it, or 0.2 s). A monitor
+    that falls behind (starved by a real-time loop, say) takes the queued samples (best
+    effort, keep-last 10) in bursts, and their arrival times then understate the wall time
+    they span: one composed FIFO run read 94.9x from /clock against 22.5x overall, leaving
+    0.93 of its 1.42 s unexplained; two healthy runs of that layout heard 97-98 % of the steps
+    and left -0.02 and 0.02 s."""
+    unexplained = wall - startup - sim / rate if rate > 0 else float('inf')
+    return (expected > 0 and samples >= share * expected
+            and abs(unexplained) <= max(0.2, MONITOR_SLACK * wall))
 
 
 # --- the real-time probe ------------------------------------------------------------------
@@ -805,8 +835,9 @@ def summary_rows(results: dict) -> list[dict]:
     rows = []
     for entry in (results.get('lockstep') or {}).values():
         rows.append({'mode': 'lockstep', 'layout': entry.get('layout', ''), 'hosts': 1,
-                     'rt': entry.get('rt', ''), 'x_rt': entry.get('ring_sim_per_wall',
-                                                              entry.get('sim_per_wall')),
+                     'rt': entry.get('rt', ''),
+                     'x_rt': (entry['ring_sim_per_wall'] if entry.get('ring_trusted')
+                              else entry.get('sim_per_wall')),
                      'cpu_ref': entry.get('cpu_ref'), 'error': entry.get('error')})
     realtime = list((results.get('realtime') or {}).values())
     realtime += list((results.get('rt_variants') or {}).values())
@@ -883,6 +914,9 @@ def _format_lockstep(results: dict) -> list[str]:
         if 'ring_sim_per_wall' in entry:
             ring = (f'{entry["ring_sim_per_wall"]:13.2f}{entry["ring_steps_per_s"]:9.0f}'
                     f'{entry["startup_s"]:11.2f}')
+            if not entry.get('ring_trusted', True):
+                ring += (f'  (monitor starved: {entry["clock_samples"]} of '
+                         f'{entry["clock_samples_expected"]} /clock samples; not used)')
         lines.append(head + f'{entry["wall_s"]:8.2f}{entry["sim_per_wall"]:14.2f}'
                      f'{entry["steps_per_s"]:9.0f}' + _num(entry.get('loop_cpu_s'), 2, 11)
                      + _num(entry.get('sim_per_cpu'), 2, 12) + f'   | {"":21}{ring}')
