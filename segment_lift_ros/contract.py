@@ -131,8 +131,8 @@ def read_joint_state(msg: JointState, names: Sequence[str] = JOINT_NAMES,
     returned with their NaN/inf entries (a sensor dropout of one cylinder) instead.
     """
     msg_names = msg.name
-    values = (msg.position, msg.velocity, msg.effort)
-    largest = max(len(msg_names), *(len(v) for v in values))
+    values = position, velocity, effort = msg.position, msg.velocity, msg.effort
+    largest = max(len(msg_names), len(position), len(velocity), len(effort))
     if largest > MAX_JOINTS:
         raise ContractError(f'message too large: {largest} elements (at most '
                             f'{MAX_JOINTS} joints)')
