@@ -4,11 +4,12 @@ A loop node subscribes raw (``nodes._runtime.bounded_subscription``: the size is
 before anything is decoded) and used to decode every message with
 ``rclpy.serialization.deserialize_message``, whose C conversion builds the message through
 the generated Python classes (their ``__init__`` and one property setter per field, a default
-``Header`` and ``Time`` replaced at once): 9-13 µs for a loop JointState or one-point
-JointTrajectory in a tight loop on the 2-core machines here, 17-55 µs inside a busy loop (cold
-caches, slower phases). The separate-process loop decodes about 16 messages a step. The
-decoders here read the bytes with ``struct`` and fill the message's slots through
-``fast_messages``: 8 and 10 µs where the deserializer took 17 and 24 µs, and the same message
+``Header`` and ``Time`` replaced at once): 9-17 µs for a loop JointState and 13-24 µs for a
+one-point JointTrajectory in a tight loop on the 2-core machines here (the machine's speed
+phase), more inside a busy loop (cold caches). The separate-process loop decodes about 16
+messages a step. The decoders here read the bytes with ``struct`` and fill the message's
+slots through ``fast_messages``: 8 and 10 µs where the deserializer took 17 and 24 µs in the
+same phase, and the same message
 (every field bit for bit; tested against the deserializer on random and damaged bytes). In
 the separate-process lockstep loop a step took about 11 % less wall time with them
 (docs/design.md §8).

@@ -29,7 +29,8 @@ def test_adaptive_controllers_switch_to_identified_models_and_meet_the_bounds(ro
     # The plant paces itself on the identifier too (identification/progress): without it a
     # fast lockstep loop left the identifier seconds of sim time behind (its first model at
     # 31-36 s, the controllers switching at 35-46 s or, in 2 of 7 runs, never by the end at 46
-    # s); paced, the first model comes 5-6 s into the move (26.2-27.2 s, 4 runs).
+    # s). Paced, but reading with LOOP_QOS's depth 10, it still lost samples in a backlog
+    # (first model 26.2-31.2 s); with its deeper reader history: 26.19 s in 4 of 4 runs.
     bag = tmp_path / 'adaptive'
     suite, orchestrator = run(RunConfig(scenario=load_scenario('adaptive_loaded'),
                                         single_process=True, bag_dir=bag, seed=2))

@@ -151,3 +151,34 @@ def test_what_is_not_read_here_is_left_to_the_deserializer():
     assert fast_decode.joint_state(bytes(huge)) is None
     assert fast_decode.joint_state(b'') is None and fast_decode.joint_trajectory(b'\x00\x01')\
         is None
+
+
+@pytest.mark.ros
+def test_a_bounded_subscription_reads_fast_falls_back_and_refuses(ros_env):
+    """The wiring: the subscription's raw callback hands the callback the fast decoder's
+    message, the deserializer's where the fast one leaves the bytes, and nothing (counted)
+    for bytes that are no message or too large."""
+    import rclpy
+
+    from segment_lift_ros.nodes import _runtime
+    rclpy.init()
+    try:
+        node = rclpy.create_node('fast_decode_wiring', namespace='/fast_decode_test')
+        try:
+            problems = _runtime.ProblemLog(node)
+            got: list = []
+            sub = _runtime.bounded_subscription(node, JointState, 'wired', got.append,
+                                                contract.LOOP_QOS, 400, problems)
+            plain = contract.make_joint_state(7, [0.1, 0.2])
+            unicode = contract.make_joint_state(8, [0.3, 0.4], names=('links_ä', 'rechts'))
+            sub.callback(serialize_message(plain))
+            sub.callback(serialize_message(unicode))           # left to the deserializer
+            sub.callback(b'\x00\x01\x00\x00' + b'\xff' * 40)    # no JointState at all
+            sub.callback(serialize_message(contract.make_joint_state(9, [0.5] * 40)))  # > 400 B
+            assert [fields(m) for m in got] == [fields(plain), fields(unicode)]
+            assert list(got[1].name) == ['links_ä', 'rechts']
+            assert problems.counts == {'undecodable': 1, 'oversize': 1}
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -169,11 +169,13 @@ def test_a_value_outside_its_range_is_refused_with_the_range_and_unit():
 
 
 def test_loading_the_kernel_ahead_leaves_the_plant_as_it_was():
-    plant = DualCylinderPlant()
+    params = PlantParams(valve_delay=[0.003, 0.004])       # a transport delay: a delay line
+    plant = DualCylinderPlant(params)
     plant.reset(np.array([0.1, 0.12]))
     plant.advance(np.array([0.01, 0.012]), 0.01)      # commands in the delay line, time > 0
+    assert plant._delay_line.any()
     before = plant.state
-    twin = DualCylinderPlant()
+    twin = DualCylinderPlant(params)
     twin.reset(np.array([0.1, 0.12]))
     twin.advance(np.array([0.01, 0.012]), 0.01)
     assert plant.load_kernel() >= 0.0

@@ -174,13 +174,17 @@ def test_dead_zone_is_removed_so_b1_is_per_effective_ampere(suite):
     assert model[3] == pytest.approx(B_LEFT, rel=0.05)
 
 
-def test_progress_announces_ready_then_echoes_each_well_formed_measurement(suite):
-    """``identification/progress``: what a lockstep plant paces on (latched 'ready' first, then
-    the stamp of every measurement taken in; a malformed one is not echoed)."""
+def test_progress_announces_ready_once_matched_then_echoes_each_measurement(suite):
+    """``identification/progress``: what a lockstep plant paces on (latched 'ready' once the
+    loop inputs have publishers, then the stamp of every measurement taken in: a malformed
+    one too, so that a run of refused estimates cannot hold the plant)."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Header
     progress: list = []
+    deep = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)     # no echo overwritten
     suite['probe'].create_subscription(Header, names.IDENTIFIER_PROGRESS, progress.append,
-                                       contract.LATCHED_QOS)
+                                       deep)
     assert suite['spin_until'](lambda: len(progress) == 1)      # the latched first message
     assert progress[0].frame_id == names.PROGRESS_READY
     assert contract.stamp_to_ns(progress[0].stamp) == 0
@@ -189,7 +193,40 @@ def test_progress_announces_ready_then_echoes_each_well_formed_measurement(suite
     suite['pubs']['y'].publish(bad)
     u, y = plant_data(5, seed=5)
     feed(suite, u, y, start=3)
-    assert suite['spin_until'](lambda: len(progress) == 6)
+    assert suite['spin_until'](lambda: len(progress) == 7)
     assert [contract.stamp_to_ns(m.stamp) for m in progress[1:]] == [
-        k * DT_NS for k in range(3, 8)]
+        DT_NS] + [k * DT_NS for k in range(3, 8)]
     assert suite['node'].counts['invalid_messages'] == 1
+
+
+def test_progress_waits_for_the_loop_inputs_to_match(ros_env):
+    """Without a publisher of its inputs the identifier never says ready: a plant pacing on
+    it would run pace_lag steps that a late-matching identifier could not echo."""
+    from std_msgs.msg import Header
+    rclpy.init()
+    nodes = []
+    try:
+        node = IdentifierNode(namespace=NAMESPACE + '_unmatched')
+        probe = rclpy.create_node('progress_probe', namespace=NAMESPACE + '_unmatched')
+        nodes += [node, probe]
+        progress: list = []
+        probe.create_subscription(Header, names.IDENTIFIER_PROGRESS, progress.append,
+                                  contract.LATCHED_QOS)
+        executor = _runtime.make_executor()
+        for n in nodes:
+            executor.add_node(n)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert progress == [] and node.count_subscribers(names.IDENTIFIER_PROGRESS) > 0
+        pubs = [probe.create_publisher(JointState, topic, contract.LOOP_QOS)
+                for topic in (contract.FILTERED_DISPLACEMENT, contract.VALVE_COMMAND)]
+        deadline = time.monotonic() + 5.0
+        while not progress and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert [m.frame_id for m in progress] == [names.PROGRESS_READY], pubs
+        executor.shutdown()
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()

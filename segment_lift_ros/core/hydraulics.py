@@ -707,9 +707,8 @@ class DualCylinderPlant:
     def load_kernel(self) -> float:
         """Load the integration kernel now, on copies of the state (the plant is unchanged):
         the first call of a numba kernel loads it from numba's on-disk cache, 0.28 s on the
-        2-core machines here (or compiles it), and a plant whose first step paid that lost
-        its first 28 real-time periods and 15-20 % of a short composed lockstep run. Returns
-        the time it took (s)."""
+        2-core machines here (or compiles it), and a real-time plant whose first step paid
+        that counted 31 missed periods in its first 0.6 s. Returns the time it took (s)."""
         started = time.perf_counter()
         integrate(self._state.copy(), self._cyl.copy(), self._glob.copy(), np.zeros(2),
                   float(self.t), float(self.params.dt_sub), self.params.dt_sub, 0.0,

@@ -6,8 +6,9 @@ the measurement it answers) and ``reference`` (the instrument of method ``motion
 pairs them by stamp and steps one estimator per side. Every ``publish_period`` of measurement
 time each side is validated and, only if it passes, ``<side>/model`` = [a1, a2, a3, b1, d] is
 published latched, so a controller that starts late still gets the last good model.
-``identification/progress`` (``progress_topic``) echoes each measurement's stamp, so a
-lockstep plant can wait for the identifier as it waits for the recorder.
+``identification/progress`` (``progress_topic``) says ``ready`` once both loop inputs have
+matched, then echoes each measurement's stamp, so a lockstep plant can wait for the
+identifier as it waits for the recorder.
 ``identification/status`` reports per side the estimator's figures, valid flag and reason.
 Estimator settings are fixed at start; dead zones, flow gains and publishing rules apply live.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
@@ -28,6 +30,8 @@ from segment_lift_ros.core.stages.identifier import (ESTIMATOR_PARAMETERS, LIVE_
 from segment_lift_ros.nodes import _diagnostics, _runtime
 
 NODE_NAME = 'identifier'
+READY_LOOK_PERIOD = 0.1     # s (steady clock): how often the inputs' matching is looked at
+INPUT_DEPTH = 200           # reader history of the loop inputs (2 s at 100 Hz)
 
 
 class IdentifierNode(Node):
@@ -51,14 +55,21 @@ class IdentifierNode(Node):
         progress = _runtime.declare_table(self, PROGRESS_PARAMETERS)['progress_topic']
         self._progress_pub = (self.create_publisher(Header, progress, contract.LATCHED_QOS)
                               if progress else None)
-        if self._progress_pub is not None:   # a lockstep plant pacing on it may start
-            self._progress_pub.publish(Header(frame_id=names.PROGRESS_READY))
-        for topic, callback in ((contract.FILTERED_DISPLACEMENT, self._on_measurement),
-                                (contract.VALVE_COMMAND, self._on_command)):
-            _runtime.bounded_subscription(self, JointState, topic, callback, contract.LOOP_QOS,
-                                          contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
+        # a deeper reader history than LOOP_QOS's 10: beside a lockstep loop that runs up to
+        # pace_lag (20) steps ahead, a backlog of more than 10 lost samples (the first model
+        # came 26.2-31.2 s into adaptive_loaded; 26.04 s in 4 of 4 runs with pace_lag 5)
+        inputs = contract.qos_profile(names.QosSpec(depth=INPUT_DEPTH))
+        self._inputs = [_runtime.bounded_subscription(
+            self, JointState, topic, callback, inputs, contract.MAX_LOOP_MESSAGE_BYTES,
+            self._problems)
+            for topic, callback in ((contract.FILTERED_DISPLACEMENT, self._on_measurement),
+                                    (contract.VALVE_COMMAND, self._on_command))]
+        self._matched_looks = 0
+        self._ready_timer = (self.create_timer(READY_LOOK_PERIOD, self._announce_when_matched,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+                             if self._progress_pub is not None else None)
         _runtime.bounded_subscription(self, JointTrajectory, contract.REFERENCE,
-                                      self._on_reference, contract.LOOP_QOS,
+                                      self._on_reference, inputs,
                                       contract.MAX_LOOP_MESSAGE_BYTES, self._problems)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         c = self.stage.config
@@ -118,8 +129,22 @@ class IdentifierNode(Node):
         if sample is not None:
             self.stage.measurement(sample.stamp_ns, sample.position)
             self._after_input()
-            if self._progress_pub is not None:
-                self._progress_pub.publish(fast_messages.header(sample.stamp_ns))
+        if self._progress_pub is not None and self._ready_timer is None:
+            # taken in, used or refused: a run of refused estimates must not hold the plant
+            self._progress_pub.publish(fast_messages.header(contract.stamp_to_ns(
+                msg.header.stamp)))
+
+    def _announce_when_matched(self) -> None:
+        """``ready`` on the progress topic once both loop inputs have had a publisher at two
+        looks in a row (a plant pacing on it runs ``pace_lag`` steps at once, and a reader
+        that matches after them would have nothing to echo); then the echoes begin."""
+        matched = all(sub.get_publisher_count() > 0 for sub in self._inputs)
+        self._matched_looks = self._matched_looks + 1 if matched else 0
+        if self._matched_looks >= 2:
+            self._ready_timer.cancel()
+            self.destroy_timer(self._ready_timer)
+            self._ready_timer = None
+            self._progress_pub.publish(Header(frame_id=names.PROGRESS_READY))
 
     def _after_input(self) -> None:
         for kind, text in self.stage.drain_problems():

@@ -319,14 +319,13 @@ def measure_lockstep(scenario_name: str, single_process: bool, clock_monitor: bo
         # the monitor's first sample): > 0 means the nodes-up figure misses part of the run.
         sim_at_up = monitor.first[1] * 1e-9 - (monitor.first[0] - suite.nodes_up_at) * rate
         expected = round((monitor.last[1] - monitor.first[1]) * 1e-9 / period) + 1
+        startup = result_startup(monitor, suite, rate)
         result.update(clock_samples=monitor.count, clock_samples_expected=expected,
-                      first_clock_sim_s=monitor.first[1] * 1e-9,
-                      startup_s=result_startup(monitor, suite, rate),
+                      first_clock_sim_s=monitor.first[1] * 1e-9, startup_s=startup,
                       sim_at_nodes_up_s=max(0.0, sim_at_up),
                       ring_sim_per_wall=rate, ring_steps_per_s=rate / period,
-                      ring_trusted=monitor_kept_up(
-                          monitor.count, expected, wall, result_startup(monitor, suite, rate),
-                          sim, rate))
+                      ring_trusted=monitor_kept_up(monitor.count, expected, wall, startup,
+                                                   sim, rate))
     return result
 
 
@@ -339,7 +338,8 @@ def result_startup(monitor: 'ClockMonitor', suite, rate: float) -> float:
 def monitor_kept_up(samples: int, expected: int, wall: float, startup: float, sim: float,
                     rate: float, share: float = MONITOR_SHARE) -> bool:
     """Whether the ``/clock`` monitor's rate describes the run: it heard at least ``share`` of
-    the steps between its first and last sample, and start-up plus ``sim`` s at ``rate``
+    the steps between its first and last sample (a resent or held step's /clock counts
+    again, so this check is loose; the next one is not), and start-up plus ``sim`` s at ``rate``
     account for the run's ``wall`` s within ``MONITOR_SLACK`` (of it, or 0.2 s). A monitor
     that falls behind (starved by a real-time loop, say) takes the queued samples (best
     effort, keep-last 10) in bursts, and their arrival times then understate the wall time
@@ -836,7 +836,8 @@ def summary_rows(results: dict) -> list[dict]:
     for entry in (results.get('lockstep') or {}).values():
         rows.append({'mode': 'lockstep', 'layout': entry.get('layout', ''), 'hosts': 1,
                      'rt': entry.get('rt', ''),
-                     'x_rt': (entry['ring_sim_per_wall'] if entry.get('ring_trusted')
+                     'x_rt': (entry['ring_sim_per_wall']
+                              if 'ring_sim_per_wall' in entry and entry.get('ring_trusted', True)
                               else entry.get('sim_per_wall')),
                      'cpu_ref': entry.get('cpu_ref'), 'error': entry.get('error')})
     realtime = list((results.get('realtime') or {}).values())

@@ -78,7 +78,7 @@ STATION_NODES = ('recorder', 'identifier', 'link_watch')
 RESTARTABLE = STATION_NODES          # what `up` restarts; a loop process is only reported
 LOOP_RT = 'priority=80,gc=freeze'    # real-time set-up of every loop process (real time)
 STATION_RT = 'priority=40,gc=freeze'  # recorder, identifier, link watch: FIFO below the loop
-PACE_RELEASED = 10000                # plant pace_lag (steps) once its recorder has died
+PACE_RELEASED = 10000                # plant pace_lag (steps) once an observer is given up
 # In real time the composed process hands messages over in-process; its DDS writes only
 # serve other processes (recorder, orchestrator, another host), so they are sent from Fast
 # DDS's own thread, off the loop's path (measured: p99 at the plant 2.1-2.9 -> 1.6-1.9 ms with
@@ -387,9 +387,10 @@ class Suite:
             if name in RESTARTABLE and self.restarts.get(name, 0) < self.config.restarts:
                 said.append(self._restart(name, code))
             elif name in RESTARTABLE:
+                note = ('; ' + self._release_pace()) if self._paces_on(name) else ''
                 said.append(f'{name} exited (code {code}) and was restarted '
                             f'{self.restarts.get(name, 0)} times already: not restarted; '
-                            'the loop keeps running without it')
+                            f'the loop keeps running without it{note}')
             else:
                 what = ('the composed loop process' if name == 'suite'
                         else f'loop node {name}')
@@ -410,18 +411,27 @@ class Suite:
             self._spawn(name, argv, env.get('SEGMENT_LIFT_RT', ''))
             return (f'{name} exited (code {code}): restarted ({count}/{self.config.restarts}) '
                     f'as pid {self.pid(name)}')
-        note = ''
-        if self.config.mode == 'lockstep' and self.config.has_loop:
-            note = '; ' + self._release_pace()
+        # a lockstep plant waits for the new recorder: its first ('ready') message
+        # acknowledges the step the plant stands at (contract §6.1)
+        note = '; the plant waits for it' if self._paces_on(name) else ''
         base = Path(self.config.bag_dir)
         bag = base.with_name(f'{base.name}-{count + 1}')
         self._start_recorder(self.config.mode == 'lockstep', bag)
         return (f'recorder exited (code {code}): restarted ({count}/{self.config.restarts}) '
                 f'as pid {self.pid(name)} into a new bag {bag}{note}')
 
+    def _paces_on(self, name: str) -> bool:
+        """Whether the lockstep plant of this suite waits for station process ``name``."""
+        config = self.config
+        if config.mode != 'lockstep' or not config.has_loop:
+            return False
+        return (name == 'recorder' and config.record) or (name == 'identifier'
+                                                          and self.runs_identifier)
+
     def _release_pace(self) -> str:
-        """Lockstep: the plant waits for the recorder's acknowledgements; with the recorder
-        dead it would wait for ever, so let it run ahead (pace_lag to its maximum)."""
+        """Lockstep: the plant waits for its pace observers' acknowledgements; with one of
+        them given up it would wait for ever, so let it run ahead (pace_lag to its maximum,
+        for every observer: the plant takes one lag)."""
         import rclpy
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
@@ -438,7 +448,7 @@ class Suite:
                 return 'plant did not answer the pace_lag change'
             refused = [r.reason for r in future.result().results if not r.successful]
             return (f'plant refused the pace_lag change: {refused}' if refused else
-                    f'plant no longer waits for the recorder (pace_lag {PACE_RELEASED})')
+                    f'plant no longer waits for its observers (pace_lag {PACE_RELEASED})')
         finally:
             node.destroy_node()
 

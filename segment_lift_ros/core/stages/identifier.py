@@ -497,8 +497,9 @@ def publish_rules(values: dict) -> PublishRules:
 # The node's pacing output (docs/contract.md §6.1), apart from the identification settings.
 PROGRESS_PARAMETERS = (
     Param('progress_topic', IDENTIFIER_PROGRESS, 'std_msgs/Header with the stamp of each '
-          'filtered measurement taken in (the first: stamp 0, frame_id ready, at start), '
-          "latched: a lockstep plant may pace itself on it ('' = none)", read_only=True),
+          'filtered measurement taken in (the first: stamp 0, frame_id ready, once the loop '
+          "inputs have matched), latched: a lockstep plant may pace itself on it ('' = none)",
+          read_only=True),
 )
 
 PUBLISH_PARAMETERS = (
