@@ -135,3 +135,39 @@ def test_killed_recorder_is_restarted_into_a_new_bag_and_a_killed_loop_node_is_r
               for _, m in second.records['plant/displacement']]
     assert len(stamps) > 50 and min(stamps) > killed_wall_ns      # recorded after the kill
     assert len(second.records['valve_command']) > 50
+
+
+class _Exited:
+    """A station process that has exited (what ``supervise_once`` polls)."""
+
+    pid, returncode = 424242, 1
+
+    def poll(self) -> int:
+        return 1
+
+
+def test_a_given_up_pace_observer_releases_the_lockstep_plant_and_a_restart_does_not():
+    from segment_lift_ros.tools.launcher import RunConfig, Suite
+    from segment_lift_ros.tools.scenario import load_scenario
+
+    scenario = load_scenario('adaptive_loaded')              # runs the identifier
+    lockstep = Suite(RunConfig(scenario=scenario, restarts=0))
+    assert lockstep._paces_on('recorder') and lockstep._paces_on('identifier')
+    assert not lockstep._paces_on('link_watch')
+    assert not Suite(RunConfig(scenario=scenario, mode='realtime'))._paces_on('identifier')
+    assert not Suite(RunConfig(scenario=load_scenario('bench_loaded'), restarts=0)
+                     )._paces_on('identifier')
+    released: list = []
+    lockstep._release_pace = lambda: released.append(1) or 'plant no longer waits'
+    lockstep.processes = [('identifier', _Exited())]
+    said = lockstep.supervise_once(report=lambda text: None)
+    assert released == [1] and 'not restarted' in said[0] and 'no longer waits' in said[0]
+    # a restart (restarts left) does not release: the new observer's ready rejoins
+    again = Suite(RunConfig(scenario=scenario, restarts=1))
+    again._release_pace = lambda: released.append(2) or 'released'
+    again._spawn = lambda *args, **kwargs: None
+    again._argv['identifier'] = ([sys.executable, '-c', 'pass'], {})
+    again.processes = [('identifier', _Exited())]
+    again.pid = lambda name: 0
+    said = again.supervise_once(report=lambda text: None)
+    assert released == [1] and 'restarted (1/1)' in said[0]
