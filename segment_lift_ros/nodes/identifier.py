@@ -57,7 +57,7 @@ class IdentifierNode(Node):
                               if progress else None)
         # a deeper reader history than LOOP_QOS's 10: beside a lockstep loop that runs up to
         # pace_lag (20) steps ahead, a backlog of more than 10 lost samples (the first model
-        # came 26.2-31.2 s into adaptive_loaded; 26.04 s in 4 of 4 runs with pace_lag 5)
+        # came 26.2-31.2 s into adaptive_loaded; with this depth 26.19 s in 4 of 4 runs)
         inputs = contract.qos_profile(names.QosSpec(depth=INPUT_DEPTH))
         self._inputs = [_runtime.bounded_subscription(
             self, JointState, topic, callback, inputs, contract.MAX_LOOP_MESSAGE_BYTES,
