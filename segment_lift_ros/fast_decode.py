@@ -61,39 +61,43 @@ def _string(data: bytes, pos: int, size: int) -> str:
     return raw.decode('ascii')
 
 
-def _strings(data: bytes, pos: int) -> tuple[list[str], int]:
-    """A sequence of strings at ``pos`` (aligned here) and the position after it."""
-    pos += -pos & 3                     # _ORIGIN is a multiple of 4: absolute = relative
+def _u32(data: bytes, pos: int) -> tuple[int, int]:
+    """The uint32 at ``pos`` (4-aligned here: _ORIGIN is a multiple of 4, so absolute
+    alignment is relative alignment) and the position after it."""
+    pos += -pos & 3
     if pos + 4 > len(data):
         raise _Unread
-    count = _U32(data, pos)[0]
-    pos += 4
+    return _U32(data, pos)[0], pos + 4
+
+
+def _count(data: bytes, pos: int) -> tuple[int, int]:
+    """A sequence length at ``pos`` and the position after it (longer ones are not read)."""
+    count, pos = _u32(data, pos)
     if count > MAX_ELEMENTS:
         raise _Unread
+    return count, pos
+
+
+def _strings(data: bytes, pos: int) -> tuple[list[str], int]:
+    """A sequence of strings at ``pos`` (aligned here) and the position after it."""
+    count, pos = _count(data, pos)
     names = []
     for _ in range(count):
-        pos += -pos & 3
-        if pos + 4 > len(data):
-            raise _Unread
-        size = _U32(data, pos)[0]
-        names.append(_string(data, pos + 4, size))
-        pos += 4 + size
+        size, pos = _u32(data, pos)
+        names.append(_string(data, pos, size))
+        pos += size
     return names, pos
 
 
 def _doubles(data: bytes, pos: int) -> tuple[array.array, int]:
     """A float64 sequence at ``pos`` (aligned here) and the position after it."""
-    pos += -pos & 3
-    if pos + 4 > len(data):
-        raise _Unread
-    count = _U32(data, pos)[0]
-    pos += 4
+    count, pos = _count(data, pos)
     values = array.array('d')
     if count == 0:
         return values, pos
     pos += (_ORIGIN - pos) & 7          # 8-aligned from the origin
     end = pos + 8 * count
-    if count > MAX_ELEMENTS or end > len(data):
+    if end > len(data):
         raise _Unread
     values.frombytes(data[pos:end])
     return values, end
@@ -131,13 +135,7 @@ def joint_trajectory(data: bytes) -> JointTrajectory | None:
     try:
         ns, frame_id, pos = _header(data)
         names, pos = _strings(data, pos)
-        pos += -pos & 3
-        if pos + 4 > len(data):
-            raise _Unread
-        count = _U32(data, pos)[0]
-        pos += 4
-        if count > MAX_ELEMENTS:
-            raise _Unread
+        count, pos = _count(data, pos)
         points = []
         for _ in range(count):
             positions, pos = _doubles(data, pos)

@@ -278,9 +278,14 @@ class LockstepPacer:
         self.held = self._paced_out()
         return not self.held
 
-    def acknowledge(self, stamp_ns: int, observer: int = 0) -> bool:
+    def acknowledge(self, stamp_ns: int, observer: int = 0, ready: bool = False) -> bool:
         """A stamp of pace observer ``observer`` (0, 1, ...: the order of
-        :func:`pace_topics`); True if it releases a held step (publish it now)."""
+        :func:`pace_topics`); ``ready``: its first message (``names.PROGRESS_READY``), which
+        once the run has started acknowledges the step the plant stands at, so a restarted
+        observer joins at the present instead of holding the plant at its stamp 0. True if
+        it releases a held step (publish it now)."""
+        if ready and self.started:
+            stamp_ns = max(stamp_ns, self.stamp_ns)
         self._acks[observer] = max(self._acks[observer], stamp_ns)
         return self._release()
 

@@ -108,10 +108,8 @@ class LockstepMode:
             self._publish_held_clock()       # /clock is best effort for a use_sim_time node
 
     def _on_progress(self, observer: int, msg: Header) -> None:
-        stamp = contract.stamp_to_ns(msg.stamp)
-        if msg.frame_id == names.PROGRESS_READY and self.pacer.started:
-            stamp = self.pacer.stamp_ns     # a restarted observer joins at the present step
-        if self.pacer.acknowledge(stamp, observer):
+        if self.pacer.acknowledge(contract.stamp_to_ns(msg.stamp), observer,
+                                  ready=msg.frame_id == names.PROGRESS_READY):
             self.node.publish_step(self.pacer.stamp_ns)
 
     def _on_lease(self, msg: Header) -> None:
